@@ -1,0 +1,147 @@
+"""Running a stage as a Hydra app, with bad input reported as one clear line.
+
+``stage_main(name, schema, task)`` returns the entry point of ``stages/<name>.py``. Before Hydra
+runs (single run or ``-m`` multirun, any launcher), the command-line overrides are composed once
+per swept value against the typed schema and validated, so a wrong key, type or range stops the
+command with ``error: ...`` on one line, exit status 2, before any output is touched.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import hydra
+from hydra.core.config_store import ConfigStore
+from omegaconf import DictConfig, OmegaConf
+
+from stackguide.config import ConfigError
+from stackguide.io import OutputError
+
+log = logging.getLogger("stackguide")
+
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+EXIT_BAD_INPUT = 2
+
+
+class StageError(RuntimeError):
+    """A stage cannot run on its inputs (missing or bad file, impossible request)."""
+
+
+USER_ERRORS = (ConfigError, StageError, OutputError)
+
+
+def stage_main(name: str, schema: type, task: Callable[[Any], Any]) -> Callable[[], Any]:
+    """Entry point running ``task(validated_config)`` for the primary config ``conf/<name>.yaml``.
+
+    ``schema`` is the dataclass of the whole config; ``task`` receives an instance of it.
+    """
+    ConfigStore.instance().store(name=f"{name}_schema", node=schema)
+
+    @hydra.main(config_path=str(CONF_DIR), config_name=name, version_base="1.3")
+    def _hydra_entry(cfg: DictConfig) -> Any:
+        try:
+            return task(to_validated(cfg, schema))
+        except USER_ERRORS as err:
+            fail(name, err)
+
+    def entry() -> Any:
+        args = sys.argv[1:]
+        if not any(a.startswith("-") and a not in ("-m", "--multirun") for a in args):
+            try:
+                preflight(name, schema, [a for a in args if a not in ("-m", "--multirun")])
+            except USER_ERRORS as err:
+                fail(name, err)
+        return _hydra_entry()
+
+    return entry
+
+
+def fail(stage: str, err: BaseException) -> None:
+    """Report a user error on one line and exit with status 2."""
+    print(f"error: {stage}: {err}", file=sys.stderr)
+    sys.exit(EXIT_BAD_INPUT)
+
+
+def to_validated(cfg: DictConfig, schema: type) -> Any:
+    """DictConfig -> validated schema instance (raises ConfigError)."""
+    obj = OmegaConf.to_object(cfg)
+    if not isinstance(obj, schema):
+        raise ConfigError(f"config is not a {schema.__name__}")
+    obj.validate()
+    return obj
+
+
+def compose(name: str, overrides: list[str]) -> DictConfig:
+    """Compose ``conf/<name>.yaml`` with overrides, errors turned into one-line ConfigErrors."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+            return hydra_compose(name, overrides=overrides)
+    except Exception as err:  # hydra/omegaconf composition errors
+        raise ConfigError(describe_composition_error(err)) from None
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def preflight(name: str, schema: type, args: list[str]) -> None:
+    """Compose and validate the config for every value of every swept override."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        parsed = OverridesParser.create().parse_overrides(args)
+    except Exception as err:
+        raise ConfigError(f"cannot parse overrides {args}: {_first_line(err)}") from None
+    plain = [o for o in parsed if not o.get_key_element().startswith("hydra")]
+    base = [_first_value(o) for o in plain]
+    variants = [base]
+    for i, o in enumerate(plain):
+        if o.is_sweep_override():
+            for value in list(o.sweep_string_iterator())[1:]:
+                variants.append([*base[:i], f"{o.get_key_element()}={value}", *base[i + 1:]])
+    for overrides in variants:
+        to_validated(compose(name, overrides), schema)
+
+
+def _first_value(o) -> str:
+    if o.is_sweep_override():
+        return f"{o.get_key_element()}={next(iter(o.sweep_string_iterator()))}"
+    return o.input_line
+
+
+def _first_line(err: BaseException) -> str:
+    return str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+
+
+def describe_composition_error(err: BaseException) -> str:
+    """One line naming the key and value from Hydra's and OmegaConf's chained errors."""
+    from omegaconf.errors import (
+        ConfigAttributeError,
+        ConfigKeyError,
+        OmegaConfBaseException,
+        )
+
+    chain = []
+    e: BaseException | None = err
+    while e is not None:
+        chain.append(e)
+        e = e.__cause__ or e.__context__
+    for e in chain:
+        if isinstance(e, OmegaConfBaseException):
+            key = getattr(e, "full_key", None) or getattr(e, "key", None)
+            if isinstance(e, ConfigKeyError | ConfigAttributeError):
+                return f"unknown config key '{key}'" if key else _first_line(e)
+            return f"{key}: {_first_line(e)}" if key else _first_line(e)
+    return _first_line(err)
+
+
+def setup_logging() -> None:
+    """INFO logs to stderr for scripts that do not run through Hydra."""
+    logging.basicConfig(level=logging.INFO, format="[%(asctime)s %(name)s] %(message)s")

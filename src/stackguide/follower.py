@@ -1,0 +1,201 @@
+"""The myopic follower: his cost and his exact, batched best response.
+
+Each step the follower minimises, over u = [v, w] in [0, v_max] x [-w_max, w_max],
+
+    J^F = ||p' - pL'||^2_Q1 + ||p' - target||^2_Q2 + Q3 <dL', d'> + R_v v^2 + R_w w^2
+
+subject to p' valid (in the box, clearance >= 0), where ' is the next step and pL', dL' the
+leader's announced next position and heading. With Euler dynamics p' = p + dt v d depends on v
+only and d' = rot(w dt) d on w only, so the problem splits exactly into
+
+* v: a quadratic a v^2 + b v on the valid part of the ray p + dt v d, a finite union of closed
+  intervals whose ends are computed in closed form (``World.ray_free_intervals``); its minimum is
+  at an interval end or at the vertex;
+* w: f(w) = Q3 (alpha cos(w dt) + beta sin(w dt)) + R_w w^2 on a box, no constraint. Between
+  consecutive zeros of f'' (closed form, arccos) f' is monotone, so every stationary point is
+  bracketed and found by safeguarded Newton; the minimum is at one of them or at an end.
+
+Both parts enumerate every candidate of the global optimum, so the result is exact for any real
+weights (convexity is never assumed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stackguide.world import World
+
+# Candidates that lie on a constraint boundary are moved this far (in v units, relative) into the
+# valid side, so the returned next position is valid in floating point; it costs < 1e-7 in J^F.
+_BOUNDARY_BACKOFF = 1e-9
+
+
+@dataclass(frozen=True)
+class FollowerCost:
+    """Weights of the follower's cost; Q1, Q2 and R are diagonals, Q3 a scalar."""
+
+    q_leader: tuple[float, float] = (10.0, 10.0)
+    q_target: tuple[float, float] = (0.1, 0.1)
+    q_align: float = -1.0
+    r: tuple[float, float] = (2.0, 0.05)
+
+    def evaluate(self, world: World, xf: np.ndarray, xl_next: np.ndarray,
+                 u: np.ndarray) -> np.ndarray:
+        """J^F of controls u (B, 2) from states xf (B, 4) against leader's next xl_next (B, 4)."""
+        xn = world.step(xf, u)
+        dp_l = xn[..., :2] - xl_next[..., :2]
+        dp_t = xn[..., :2] - np.asarray(world.target)
+        return (
+            np.einsum("...i,i,...i->...", dp_l, np.asarray(self.q_leader), dp_l)
+            + np.einsum("...i,i,...i->...", dp_t, np.asarray(self.q_target), dp_t)
+            + self.q_align * np.einsum("...i,...i->...", xl_next[..., 2:], xn[..., 2:])
+            + np.einsum("...i,i,...i->...", u, np.asarray(self.r), u)
+        )
+
+
+def best_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None = None,
+                  world: World | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The follower's globally optimal control against the leader's next state.
+
+    xf, xl_next: (B, 4). Returns ``(u, feasible)``: u (B, 2), NaN in rows where no control keeps
+    the follower valid, and ``feasible`` (B,) bool. From a valid state v = 0 is always valid.
+    """
+    cost = FollowerCost() if cost is None else cost
+    world = World() if world is None else world
+    xf = np.asarray(xf, dtype=float)
+    xl_next = np.asarray(xl_next, dtype=float)
+    if xf.ndim != 2 or xf.shape[1] != 4 or xl_next.shape != xf.shape:
+        raise ValueError(f"best_response expects xf and xl_next of shape (B, 4), got "
+                         f"{xf.shape} and {xl_next.shape}")
+    v, feasible = _best_speed(xf, xl_next, cost, world)
+    w = _best_turn(xf, xl_next, cost, world)
+    u = np.stack([v, w], axis=-1)
+    u[~feasible] = np.nan
+    return u, feasible
+
+
+def _best_speed(xf, xl_next, cost: FollowerCost, world: World):
+    """Exact minimiser of the v-part over the valid speeds. -> v (B,), feasible (B,)."""
+    p, e = xf[:, :2], world.dt * xf[:, 2:]  # p' = p + v e
+    q1, q2 = np.asarray(cost.q_leader), np.asarray(cost.q_target)
+    a = e**2 @ (q1 + q2) + cost.r[0]
+    b = 2.0 * (e * (q1 * (p - xl_next[:, :2]) + q2 * (p - np.asarray(world.target)))).sum(-1)
+
+    box_lo, box_hi, obs_lo, obs_hi = world.ray_free_intervals(p, e)
+    eps = _BOUNDARY_BACKOFF
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vertex = np.where(a > 0, -b / (2.0 * a), 0.0)
+        cand = np.concatenate(
+            [
+                np.zeros((len(p), 1)),
+                np.full((len(p), 1), world.v_max),
+                vertex[:, None],
+                (box_lo + eps * (1 + np.abs(box_lo)))[:, None],
+                (box_hi - eps * (1 + np.abs(box_hi)))[:, None],
+                obs_lo - eps * (1 + np.abs(obs_lo)),
+                obs_hi + eps * (1 + np.abs(obs_hi)),
+            ],
+            axis=1,
+        )  # (B, C): every candidate of the optimum; non-finite ones are dropped below
+    cand = np.clip(np.nan_to_num(cand, nan=0.0, posinf=0.0, neginf=0.0), 0.0, world.v_max)
+    # Feasibility is judged by the same numeric check used everywhere else in the study.
+    valid = world.is_valid_xy(p[:, :1] + cand * e[:, :1], p[:, 1:] + cand * e[:, 1:])
+    j = np.where(valid, a[:, None] * cand**2 + b[:, None] * cand, np.inf)
+    best = np.argmin(j, axis=1)
+    rows = np.arange(len(p))
+    return cand[rows, best], valid[rows, best]
+
+
+def _best_turn(xf, xl_next, cost: FollowerCost, world: World) -> np.ndarray:
+    """Exact minimiser of f(w) = Q3 (alpha cos(w dt) + beta sin(w dt)) + R_w w^2. -> w (B,)."""
+    d, dl = xf[:, 2:], xl_next[:, 2:]
+    alpha = (dl * d).sum(-1)  # dL' . d
+    beta = dl[:, 1] * d[:, 0] - dl[:, 0] * d[:, 1]  # dL' . [-sin th, cos th]
+    turn = _TurnCost(cost.q_align, cost.r[1], world.dt)
+    breaks = turn.inflection_points(alpha, beta, -world.w_max, world.w_max)  # (B, P)
+    lo, hi = breaks[:, :-1], breaks[:, 1:]  # pieces on which f' is monotone
+    a_p = np.broadcast_to(alpha[:, None], lo.shape)
+    b_p = np.broadcast_to(beta[:, None], lo.shape)
+    roots = turn.stationary_points(lo, hi, a_p, b_p)
+    cand = np.concatenate([breaks, roots], axis=1)
+    vals = turn.f(cand, alpha[:, None], beta[:, None])
+    vals = np.where(np.isnan(cand), np.inf, vals)
+    return cand[np.arange(len(cand)), np.argmin(vals, axis=1)]
+
+
+@dataclass(frozen=True)
+class _TurnCost:
+    """f(w) = q3 (alpha cos(w dt) + beta sin(w dt)) + rw w^2 and its derivatives (elementwise)."""
+
+    q3: float
+    rw: float
+    dt: float
+
+    def f(self, w, alpha, beta):
+        phase = w * self.dt
+        return self.q3 * (alpha * np.cos(phase) + beta * np.sin(phase)) + self.rw * w * w
+
+    def df(self, w, alpha, beta):
+        c, s = np.cos(w * self.dt), np.sin(w * self.dt)
+        return self.q3 * self.dt * (beta * c - alpha * s) + 2.0 * self.rw * w
+
+    def d2f(self, w, alpha, beta):
+        c, s = np.cos(w * self.dt), np.sin(w * self.dt)
+        return 2.0 * self.rw - self.q3 * self.dt**2 * (alpha * c + beta * s)
+
+    def inflection_points(self, alpha, beta, w_lo: float, w_hi: float) -> np.ndarray:
+        """Sorted [w_lo, zeros of f'' inside (w_lo, w_hi) ..., w_hi], padded with w_hi: (B, P).
+
+        f''(w) = 2 rw - q3 dt^2 rho cos(w dt - psi), (rho, psi) the polar form of (alpha, beta),
+        vanishes where cos(w dt - psi) = kappa: w dt = psi +- arccos(kappa) + 2 pi k.
+        """
+        rho, psi = np.hypot(alpha, beta), np.arctan2(beta, alpha)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kappa = 2.0 * self.rw / (self.q3 * self.dt**2 * rho)
+        has = np.isfinite(kappa) & (np.abs(kappa) <= 1.0)
+        acos = np.arccos(np.clip(kappa, -1.0, 1.0))
+        phi_lo, phi_hi = w_lo * self.dt, w_hi * self.dt
+        per_branch = int(np.floor((phi_hi - phi_lo) / (2 * np.pi))) + 1  # zeros per branch
+        zeros = []
+        for branch in (psi + acos, psi - acos):
+            first = np.ceil((phi_lo - branch) / (2 * np.pi))  # first turn k at or above phi_lo
+            zeros.append(branch[:, None] + 2 * np.pi * (first[:, None] + np.arange(per_branch)))
+        w = np.concatenate(zeros, axis=1) / self.dt
+        w = np.where(has[:, None] & (w > w_lo) & (w < w_hi), w, w_hi)
+        ends = np.ones((len(w), 1))
+        return np.sort(np.concatenate([w_lo * ends, w, w_hi * ends], axis=1), axis=1)
+
+    def stationary_points(self, lo, hi, alpha, beta, max_iter: int = 100) -> np.ndarray:
+        """Root of f' on each piece [lo, hi] where f' is monotone and changes sign, else NaN.
+
+        All inputs (B, P). Safeguarded Newton on the flattened pieces with a sign change: a
+        Newton step when it stays inside the bracket, else bisection; to machine precision.
+        """
+        out = np.full(lo.shape, np.nan)
+        f_lo, f_hi = self.df(lo, alpha, beta), self.df(hi, alpha, beta)
+        change = (np.sign(f_lo) != np.sign(f_hi)) & (hi > lo)
+        if not change.any():
+            return out
+        a, b = alpha[change], beta[change]
+        neg = np.where(f_lo[change] < 0, lo[change], hi[change])  # f'(neg) <= 0 <= f'(pos)
+        pos = np.where(f_lo[change] < 0, hi[change], lo[change])
+        x = 0.5 * (neg + pos)
+        active = np.arange(len(x))  # pieces not yet converged
+        for _ in range(max_iter):
+            xa, na, pa, aa, ba = x[active], neg[active], pos[active], a[active], b[active]
+            fx = self.df(xa, aa, ba)
+            na = np.where(fx < 0, xa, na)
+            pa = np.where(fx > 0, xa, pa)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                newton = xa - fx / self.d2f(xa, aa, ba)
+            inside = (newton > np.minimum(na, pa)) & (newton < np.maximum(na, pa))
+            x_new = np.where(fx == 0, xa, np.where(inside, newton, 0.5 * (na + pa)))
+            moving = np.abs(x_new - xa) > 1e-15 * (1.0 + np.abs(xa))
+            x[active], neg[active], pos[active] = x_new, na, pa
+            active = active[moving]
+            if not len(active):
+                break
+        out[change] = x
+        return out

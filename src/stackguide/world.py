@@ -1,0 +1,234 @@
+"""The simulated world, defined once: workspace, obstacles, unicycle, clearance, target.
+
+Conventions (all lengths in workspace units, time in seconds):
+
+* A robot state is ``x = [px, py, cos th, sin th]`` (shape ``(..., 4)``); a control is
+  ``u = [v, w]`` (shape ``(..., 2)``), ``v`` the speed, ``w`` the turn rate.
+* Euler unicycle with step ``dt``: the position moves along the *old* heading,
+  ``p' = p + dt v d``, and the unit heading vector ``d`` is rotated by ``w dt``.
+* Obstacle ``j`` has clearance ``c_j(p) = ||diag(1/sx, 1/sy)(p - centre)||_l - r - margin``;
+  a position is collision-free when every ``c_j >= 0``.
+* A position is valid when it lies in the closed box ``[lower, upper]^2`` and is collision-free.
+
+Numpy functions are batched over leading axes. ``*_sym`` functions build the same expressions in
+casadi for the planners (one state, column vectors); ``tests/test_world.py`` checks that both agree.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import casadi as ca
+import numpy as np
+
+Norm = Literal["l1", "l2", "linf"]
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A norm ball ``||diag(1/scale)(p - centre)||_norm <= radius`` (before the margin)."""
+
+    centre: tuple[float, float]
+    radius: float
+    norm: Norm
+    scale: tuple[float, float] = (1.0, 1.0)
+
+    def __post_init__(self):
+        if self.norm not in ("l1", "l2", "linf"):
+            raise ValueError(f"obstacle norm must be one of l1, l2, linf, got {self.norm!r}")
+        if self.radius <= 0 or min(self.scale) <= 0:
+            raise ValueError(f"obstacle radius and scales must be positive, got {self}")
+
+
+def paper_obstacles() -> tuple[Obstacle, ...]:
+    """The four obstacles of the paper (rectangle, two circles, diamond)."""
+    return (
+        Obstacle((2.5, 2.8), 1.0, "linf", (0.5, 1.2)),
+        Obstacle((7.0, 2.0), 1.0, "l2"),
+        Obstacle((2.0, 7.0), 1.0, "l2"),
+        Obstacle((6.0, 8.0), 1.0, "l1"),
+    )
+
+
+@dataclass(frozen=True)
+class World:
+    """Workspace, obstacles, unicycle step and control bounds shared by both robots."""
+
+    obstacles: tuple[Obstacle, ...] = field(default_factory=paper_obstacles)
+    margin: float = 0.1
+    lower: float = 0.1
+    upper: float = 9.9
+    target: tuple[float, float] = (9.0, 9.0)
+    dt: float = 0.2
+    v_max: float = 2.0
+    w_max: float = 2.0
+
+    # ------------------------------------------------------------------ numpy, batched
+    def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Euler unicycle step. x (..., 4), u (..., 2) -> x' (..., 4)."""
+        return unicycle_step(x, u, self.dt)
+
+    def clearance(self, p: np.ndarray) -> np.ndarray:
+        """Clearance of positions p (..., 2) to every obstacle, margin included: (..., M)."""
+        p = np.asarray(p, dtype=float)
+        return np.stack([_clearance(p[..., 0], p[..., 1], ob, self.margin)
+                         for ob in self.obstacles], axis=-1)
+
+    def min_clearance(self, p: np.ndarray) -> np.ndarray:
+        """Smallest clearance over obstacles, (..., 2) -> (...)."""
+        return self.clearance(p).min(axis=-1)
+
+    def in_box(self, p: np.ndarray) -> np.ndarray:
+        """True where p (..., 2) lies in the closed box [lower, upper]^2."""
+        return np.all((p >= self.lower) & (p <= self.upper), axis=-1)
+
+    def is_valid(self, p: np.ndarray) -> np.ndarray:
+        """True where p (..., 2) is in the box and collision-free (clearance >= 0)."""
+        p = np.asarray(p, dtype=float)
+        return self.is_valid_xy(p[..., 0], p[..., 1])
+
+    def is_valid_xy(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+        """``is_valid`` on separate coordinate arrays px, py of one shape (faster when large)."""
+        ok = (px >= self.lower) & (px <= self.upper) & (py >= self.lower) & (py <= self.upper)
+        for ob in self.obstacles:
+            ok &= _clearance(px, py, ob, self.margin) >= 0.0
+        return ok
+
+    def distance_to_target(self, p: np.ndarray) -> np.ndarray:
+        """Euclidean distance of p (..., 2) to the target: (...)."""
+        return np.linalg.norm(p - np.asarray(self.target), axis=-1)
+
+    def ray_free_intervals(self, p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                       np.ndarray, np.ndarray]:
+        """Exact geometry of the ray ``p + t d`` (t >= 0 is not assumed).
+
+        p, d: (B, 2). Returns ``(box_lo, box_hi, obs_lo, obs_hi)``: the ray is in the closed box
+        for t in [box_lo, box_hi] (box_lo > box_hi when never), and inside obstacle j (clearance
+        < 0) exactly for t in the open interval (obs_lo[:, j], obs_hi[:, j]) (empty when
+        obs_lo >= obs_hi). Shapes (B,), (B,), (B, M), (B, M).
+        """
+        box_lo, box_hi = _ray_box(p, d, self.lower, self.upper)
+        lo, hi = zip(*(_ray_obstacle(p, d, ob, self.margin) for ob in self.obstacles), strict=True)
+        return box_lo, box_hi, np.stack(lo, axis=-1), np.stack(hi, axis=-1)
+
+    def max_free_step(self, p: np.ndarray, d: np.ndarray, t_max: float) -> np.ndarray:
+        """Largest t in [0, t_max] such that ``p + s d`` is valid for every s in [0, t].
+
+        p must be valid. p, d: (B, 2) -> (B,). The returned t is backed off by a relative 1e-9
+        from the first boundary so the end point is valid in floating point too.
+        """
+        _, box_hi, obs_lo, obs_hi = self.ray_free_intervals(p, d)
+        t = np.minimum(np.full(p.shape[0], float(t_max)), box_hi)
+        # obstacles entered ahead of the start: the free run ends at the entry
+        ahead = (obs_lo < obs_hi) & (obs_lo >= 0.0)
+        t = np.minimum(t, np.where(ahead, obs_lo, np.inf).min(axis=-1))
+        t = np.clip(t * (1.0 - 1e-9) - 1e-12, 0.0, None)
+        return t
+
+    # ------------------------------------------------------------------ casadi, symbolic
+    def step_sym(self, x, u):
+        """Symbolic Euler step: x (4, 1), u (2, 1) casadi expressions -> (4, 1)."""
+        c, s = ca.cos(u[1] * self.dt), ca.sin(u[1] * self.dt)
+        return ca.vertcat(
+            x[0] + self.dt * u[0] * x[2],
+            x[1] + self.dt * u[0] * x[3],
+            c * x[2] - s * x[3],
+            s * x[2] + c * x[3],
+        )
+
+    def clearance_sym(self, p):
+        """Exact (non-smooth) symbolic clearance of a position p (2, 1): (M, 1)."""
+        return ca.vertcat(*[_clearance_sym(p, ob, self.margin) for ob in self.obstacles])
+
+
+def heading_state(px, py, theta) -> np.ndarray:
+    """[px, py, th] (angles in radians) -> the 4-D state [px, py, cos th, sin th]."""
+    px, py, theta = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (px, py, theta)))
+    return np.stack([px, py, np.cos(theta), np.sin(theta)], axis=-1)
+
+
+def unicycle_step(x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
+    """Euler unicycle step with the heading rotated exactly. x (..., 4), u (..., 2) -> (..., 4)."""
+    v, w = u[..., 0], u[..., 1]
+    c, s = np.cos(w * dt), np.sin(w * dt)
+    return np.stack(
+        [
+            x[..., 0] + dt * v * x[..., 2],
+            x[..., 1] + dt * v * x[..., 3],
+            c * x[..., 2] - s * x[..., 3],
+            s * x[..., 2] + c * x[..., 3],
+        ],
+        axis=-1,
+    )
+
+
+# ---------------------------------------------------------------------- per-obstacle geometry
+def _scaled(p: np.ndarray, ob: Obstacle) -> np.ndarray:
+    return (p - np.asarray(ob.centre)) / np.asarray(ob.scale)
+
+
+def _clearance(px: np.ndarray, py: np.ndarray, ob: Obstacle, margin: float) -> np.ndarray:
+    z1 = np.abs(px - ob.centre[0]) / ob.scale[0]
+    z2 = np.abs(py - ob.centre[1]) / ob.scale[1]
+    if ob.norm == "l1":
+        n = z1 + z2
+    elif ob.norm == "l2":
+        n = np.sqrt(z1 * z1 + z2 * z2)
+    else:
+        n = np.maximum(z1, z2)
+    return n - (ob.radius + margin)
+
+
+def _clearance_sym(p, ob: Obstacle, margin: float):
+    z1 = (p[0] - ob.centre[0]) / ob.scale[0]
+    z2 = (p[1] - ob.centre[1]) / ob.scale[1]
+    if ob.norm == "l1":
+        n = ca.fabs(z1) + ca.fabs(z2)
+    elif ob.norm == "l2":
+        n = ca.sqrt(z1**2 + z2**2)
+    else:
+        n = ca.fmax(ca.fabs(z1), ca.fabs(z2))
+    return n - ob.radius - margin
+
+
+# Outward normals of the faces of the l1 and l_inf unit balls in scaled coordinates: the ball of
+# radius R is {z : a . z <= R for every row a}.
+_FACES = {
+    "linf": np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]),
+    "l1": np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]]),
+}
+
+
+def _ray_obstacle(p: np.ndarray, d: np.ndarray, ob: Obstacle, margin: float):
+    """Open interval (lo, hi) of t where p + t d is strictly inside the inflated obstacle."""
+    z0, e = _scaled(p, ob), d / np.asarray(ob.scale)
+    big = ob.radius + margin
+    if ob.norm == "l2":
+        a = np.einsum("bi,bi->b", e, e)
+        b = np.einsum("bi,bi->b", z0, e)
+        c = np.einsum("bi,bi->b", z0, z0) - big**2
+        disc = b * b - a * c
+        root = np.sqrt(np.maximum(disc, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lo, hi = (-b - root) / a, (-b + root) / a
+        empty = (disc <= 0.0) | (a == 0.0)
+        return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
+    faces = _FACES[ob.norm]
+    az0, ae = z0 @ faces.T, e @ faces.T  # (B, F): a.z(t) = az0 + t ae < big
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_cross = (big - az0) / ae
+    lo = np.where(ae < 0, t_cross, -np.inf).max(axis=-1)
+    hi = np.where(ae > 0, t_cross, np.inf).min(axis=-1)
+    never = np.any((ae == 0) & (az0 >= big), axis=-1)  # parallel to a face, outside it
+    return np.where(never, np.inf, lo), np.where(never, -np.inf, hi)
+
+
+def _ray_box(p: np.ndarray, d: np.ndarray, lower: float, upper: float):
+    """Closed interval [lo, hi] of t where p + t d lies in [lower, upper]^2."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1, t2 = (lower - p) / d, (upper - p) / d
+    inside = (p >= lower) & (p <= upper)
+    lo_ax = np.where(d == 0, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
+    hi_ax = np.where(d == 0, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
+    return lo_ax.max(axis=-1), hi_ax.min(axis=-1)

@@ -1,0 +1,33 @@
+"""Shared fixtures: every test gets its own MLflow store under tmp_path."""
+
+import os
+
+import numpy as np
+import pytest
+
+from stackguide.world import World, heading_state
+
+
+@pytest.fixture(autouse=True)
+def isolated_mlflow(tmp_path, monkeypatch):
+    """Point MLflow at a per-test SQLite file and artifact folder; never the project's store."""
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    monkeypatch.setenv("STACKGUIDE_ARTIFACT_ROOT", str(tmp_path / "mlartifacts"))
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    yield
+    os.environ.pop("MLFLOW_RUN_ID", None)
+
+
+@pytest.fixture(scope="session")
+def world():
+    return World()
+
+
+def random_states(world: World, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n valid follower states (n, 4), uniform position and heading."""
+    out = np.empty((0, 2))
+    while len(out) < n:
+        p = rng.uniform(world.lower, world.upper, (2 * n, 2))
+        out = np.concatenate([out, p[world.is_valid(p)]])
+    p = out[:n]
+    return heading_state(p[:, 0], p[:, 1], rng.uniform(-np.pi, np.pi, n))
