@@ -188,6 +188,33 @@ def _check_dynamics(path: Path, data: Interactions, world: World) -> None:
                 f"(x{robot}[{i}, {k + 1}] is off by {err[i, k]:.2e} > {DYNAMICS_TOL:g})")
 
 
+TEST_FRACTION = 0.2
+
+
+class SplitError(ValueError):
+    """A requested training size does not fit the data file."""
+
+
+def split(data: Interactions, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices (train, test) of the paper's 80/20 protocol at data size ``n``.
+
+    The test set is the same for every model: 20% of the file's trajectories chosen by the
+    file's own seed. A model "at n" trains on round(0.8 n) trajectories drawn by ``seed`` from
+    the other 80% (all of them when n is the file's size). Raises SplitError if n exceeds it.
+    """
+    total = data.n
+    if not 0 < n <= total:
+        raise SplitError(f"train.n={n}: expected 1..{total}, the trajectories in the data file")
+    order = np.random.default_rng([int(data.meta.get("seed", 0)), 2024]).permutation(total)
+    n_test = round(TEST_FRACTION * total)
+    test, pool = np.sort(order[:n_test]), order[n_test:]
+    n_train = min(round((1 - TEST_FRACTION) * n), len(pool))
+    if n_train == len(pool):
+        return np.sort(pool), test
+    train = np.random.default_rng([int(seed), 7]).choice(pool, n_train, replace=False)
+    return np.sort(train), test
+
+
 def make_leader(world: World, cfg) -> LeaderGenerator:
     """The leader generator described by a ``LeaderDataConfig``."""
     field = DistanceField.compute(world, cfg.field_spacing, cfg.field_clearance)

@@ -1,0 +1,26 @@
+"""Learners of the follower's feedback dynamics behind one interface (``FollowerModel``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from stackguide.models.base import FitResult, FollowerModel, LinearLift, ModelFileError, read_model
+from stackguide.models.dmd import DMD
+
+REGISTRY: dict[str, type[FollowerModel]] = {cls.learner: cls for cls in (DMD,)}
+
+
+def create(learner: str, config: dict) -> FollowerModel:
+    """A new, untrained model of the named learner."""
+    if learner not in REGISTRY:
+        raise ValueError(f"unknown learner {learner!r}, expected one of {sorted(REGISTRY)}")
+    return REGISTRY[learner](config)
+
+
+def load(folder: str | Path) -> FollowerModel:
+    """Open any saved model (see ``stackguide.models.base``)."""
+    return read_model(folder, REGISTRY)
+
+
+__all__ = ["REGISTRY", "FitResult", "FollowerModel", "LinearLift", "ModelFileError", "create",
+           "load"]
