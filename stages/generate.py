@@ -13,13 +13,12 @@ from stackguide import data as datamod
 from stackguide.cli import stage_main
 from stackguide.config import GenerateConfig
 from stackguide.io import md5
-from stackguide.tracking import flatten, install_signal_handlers, tracked_run
+from stackguide.tracking import flatten, tracked_run
 
 log = logging.getLogger("stackguide.generate")
 
 
 def run(cfg: GenerateConfig) -> None:
-    install_signal_handlers()
     world, cost = cfg.world.build(), cfg.follower.build()
     record = dataclasses.asdict(cfg)
     del record["data"]["out"]  # the file describes its content, not where it was written

@@ -20,11 +20,25 @@ from omegaconf import DictConfig, OmegaConf
 
 from stackguide.config import ConfigError
 from stackguide.io import OutputError
+from stackguide.tracking import Terminated, install_signal_handlers
 
 log = logging.getLogger("stackguide")
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+def _conf_dir() -> Path:
+    """conf/ of the checkout the running stage script lives in (stages/<name>.py), else the
+    one beside this package's sources."""
+    main_file = getattr(sys.modules.get("__main__"), "__file__", None)
+    if main_file:
+        candidate = Path(main_file).resolve().parents[1] / "conf"
+        if candidate.is_dir():
+            return candidate
+    return Path(__file__).resolve().parents[2] / "conf"
+
+
+CONF_DIR = _conf_dir()
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # as a shell reports SIGINT; SIGTERM gives 143
+EXIT_TERMINATED = 143
 
 
 class StageError(RuntimeError):
@@ -50,12 +64,20 @@ def stage_main(name: str, schema: type, task: Callable[[Any], Any]) -> Callable[
 
     def entry() -> Any:
         args = sys.argv[1:]
-        if not any(a.startswith("-") and a not in ("-m", "--multirun") for a in args):
-            try:
-                preflight(name, schema, [a for a in args if a not in ("-m", "--multirun")])
-            except USER_ERRORS as err:
-                fail(name, err)
-        return _hydra_entry()
+        install_signal_handlers()
+        try:
+            if not any(a.startswith("-") and a not in ("-m", "--multirun") for a in args):
+                try:
+                    preflight(name, schema, [a for a in args if a not in ("-m", "--multirun")])
+                except USER_ERRORS as err:
+                    fail(name, err)
+            return _hydra_entry()
+        except KeyboardInterrupt:
+            print(f"error: {name}: interrupted; outputs not written", file=sys.stderr)
+            sys.exit(EXIT_INTERRUPTED)
+        except Terminated:
+            print(f"error: {name}: terminated; outputs not written", file=sys.stderr)
+            sys.exit(EXIT_TERMINATED)
 
     return entry
 

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from stackguide.follower import FollowerCost
+from stackguide.io import output_problem
 from stackguide.world import Obstacle, World
 
 
@@ -74,6 +75,13 @@ class WorldConfig:
                       float(self.w_max))
         check_valid_position(world, world.target, f"{key}.target")
         return world
+
+
+def check_output(path: str, key: str) -> None:
+    """ConfigError naming ``key`` unless ``path`` can be written as an output file."""
+    require(bool(path), key, path, "an output path")
+    problem = output_problem(path)
+    require(problem is None, key, path, f"a writable output path ({problem})")
 
 
 def check_valid_position(world: World, p, key: str) -> None:
@@ -144,7 +152,7 @@ class DataConfig:
         require(self.seed >= 0, f"{key}.seed", self.seed, "a seed >= 0")
         require(self.follower_start_half_width > 0, f"{key}.follower_start_half_width",
                 self.follower_start_half_width, "a positive number")
-        require(bool(self.out), f"{key}.out", self.out, "an output path")
+        check_output(self.out, f"{key}.out")
         self.leader.validate(f"{key}.leader")
 
 

@@ -84,6 +84,21 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
+def output_problem(path: str | os.PathLike) -> str | None:
+    """Why ``path`` cannot be written as an output file, or None if it looks writable.
+
+    Checked before a stage does any work: the path must not be an existing non-regular file
+    (a folder, a device such as /dev/full) and its nearest existing ancestor must be a folder.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_file():
+        return "it exists and is not a regular file"
+    for parent in path.parents:
+        if parent.exists():
+            return None if parent.is_dir() else f"{parent} is not a folder"
+    return None
+
+
 def _refuse_special(path: Path) -> None:
     """Outputs replace regular files only: never a device such as /dev/full, or a folder."""
     if path.exists() and not path.is_file():
