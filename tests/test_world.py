@@ -108,3 +108,8 @@ def test_max_free_step_is_the_first_boundary(world):
     limited = t >= world.v_max * (1 - 1e-8)
     assert (~world.is_valid(beyond) | limited).all()
     assert (~limited).sum() > 100
+
+
+def test_the_papers_starts_are_valid_though_on_the_box_edge(world):
+    starts = np.array([[1, 8], [0.1, 8.5], [1, 2.5], [0.5, 3], [6, 0.5], [5.5, 0.1]])
+    assert world.is_valid(starts).all()

@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from stackguide.config import ConfigError
 from stackguide.io import OutputError
-from stackguide.tracking import Terminated, install_signal_handlers
+from stackguide.tracking import Terminated, ensure_store, install_signal_handlers
 
 log = logging.getLogger("stackguide")
 
@@ -71,6 +71,8 @@ def stage_main(name: str, schema: type, task: Callable[[Any], Any]) -> Callable[
                     preflight(name, schema, [a for a in args if a not in ("-m", "--multirun")])
                 except USER_ERRORS as err:
                     fail(name, err)
+            if "-m" in args or "--multirun" in args:
+                ensure_store()  # before parallel jobs (joblib, submitit) race to create it
             return _hydra_entry()
         except KeyboardInterrupt:
             print(f"error: {name}: interrupted; outputs not written", file=sys.stderr)

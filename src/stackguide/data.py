@@ -74,8 +74,12 @@ def generate(world: World, cost: FollowerCost, n: int, length: int, seed: int,
     rng = np.random.default_rng(seed)
     kept: list[Interactions] = []
     dropped = {"follower_infeasible": 0, "invalid_state": 0}
-    missing = n
+    missing, rounds = n, 0
     while missing > 0:
+        rounds += 1
+        if rounds > 20:
+            raise RuntimeError(f"only {n - missing} of {n} trajectories are valid after 20 "
+                               f"rounds (dropped: {dropped})")
         batch = _simulate(world, cost, missing, length, rng, leader, goal_fraction,
                           follower_half_width, progress)
         ok = batch.pop("feasible")

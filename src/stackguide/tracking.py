@@ -45,6 +45,14 @@ def _is_local_store(uri: str) -> bool:
     return uri.startswith("sqlite:") or uri.startswith("file:") or "://" not in uri
 
 
+def ensure_store() -> None:
+    """Create (and migrate) the tracking store now, e.g. before parallel jobs start: two
+    processes that both create a new SQLite store at once collide in its migrations."""
+    import mlflow
+
+    mlflow.MlflowClient(tracking_uri()).search_experiments(max_results=1)
+
+
 def experiment_id(name: str) -> str:
     """Point MLflow at the tracking URI and return the id of experiment ``name`` (created once)."""
     import mlflow
