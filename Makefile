@@ -16,6 +16,9 @@ $(VENV)/.installed: pyproject.toml requirements.lock
 study: install  ## the whole study at the paper's scale: dvc repro on local defaults
 	dvc repro
 
+quick: install  ## the same pipeline at toy scale, outputs under quick/ (the full study's untouched)
+	dvc repro quick/dvc.yaml
+
 test: install  ## the test suite (slow end-to-end tests included)
 	$(PY) -m pytest
 

@@ -1,8 +1,11 @@
+# One pipeline for every profile: paths are templated on ${profile.*} from the params.yaml next
+# to the dvc.yaml that is run (params.yaml here: the full study; quick/ links to this file).
 stages:
   generate:
+    wdir: ${profile.wdir}
     cmd: >-
       python stages/generate.py data.n=${data.n} data.length=${data.length}
-      data.seed=${data.seed} data.out=data/interactions.npz
+      data.seed=${data.seed} data.out=${profile.out}/data/interactions.npz
     deps:
       - stages/generate.py
       - src/stackguide/world.py
@@ -16,6 +19,7 @@ stages:
       - conf/follower
       - conf/data
     params:
-      - data
+      - ${profile.params}:
+          - data
     outs:
-      - data/interactions.npz
+      - ${profile.out}/data/interactions.npz
