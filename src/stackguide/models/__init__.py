@@ -6,8 +6,12 @@ from pathlib import Path
 
 from stackguide.models.base import FitResult, FollowerModel, LinearLift, ModelFileError, read_model
 from stackguide.models.dmd import DMD
+from stackguide.models.edmdc import EDMDc
+from stackguide.models.koopman import Koopman, KoopmanPaper
+from stackguide.models.nn import NN
 
-REGISTRY: dict[str, type[FollowerModel]] = {cls.learner: cls for cls in (DMD,)}
+REGISTRY: dict[str, type[FollowerModel]] = {
+    cls.learner: cls for cls in (Koopman, KoopmanPaper, NN, DMD, EDMDc)}
 
 
 def create(learner: str, config: dict) -> FollowerModel:

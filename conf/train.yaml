@@ -1,0 +1,19 @@
+# Stage `train`: python stages/train.py learner=<name> train.n=<N> seed=<s> [data.path=...] [out=...]
+# A multirun (-m) gets an MLflow parent run; hydra/launcher=joblib runs its jobs in parallel.
+defaults:
+  - train_schema
+  - common
+  - learner: koopman
+  - _self_
+train:
+  n: 10000          # data size N: the model trains on 0.8 N trajectories, tests on the fixed 20%
+  threads: 2        # torch threads (the joblib launcher config splits the cores across jobs)
+  progress: true
+data:
+  path: data/interactions.npz
+seed: 0
+out: models/${learner.name}/n${train.n}/s${seed}
+hydra:
+  callbacks:
+    mlflow_parent:
+      _target_: stackguide.training.ParentRunCallback

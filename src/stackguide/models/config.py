@@ -1,0 +1,185 @@
+"""Typed configs of the learners (the schemas of ``conf/learner/*.yaml``) and their validation.
+
+Each learner's YAML file starts from its schema (``defaults: [<name>_schema]``), so Hydra
+rejects unknown keys and wrong types when it composes; ``validate`` checks ranges and names
+the full key (``learner.optim.lr=...: expected ...``). Models are built from plain dicts (as
+stored in model.json) through :func:`from_dict`, which applies the same checks.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from stackguide.config import ConfigError, require
+
+
+@dataclass
+class OptimConfig:
+    """Gradient training shared by the torch learners.
+
+    ``batch_size`` counts training items (trajectories for Koopman, transitions for the NN);
+    0 means full batch. ``schedule`` cosine anneals the learning rate to ``lr * final_lr``.
+    Training stops with an error when the loss is not finite or an epoch's loss exceeds
+    ``explode`` times the best epoch loss so far.
+    """
+
+    optimizer: str = "adam"  # adam | sgd | lbfgs
+    lr: float = 1e-2
+    momentum: float = 0.0  # sgd only
+    epochs: int = 1000
+    batch_size: int = 0
+    schedule: str = "constant"  # constant | cosine
+    final_lr: float = 0.01  # cosine: lr at the last epoch, as a fraction of lr
+    eval_every: int = 10  # epochs between test-loss evaluations
+    explode: float = 1e3
+
+    def validate(self, key: str) -> None:
+        require(self.optimizer in ("adam", "sgd", "lbfgs"), f"{key}.optimizer", self.optimizer,
+                "one of adam, sgd, lbfgs")
+        require(self.lr > 0, f"{key}.lr", self.lr, "a positive learning rate")
+        require(0 <= self.momentum < 1, f"{key}.momentum", self.momentum, "a number in [0, 1)")
+        require(self.epochs >= 1, f"{key}.epochs", self.epochs, "at least 1")
+        require(self.batch_size >= 0, f"{key}.batch_size", self.batch_size,
+                "a batch size >= 0 (0 = full batch)")
+        require(self.optimizer != "lbfgs" or self.batch_size == 0, f"{key}.batch_size",
+                self.batch_size, "0 (full batch) with optimizer lbfgs")
+        require(self.schedule in ("constant", "cosine"), f"{key}.schedule", self.schedule,
+                "one of constant, cosine")
+        require(0 < self.final_lr <= 1, f"{key}.final_lr", self.final_lr, "a fraction in (0, 1]")
+        require(self.eval_every >= 1, f"{key}.eval_every", self.eval_every, "at least 1")
+        require(self.explode > 1, f"{key}.explode", self.explode, "a factor > 1")
+
+
+def _check_hidden(key: str, hidden: list[int]) -> None:
+    require(len(hidden) >= 1 and all(h >= 1 for h in hidden), key, list(hidden),
+            "a non-empty list of positive layer widths")
+
+
+def _check_gamma(key: str, gamma: float) -> None:
+    require(0 < gamma <= 1, key, gamma, "a discount in (0, 1]")
+
+
+@dataclass
+class DMDConfig:
+    """DMD with control: gamma-discounted least squares, closed form."""
+
+    name: str = "dmd"
+    gamma: float = 0.9
+
+    def validate(self, key: str = "learner") -> None:
+        _check_gamma(f"{key}.gamma", self.gamma)
+
+
+@dataclass
+class EDMDcConfig:
+    """EDMD with control on fixed features h(x^F) of the follower's state, closed form.
+
+    ``features``: ``rff`` random Fourier features sqrt(2/D) cos(W s + b), or ``rbf`` Gaussian
+    bumps exp(-||s - c||^2 / (2 bandwidth^2)) at centres drawn from the training states; s is
+    the standardised state and ``bandwidth`` the length scale in its units.
+    """
+
+    name: str = "edmdc"
+    features: str = "rff"
+    n_features: int = 100
+    bandwidth: float = 1.0
+    gamma: float = 0.9
+    ridge: float = 1e-8  # Tikhonov weight, relative to the mean diagonal of the Gram matrix
+
+    def validate(self, key: str = "learner") -> None:
+        require(self.features in ("rff", "rbf"), f"{key}.features", self.features,
+                "one of rff, rbf")
+        require(self.n_features >= 1, f"{key}.n_features", self.n_features, "at least 1")
+        require(self.bandwidth > 0, f"{key}.bandwidth", self.bandwidth, "a positive length")
+        _check_gamma(f"{key}.gamma", self.gamma)
+        require(self.ridge >= 0, f"{key}.ridge", self.ridge, "a number >= 0")
+
+
+@dataclass
+class KoopmanConfig:
+    """Deep Koopman: y = [x^F; h(x^F)], y' = A y + B1 x^L + B2 u^L, x^F = y[:4].
+
+    ``loss``: ``rollout``, the state-space multi-step loss: from y_0 = g(x^F_s) at the window
+    starts s = 0, stride, 2 stride, ... < S the model runs open loop for L = min(horizon,
+    S - s) steps, and sum_k gamma^(k-1) ||x^F_{s+k} - C y_k||^2 is averaged over windows;
+    ``lifted``, the paper's loss sum_k gamma^k ||g(x_{k+1}) - A g(x_k) - B w_k||^2 with every
+    g from the true state (``coord_mean``: the squared residual averaged over the nz
+    coordinates instead of summed, as torch's MSELoss does). ``init``: ``lstsq`` sets A, B by
+    least squares on the lifted one-step residual given the initial h; ``uniform`` draws them
+    from U[0, 1) as the authors did.
+    """
+
+    name: str = "koopman"
+    hidden: list[int] = field(default_factory=lambda: [40, 40])
+    lift_dim: int = 10
+    loss: str = "rollout"
+    coord_mean: bool = False
+    gamma: float = 0.9
+    horizon: int = 30
+    stride: int = 1
+    init: str = "lstsq"
+    standardize: bool = True
+    dtype: str = "float32"
+    optim: OptimConfig = field(default_factory=OptimConfig)
+
+    def validate(self, key: str = "learner") -> None:
+        _check_hidden(f"{key}.hidden", self.hidden)
+        require(self.lift_dim >= 0, f"{key}.lift_dim", self.lift_dim, "a dimension >= 0")
+        require(self.loss in ("rollout", "lifted"), f"{key}.loss", self.loss,
+                "one of rollout, lifted")
+        _check_gamma(f"{key}.gamma", self.gamma)
+        require(self.horizon >= 1, f"{key}.horizon", self.horizon, "at least 1 step")
+        require(self.stride >= 1, f"{key}.stride", self.stride, "at least 1")
+        require(self.init in ("lstsq", "uniform"), f"{key}.init", self.init,
+                "one of lstsq, uniform")
+        require(self.dtype in ("float32", "float64"), f"{key}.dtype", self.dtype,
+                "one of float32, float64")
+        self.optim.validate(f"{key}.optim")
+
+
+@dataclass
+class NNConfig:
+    """One-step MLP [x^F, x^L, u^L] (10) -> x^F' (4) on all transitions; ``residual`` predicts
+    x^F' - x^F instead of x^F'."""
+
+    name: str = "nn"
+    hidden: list[int] = field(default_factory=lambda: [30, 30])
+    residual: bool = True
+    standardize: bool = True
+    dtype: str = "float32"
+    optim: OptimConfig = field(default_factory=OptimConfig)
+
+    def validate(self, key: str = "learner") -> None:
+        _check_hidden(f"{key}.hidden", self.hidden)
+        require(self.dtype in ("float32", "float64"), f"{key}.dtype", self.dtype,
+                "one of float32, float64")
+        self.optim.validate(f"{key}.optim")
+
+
+def from_dict(schema: type, config: dict[str, Any], learner: str, key: str = "learner"):
+    """A validated ``schema`` instance from a plain dict (defaults fill missing keys, the
+    name defaults to ``learner``).
+
+    Raises ConfigError naming the key for unknown keys, wrong types, bad ranges, or a
+    ``name`` that is not ``learner``.
+    """
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(schema), {"name": learner, **config})
+        obj = OmegaConf.to_object(merged)
+    except OmegaConfBaseException as err:
+        where = getattr(err, "full_key", None) or getattr(err, "key", None)
+        first = str(err).strip().splitlines()[0]
+        raise ConfigError(f"{key}.{where}: {first}" if where else first) from None
+    require(obj.name == learner, f"{key}.name", obj.name, f"{learner!r} for this learner")
+    obj.validate(key)
+    return obj
+
+
+def to_dict(cfg) -> dict[str, Any]:
+    """A learner config as the plain dict stored in model.json."""
+    return dataclasses.asdict(cfg)

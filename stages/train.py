@@ -1,0 +1,23 @@
+"""Stage `train`: fit one learner of the follower's feedback dynamics, tracked in MLflow.
+
+    python stages/train.py learner=koopman train.n=10000 seed=0 [data.path=...] [out=...]
+    python stages/train.py -m learner=koopman,nn seed=0,1,2 [hydra/launcher=joblib]
+
+The model folder defaults to models/<learner>/n<N>/s<seed>; see stackguide.training.
+"""
+
+from stackguide import training
+from stackguide.cli import stage_main
+from stackguide.tracking import install_signal_handlers
+
+
+def run(cfg: training.TrainConfig) -> None:
+    install_signal_handlers()
+    training.run(cfg)
+
+
+training.register_configs()
+main = stage_main("train", training.TrainConfig, run)
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,134 @@
+"""The train stage end to end: bad input, a tracked run, a failed run, and sweeps."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stackguide import data as datamod
+from stackguide.config import LeaderDataConfig
+from stackguide.follower import FollowerCost
+from stackguide.world import World
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def data_file(tmp_path_factory):
+    world = World()
+    leader = datamod.make_leader(world, LeaderDataConfig())
+    d = datamod.generate(world, FollowerCost(), 250, 30, seed=2, leader=leader,
+                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
+    path = tmp_path_factory.mktemp("data") / "interactions.npz"
+    datamod.save(path, d)
+    return path
+
+
+def train(tmp_path, *overrides, data=None):
+    """Run stages/train.py in tmp_path (own MLflow store from the autouse fixture)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    args = [*overrides] + ([f"data.path={data}"] if data else [])
+    return subprocess.run([sys.executable, str(ROOT / "stages" / "train.py"), *args],
+                          cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600)
+
+
+def runs(experiment="train"):
+    import mlflow
+
+    mlflow.set_tracking_uri(os.environ["MLFLOW_TRACKING_URI"])
+    client = mlflow.MlflowClient()
+    exp = client.get_experiment_by_name(experiment)
+    return [] if exp is None else client.search_runs([exp.experiment_id])
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    (["learner=magic"], "Could not find 'learner/magic'"),
+    (["learner.bogus=1"], "unknown config key 'learner.bogus'"),
+    (["learner=nn", "learner.lift_dim=3"], "unknown config key 'learner.lift_dim'"),
+    (["learner.optim.lr=fast"], "learner.optim.lr"),
+    (["learner=dmd", "learner.gamma=1.5"], "learner.gamma=1.5: expected a discount in (0, 1]"),
+    (["learner=dmd", "train.n=251"], "train.n=251: expected 1..250, the trajectories in"),
+    (["-m", "learner=koopman,nn", "train.n=200", "seed=0,-1"],
+     "seed=-1: expected a seed >= 0"),
+])
+def test_bad_input_fails_on_one_line_and_writes_nothing(tmp_path, data_file, overrides,
+                                                        message):
+    res = train(tmp_path, *overrides, data=data_file)
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: train: "), res.stderr
+    assert message in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no model, no MLflow store
+
+
+def test_missing_data_file_is_one_line(tmp_path):
+    res = train(tmp_path, "learner=dmd", data=tmp_path / "none.npz")
+    assert res.returncode == 2
+    assert res.stderr.strip() == (f"error: train: data.path='{tmp_path / 'none.npz'}': "
+                                  "no such data file")
+
+
+def test_a_run_saves_the_model_with_its_run_and_tracks_it(tmp_path, data_file):
+    from stackguide import models
+    from stackguide.io import md5
+
+    res = train(tmp_path, "learner=nn", "train.n=200", "seed=3", "learner.optim.epochs=3",
+                data=data_file)
+    assert res.returncode == 0, res.stderr
+    folder = tmp_path / "models" / "nn" / "n200" / "s3"
+    model = models.load(folder)
+    meta = model.meta
+    assert meta["data_md5"] == md5(data_file) and meta["n_train"] == 160
+    assert meta["n_test"] == 50
+    (run,) = runs()
+    assert run.info.run_id == meta["mlflow_run_id"] and run.info.status == "FINISHED"
+    tags = run.data.tags
+    assert (tags["learner"], tags["n"], tags["seed"]) == ("nn", "200", "3")
+    assert tags["data_md5"] == meta["data_md5"] and tags["git_sha"]
+    assert run.data.params["learner.optim.epochs"] == "3"
+    assert run.data.params["train.n"] == "200"
+    for key in ("err_pos_1", "err_head_10", "err_pos_30", "train_seconds", "test_loss_final"):
+        assert run.data.metrics[key] == pytest.approx(meta["metrics"][key])
+    import mlflow
+
+    client = mlflow.MlflowClient()
+    curve = client.get_metric_history(run.info.run_id, "train_loss")
+    assert [m.step for m in curve] == [0, 1, 2]
+    assert {a.path for a in client.list_artifacts(run.info.run_id, "model")} == {
+        "model/model.json", "model/model.safetensors"}
+    assert "err_pos_10" in json.loads((folder / "model.json").read_text())["meta"]["metrics"]
+
+
+def test_a_diverging_run_fails_clearly_and_is_marked_failed(tmp_path, data_file):
+    res = train(tmp_path, "learner=koopman_paper", "learner.optim.lr=10", "train.n=100",
+                "out=m", data=data_file)
+    assert res.returncode == 2
+    assert "error: train: koopman_paper n=80 seed=0: loss is" in res.stderr
+    assert "training diverged" in res.stderr
+    assert not (tmp_path / "m").exists()
+    (run,) = runs()
+    assert run.info.status == "FAILED"
+
+
+@pytest.mark.slow
+def test_a_parallel_sweep_has_one_parent_and_a_child_per_job(tmp_path, data_file):
+    res = train(tmp_path, "-m", "hydra/launcher=joblib", "learner=koopman,nn", "seed=0,1",
+                "train.n=200", "learner.optim.epochs=2", data=data_file)
+    assert res.returncode == 0, res.stderr
+    all_runs = runs()
+    parents = [r for r in all_runs if "mlflow.parentRunId" not in r.data.tags]
+    children = [r for r in all_runs if "mlflow.parentRunId" in r.data.tags]
+    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
+    assert len(children) == 4
+    assert {r.data.tags["mlflow.parentRunId"] for r in children} == {parents[0].info.run_id}
+    assert {(r.data.tags["learner"], r.data.tags["seed"]) for r in children} == {
+        (learner, seed) for learner in ("koopman", "nn") for seed in ("0", "1")}
+    for learner in ("koopman", "nn"):
+        for seed in (0, 1):
+            meta = json.loads((tmp_path / "models" / learner / "n200" / f"s{seed}" /
+                               "model.json").read_text())["meta"]
+            assert np.isfinite(meta["metrics"]["err_pos_10"])
