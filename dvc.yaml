@@ -19,3 +19,81 @@ stages:
       - data
     outs:
       - data/interactions.npz
+
+  # One cell per learner x N; its seeds run as one Hydra multirun (2 parallel jobs of one
+  # torch thread). A cell depends on its own learner's config and module only, so editing
+  # conf/learner/nn.yaml reruns the nn cells and nothing else.
+  train:
+    matrix:
+      learner: ${train.learners}
+      n: ${train.sizes}
+    cmd: >-
+      python stages/train.py -m hydra/launcher=joblib learner=${item.learner}
+      train.n=${item.n} seed=${train.seeds} data.path=data/interactions.npz
+    deps:
+      - stages/train.py
+      - src/stackguide/training.py
+      - src/stackguide/models/__init__.py
+      - src/stackguide/models/base.py
+      - src/stackguide/models/config.py
+      - src/stackguide/models/errors.py
+      - src/stackguide/models/lifted.py
+      - src/stackguide/models/mlp.py
+      - src/stackguide/models/optim.py
+      - src/stackguide/models/${item.learner}.py
+      - src/stackguide/data.py
+      - src/stackguide/io.py
+      - src/stackguide/cli.py
+      - src/stackguide/config.py
+      - conf/train.yaml
+      - conf/common.yaml
+      - conf/learner/${item.learner}.yaml
+      - data/interactions.npz
+    params:
+      - train.seeds
+    outs:
+      - models/${item.learner}/n${item.n}
+
+  # The authors' Koopman protocol at full size, as the reference for the fast preset.
+  train_koopman_paper:
+    cmd: >-
+      python stages/train.py -m hydra/launcher=joblib learner=koopman_paper train.n=10000
+      seed=${train.ablation_seeds} data.path=data/interactions.npz
+    deps:
+      - stages/train.py
+      - src/stackguide/training.py
+      - src/stackguide/models/__init__.py
+      - src/stackguide/models/base.py
+      - src/stackguide/models/config.py
+      - src/stackguide/models/errors.py
+      - src/stackguide/models/lifted.py
+      - src/stackguide/models/mlp.py
+      - src/stackguide/models/optim.py
+      - src/stackguide/models/koopman.py
+      - src/stackguide/data.py
+      - src/stackguide/io.py
+      - src/stackguide/cli.py
+      - src/stackguide/config.py
+      - conf/train.yaml
+      - conf/common.yaml
+      - conf/learner/koopman_paper.yaml
+      - data/interactions.npz
+    params:
+      - train.ablation_seeds
+    outs:
+      - models/koopman_paper/n10000
+
+  table1:
+    cmd: python stages/table1.py models=models out=reports/tables
+    deps:
+      - stages/table1.py
+      - src/stackguide/summary.py
+      - conf/table1.yaml
+      - models
+    outs:
+      - reports/tables/table1.csv:
+          cache: false
+      - reports/tables/table1.md:
+          cache: false
+      - reports/tables/spectrum.csv:
+          cache: false

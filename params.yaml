@@ -4,3 +4,8 @@ data:
   n: 10000        # trajectories
   length: 30      # steps per trajectory (S)
   seed: 0
+train:
+  learners: [koopman, nn, dmd, edmdc]   # one DVC cell per learner x size
+  sizes: [2500, 5000, 7500, 10000]      # data size N (trains on 0.8 N, tests on the fixed 20%)
+  seeds: 0,1,2,3,4,5,6,7,8,9            # a Hydra sweep: the seeds of one cell, in one process
+  ablation_seeds: 0,1,2                 # koopman_paper (the authors' protocol) at N = 10000
