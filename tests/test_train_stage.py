@@ -107,7 +107,8 @@ def test_a_diverging_run_fails_clearly_and_is_marked_failed(tmp_path, data_file)
     res = train(tmp_path, "learner=koopman_paper", "learner.optim.lr=10", "train.n=100",
                 "out=m", data=data_file)
     assert res.returncode == 2
-    assert "error: train: koopman_paper n=80 seed=0: loss is" in res.stderr
+    assert ("error: train: koopman_paper on 80 trajectories, seed 0: loss is"
+            in res.stderr)
     assert "training diverged" in res.stderr
     assert not (tmp_path / "m").exists()
     (run,) = runs()

@@ -78,7 +78,9 @@ def markdown(table: pd.DataFrame) -> str:
         m, s = row[f"{col}_mean"], row[f"{col}_std"]
         if np.isnan(m):
             return "-"
-        return f"{m:{fmt}}" + ("" if np.isnan(s) else f" ({s:.2g})")
+        if np.isnan(s):
+            return f"{m:{fmt}}"
+        return f"{m:{fmt}} ({0.0 if s < 1e-12 * abs(m) else s:.2g})"  # same data: std 0
 
     head = ["learner", "N", "seeds", "loss optimised", "train loss", "test loss",
             "lifted loss train (paper's)", "lifted loss test", "10-step position error [m]",

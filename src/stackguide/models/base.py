@@ -74,6 +74,10 @@ class FollowerModel(ABC):
             log: MetricLogger | None = None) -> FitResult:
         """Fit to the training trajectories; report the optimised loss on train and test."""
 
+    def label(self, train: Interactions, seed: int) -> str:
+        """How progress bars and errors name a training run."""
+        return f"{self.learner} on {train.n} trajectories, seed {seed}"
+
     # ------------------------------------------------------------------ prediction (numpy)
     @property
     @abstractmethod

@@ -74,7 +74,7 @@ class Koopman(LiftedLinear):
                     "h_scale": float(self._h_rms(params, tr))}
 
         curves = optim.run(params, lambda idx: loss_of(params, tr, idx), train.n, cfg.optim,
-                           rng, evaluate, log, progress, desc=self._desc(train, seed))
+                           rng, evaluate, log, progress, desc=self.label(train, seed))
         self.h.set_from_torch(params[:-1])
         self.theta = params[-1].detach().double().numpy()
         seconds = time.perf_counter() - start
@@ -84,9 +84,6 @@ class Koopman(LiftedLinear):
                                                    None)) for d in (train, test))
         return FitResult(train_loss, test_loss, seconds, curves.as_dict(),
                          self.diagnostics(train, test))
-
-    def _desc(self, train: Interactions, seed: int) -> str:
-        return f"{self.learner} n={train.n} seed={seed}"
 
     def _tensors(self, data: Interactions, dtype) -> dict:
         """Torch views of one data set.

@@ -71,7 +71,7 @@ class NN(FollowerModel):
 
         curves = optim.run(params, lambda idx: self._loss(params, tr, idx), len(inputs),
                            cfg.optim, rng, evaluate, log, progress,
-                           desc=f"{self.learner} n={train.n} seed={seed}")
+                           desc=self.label(train, seed))
         self.net.set_from_torch(params)
         seconds = time.perf_counter() - start
         with torch.no_grad():
