@@ -211,3 +211,25 @@ def test_learner_configs_are_checked_with_the_key_named():
         models.create("nn", {"hidden": []})
     with pytest.raises(ConfigError, match=r"learner\.name='nn': expected 'dmd'"):
         models.create("dmd", {"name": "nn"})
+
+
+@pytest.mark.parametrize("learner", LEARNERS)
+def test_schema_defaults_are_the_shipped_presets_but_for_the_paper_protocol(learner):
+    built = models.create(learner, {}).config
+    if learner == "koopman_paper":
+        assert preset(learner) != built  # the authors' protocol lives in its YAML only
+    else:
+        assert preset(learner) == built
+
+
+def test_lbfgs_undoes_a_step_whose_line_search_meets_a_non_finite_loss(small_real, caplog):
+    train, test = small_real
+    m = models.create("koopman", {"optim": {"optimizer": "lbfgs", "lr": 1e3, "epochs": 4}})
+    with caplog.at_level("WARNING", logger="stackguide.models.optim"):
+        fit = m.fit(train, test, seed=0, progress=False)
+    assert "step undone, lr -> 1e+02" in caplog.text
+    assert np.isfinite(fit.train_loss) and fit.train_loss < fit.curves["train_loss"][0]
+    hopeless = models.create("koopman", {"optim": {"optimizer": "lbfgs", "lr": 1e12,
+                                                   "epochs": 6}})
+    with pytest.raises(TrainingDiverged, match="L-BFGS trial steps keep giving non-finite"):
+        hopeless.fit(train, test, seed=0, progress=False)

@@ -82,7 +82,7 @@ class EDMDcConfig:
     """
 
     name: str = "edmdc"
-    features: str = "rff"
+    features: str = "rbf"
     n_features: int = 100
     bandwidth: float = 1.0
     gamma: float = 0.9
@@ -99,7 +99,8 @@ class EDMDcConfig:
 
 @dataclass
 class KoopmanConfig:
-    """Deep Koopman: y = [x^F; h(x^F)], y' = A y + B1 x^L + B2 u^L, x^F = y[:4].
+    """Deep Koopman: y = [x^F; h(x^F)], y' = A y + B1 x^L + B2 u^L, x^F = y[:4]. The defaults
+    are the fast preset (conf/learner/koopman.yaml).
 
     ``loss``: ``rollout``, the state-space multi-step loss: from y_0 = g(x^F_s) at the window
     starts s = 0, stride, 2 stride, ... < S the model runs open loop for L = min(horizon,
@@ -118,11 +119,12 @@ class KoopmanConfig:
     coord_mean: bool = False
     gamma: float = 0.9
     horizon: int = 30
-    stride: int = 1
+    stride: int = 10
     init: str = "lstsq"
     standardize: bool = True
     dtype: str = "float32"
-    optim: OptimConfig = field(default_factory=OptimConfig)
+    optim: OptimConfig = field(default_factory=lambda: OptimConfig(
+        optimizer="lbfgs", lr=1.0, epochs=15, eval_every=5))
 
     def validate(self, key: str = "learner") -> None:
         _check_hidden(f"{key}.hidden", self.hidden)
@@ -142,14 +144,15 @@ class KoopmanConfig:
 @dataclass
 class NNConfig:
     """One-step MLP [x^F, x^L, u^L] (10) -> x^F' (4) on all transitions; ``residual`` predicts
-    x^F' - x^F instead of x^F'."""
+    x^F' - x^F instead of x^F'. The defaults are conf/learner/nn.yaml."""
 
     name: str = "nn"
     hidden: list[int] = field(default_factory=lambda: [30, 30])
     residual: bool = True
     standardize: bool = True
     dtype: str = "float32"
-    optim: OptimConfig = field(default_factory=OptimConfig)
+    optim: OptimConfig = field(default_factory=lambda: OptimConfig(
+        lr=1e-2, epochs=40, batch_size=4096, schedule="cosine", eval_every=5))
 
     def validate(self, key: str = "learner") -> None:
         _check_hidden(f"{key}.hidden", self.hidden)

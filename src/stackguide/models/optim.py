@@ -10,6 +10,7 @@ iterations with a strong-Wolfe line search), streams curves to the logger and st
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -21,6 +22,8 @@ from stackguide.models.base import MetricLogger
 from stackguide.models.config import OptimConfig
 
 LBFGS_ITERATIONS = 20  # one L-BFGS "epoch": an optimizer step of up to this many iterations
+LBFGS_BACKOFF = 10.0  # learning-rate divisor after a step that met a non-finite loss
+log = logging.getLogger(__name__)
 
 
 class TrainingDiverged(RuntimeError):
@@ -110,27 +113,56 @@ def _cosine(epoch: int, cfg: OptimConfig) -> float:
     return cfg.final_lr + (1 - cfg.final_lr) * 0.5 * (1 + math.cos(math.pi * t))
 
 
+class _TrialNotFinite(Exception):
+    """An L-BFGS line-search trial point gave a non-finite loss."""
+
+
 def _step(opt, loss_fn, cfg: OptimConfig, epoch: int, desc: str) -> float:
-    """One optimiser step on loss_fn(); returns the loss before the step."""
+    """One optimiser step on loss_fn(); returns the loss before the step.
+
+    A non-finite loss at the current parameters raises TrainingDiverged. For L-BFGS, a
+    non-finite loss at a line-search trial point (torch's strong-Wolfe search cannot recover
+    from one) undoes the whole step and divides the learning rate by ``LBFGS_BACKOFF``; the
+    next epoch continues from the restored parameters.
+    """
     seen: list[float] = []
+    params = opt.param_groups[0]["params"]
 
     def closure():
         opt.zero_grad(set_to_none=True)
         loss = loss_fn()
         value = float(loss.detach())
         if not math.isfinite(value):
+            if seen:
+                raise _TrialNotFinite
             raise TrainingDiverged(f"{desc}: loss is {value} at epoch {epoch}; training "
                                    "diverged (try a smaller learning rate)")
         seen.append(value)
         loss.backward()
-        for p in opt.param_groups[0]["params"]:  # L-BFGS flattens grads with view()
+        for p in params:  # L-BFGS flattens grads with view()
             if p.grad is not None and not p.grad.is_contiguous():
                 p.grad = p.grad.contiguous()
         return loss
 
-    if cfg.optimizer == "lbfgs":
-        opt.step(closure)
-    else:
+    if cfg.optimizer != "lbfgs":
         closure()
         opt.step()
+        return seen[0]
+    import torch
+
+    snapshot = [p.detach().clone() for p in params]
+    try:
+        opt.step(closure)
+    except _TrialNotFinite:
+        with torch.no_grad():
+            for p, saved in zip(params, snapshot, strict=True):
+                p.copy_(saved)
+        opt.state.clear()
+        group = opt.param_groups[0]
+        group["lr"] /= LBFGS_BACKOFF
+        if group["lr"] < cfg.lr / LBFGS_BACKOFF**3:
+            raise TrainingDiverged(f"{desc}: L-BFGS trial steps keep giving non-finite losses "
+                                   f"at epoch {epoch} (lr now {group['lr']:.2g})") from None
+        log.warning("%s: non-finite loss in the L-BFGS line search at epoch %d; step undone, "
+                    "lr -> %.2g", desc, epoch, group["lr"])
     return seen[0]
