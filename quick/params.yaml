@@ -10,3 +10,9 @@ data:
   n: 1000
   length: 30
   seed: 0
+train:
+  learners: [koopman, nn, dmd, edmdc]
+  sizes: [1000]
+  seeds: 0,1
+  ablation_n: 1000
+  ablation_seeds: 0
