@@ -157,6 +157,13 @@ class DataConfig:
 
 
 @dataclass
+class DataFileConfig:
+    """Where a stage reads the interactive trajectories from."""
+
+    path: str = "data/interactions.npz"
+
+
+@dataclass
 class GenerateConfig:
     world: WorldConfig = field(default_factory=WorldConfig)
     follower: FollowerConfig = field(default_factory=FollowerConfig)

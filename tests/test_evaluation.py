@@ -1,0 +1,97 @@
+"""Evaluation: open-loop errors against a direct computation, intervals against closed form,
+and the evaluate stage end to end on real (small) models."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats
+
+from stackguide import data as datamod
+from stackguide import evaluation, models
+from stackguide.config import LeaderDataConfig
+from stackguide.follower import FollowerCost
+from stackguide.world import World
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def small_data(tmp_path_factory):
+    world = World()
+    leader = datamod.make_leader(world, LeaderDataConfig())
+    d = datamod.generate(world, FollowerCost(), 200, 30, seed=2, leader=leader,
+                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
+    path = tmp_path_factory.mktemp("eval") / "d.npz"
+    datamod.save(path, d)
+    return path, d
+
+
+def test_open_loop_errors_equal_a_step_by_step_rollout(small_data):
+    _, d = small_data
+    m = models.create("dmd", {})
+    m.fit(d, d, seed=0, progress=False)
+    err = evaluation.open_loop_errors(m, d, horizon=12)
+    x = d.xf[:, 0]
+    for k in range(12):
+        x = np.concatenate([x, d.xl[:, k], d.ul[:, k]], -1) @ m.theta.T
+        np.testing.assert_allclose(err.position[:, k], np.hypot(*(x[:, :2] - d.xf[:, k + 1, :2]).T))
+        np.testing.assert_allclose(err.state[:, k], np.linalg.norm(x - d.xf[:, k + 1], axis=-1))
+    ang = np.arctan2(x[:, 3], x[:, 2]) - np.arctan2(d.xf[:, 12, 3], d.xf[:, 12, 2])
+    np.testing.assert_allclose(err.heading[:, -1], np.abs(np.angle(np.exp(1j * ang))), atol=1e-12)
+
+
+def test_mean_interval_is_the_t_interval():
+    v = np.array([1.0, 2.0, 4.0, 7.0])
+    mean, std, lo, hi = evaluation.mean_interval(v)
+    half = stats.t.ppf(0.975, 3) * np.std(v, ddof=1) / 2
+    assert np.isclose(mean, 3.5) and np.isclose(std, np.std(v, ddof=1))
+    assert np.isclose(lo, 3.5 - half) and np.isclose(hi, 3.5 + half)
+    assert evaluation.mean_interval(np.array([2.0]))[1:] == (0.0, 2.0, 2.0)
+
+
+def test_evaluate_stage_summarises_every_model(small_data, tmp_path):
+    path, d = small_data
+    _, test_idx = datamod.split(d, d.n, 0)
+    test = d.subset(test_idx)
+    for n in (100, 200):
+        for seed in (0, 1):
+            train_idx, _ = datamod.split(d, n, seed)
+            m = models.create("dmd", {})
+            m.fit(d.subset(train_idx), test, seed, progress=False)
+            m.save(tmp_path / "models" / "dmd" / f"n{n}" / f"s{seed}")
+    out = tmp_path / "metrics"
+    res = subprocess.run([sys.executable, str(ROOT / "stages" / "evaluate.py"), f"data.path={path}",
+                          f"models={tmp_path / 'models'}", "learners=[dmd]", f"out={out}"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    per_model = pd.read_csv(out / "prediction_models.csv")
+    assert len(per_model) == 4
+    steps = pd.read_csv(out / "prediction_steps.csv")
+    # the summary is the mean over seeds of each model's test-set mean error
+    for n in (100, 200):
+        direct = []
+        for seed in (0, 1):
+            m = models.load(tmp_path / "models" / "dmd" / f"n{n}" / f"s{seed}")
+            direct.append(evaluation.open_loop_errors(m, test, 30).position.mean(0))
+        got = steps[(steps.n == n)].sort_values("k").pos_mean.to_numpy()
+        np.testing.assert_allclose(got, np.mean(direct, axis=0), rtol=1e-5)
+    summary = json.loads((out / "prediction.json").read_text())
+    assert summary["dmd"]["n200"]["seeds"] == 2
+    assert np.isclose(summary["dmd"]["n200"]["pos_10_mean"],
+                      steps[(steps.n == 200) & (steps.k == 10)].pos_mean.iloc[0])
+    single = pd.read_csv(out / "prediction_single.csv")
+    assert set(single.k) == set(range(1, 11))
+
+
+def test_evaluate_rejects_unknown_learners_before_any_work(tmp_path):
+    res = subprocess.run([sys.executable, str(ROOT / "stages" / "evaluate.py"),
+                          "learners=[dmd,magic]", f"out={tmp_path / 'm'}"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 2
+    assert "learners=['dmd', 'magic']: expected a non-empty list of" in res.stderr
+    assert list(tmp_path.iterdir()) == []
