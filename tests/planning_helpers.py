@@ -1,0 +1,74 @@
+"""Shared pieces of the planner and guidance tests: a small real data set and models on it."""
+
+from functools import lru_cache
+
+import numpy as np
+
+from stackguide import data as datamod
+from stackguide import models
+from stackguide.config import LeaderDataConfig
+from stackguide.follower import FollowerCost
+from stackguide.models.base import FollowerModel
+from stackguide.world import World
+
+
+@lru_cache(maxsize=1)
+def small_data(n: int = 400, length: int = 30, seed: int = 0) -> datamod.Interactions:
+    """Interactive trajectories from the real generator and the exact follower (~0.5 s)."""
+    world = World()
+    leader = datamod.make_leader(world, LeaderDataConfig())
+    return datamod.generate(world, FollowerCost(), n, length, seed, leader, 0.5, 2.0,
+                            progress=False)
+
+
+@lru_cache(maxsize=1)
+def dmd_model() -> FollowerModel:
+    """DMD fitted on ``small_data`` by the project's learner (closed form)."""
+    data = small_data()
+    train, test = datamod.split(data, data.n, seed=0)
+    model = models.create("dmd", {})
+    model.fit(data.subset(train), data.subset(test), seed=0, progress=False)
+    return model
+
+
+class NonlinearView(FollowerModel):
+    """The same model seen through ``step_sym`` only (``linear()`` is None), so a planner
+    takes its general, uncondensed path."""
+
+    learner = "nonlinear_view"
+
+    def __init__(self, inner: FollowerModel):
+        super().__init__({})
+        self.inner = inner
+
+    @property
+    def state_dim(self):
+        return self.inner.state_dim
+
+    def fit(self, *args, **kwargs):
+        return self.inner.fit(*args, **kwargs)
+
+    def lift(self, xf):
+        return self.inner.lift(xf)
+
+    def step(self, z, xl, ul):
+        return self.inner.step(z, xl, ul)
+
+    def step_sym(self, z, xl, ul):
+        return self.inner.step_sym(z, xl, ul)
+
+    def tensors(self):
+        return self.inner.tensors()
+
+    def expected_shapes(self):
+        return self.inner.expected_shapes()
+
+    def load_tensors(self, tensors):
+        self.inner.load_tensors(tensors)
+
+
+def relaxed_log(g: np.ndarray, tau: float) -> np.ndarray:
+    """numpy twin of the relaxed barrier's logarithm, written from its definition."""
+    g = np.asarray(g, dtype=float)
+    below = np.log(tau) + (g - tau) / tau - (g - tau) ** 2 / (2 * tau**2)
+    return np.where(g >= tau, np.log(np.maximum(g, tau)), below)
