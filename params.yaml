@@ -4,3 +4,8 @@ data:
   n: 10000        # trajectories
   length: 30      # steps per trajectory (S)
   seed: 0
+guide:
+  learned: [koopman, nn, dmd, edmdc]   # planners with a learned model: models/<learner>/n<n>/s<seed>
+  starts: [A, B, C]                   # conf/start/<name>.yaml
+  n: 10000
+  seed: 0

@@ -1,0 +1,19 @@
+# Stage `guide`: receding-horizon guidance (Algorithm 1) of the true follower.
+#   python stages/guide.py planner=<koopman|nn|dmd|edmdc|model_based> start=<A|B|C>
+#   any start: start.name=mine start.leader=[x,y,th] start.follower=[x,y,th]   (radians)
+defaults:
+  - guide_schema
+  - common
+  - world: paper
+  - follower: paper        # the TRUE follower; the model-based leader also assumes this cost
+  - leader: paper
+  - planner: koopman
+  - start: A
+  - _self_
+
+model:
+  path: models/${planner.learner}/n10000/s0   # learned planners only
+guidance:
+  max_steps: 150
+  reach_radius: 0.5        # success: the follower within this distance of the destination
+out: runs/guide/${planner.name}/${start.name}

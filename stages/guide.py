@@ -1,0 +1,98 @@
+"""Stage `guide`: receding-horizon guidance of the true follower with one planner, one start.
+
+    python stages/guide.py planner=koopman start=A [model.path=...] [out=...]
+    python stages/guide.py planner=model_based start.name=mine start.leader=[1,8,1] \
+        start.follower=[0.1,8.5,0.1]
+
+Writes ``<out>/trajectory.npz`` (xl, xf (K+1, 4); ul, uf (K, 2); solve_time (K,) seconds;
+iterations (K,); status (K,) strings; fallback (K,) bools), ``<out>/summary.json`` and
+``<out>/trajectory.png``, and one MLflow run (experiment ``guide``) with the summary, per-step
+planning time and cumulative control cost, and the plot.
+"""
+
+import dataclasses
+import json
+import logging
+import time
+
+import mlflow
+import numpy as np
+from mlflow.entities import Metric
+
+from stackguide import models
+from stackguide.cli import stage_main
+from stackguide.guidance import TrueFollower, guide, summarize
+from stackguide.io import atomic_dir, md5, save_npz
+from stackguide.planners import make_planner
+from stackguide.planners.config import GuideConfig
+from stackguide.plots import guidance_figure
+from stackguide.tracking import flatten, install_signal_handlers, tracked_run
+
+log = logging.getLogger("stackguide.guide")
+
+
+def run(cfg: GuideConfig) -> None:
+    install_signal_handlers()
+    world, follower, leader = cfg.world.build(), cfg.follower.build(), cfg.leader.build()
+    learned = cfg.planner.kind == "learned"
+    record = dataclasses.asdict(cfg)
+    del record["out"]
+    if not learned:
+        del record["model"]
+    tags = {"planner": cfg.planner.name, "start": cfg.start.name, "out": cfg.out}
+    model = None
+    if learned:
+        model = models.load(cfg.model.path)
+        tags |= {"learner": model.learner, "model_path": cfg.model.path,
+                 "model_md5": md5(f"{cfg.model.path}/model.safetensors")}
+    with tracked_run("guide", cell=f"guide:{cfg.out}",
+                     run_name=f"{cfg.planner.name}/{cfg.start.name}", tags=tags,
+                     params=flatten(record)) as active:
+        start = time.perf_counter()
+        planner = make_planner(cfg.planner, world, leader, follower, model)
+        build_seconds = time.perf_counter() - start
+        xl0, xf0 = cfg.start.states()
+        result = guide(planner, world, xl0, xf0, TrueFollower(follower, world),
+                       max_steps=cfg.guidance.max_steps, reach_radius=cfg.guidance.reach_radius,
+                       progress=True)
+        summary = summarize(result, world, leader) | {
+            "planner": cfg.planner.name, "start": cfg.start.name, "solver": cfg.planner.solver.name,
+            "build_seconds": build_seconds, "mlflow_run_id": active.info.run_id}
+        title = (f"{cfg.planner.name}, start {cfg.start.name}: {result.reason} after "
+                 f"{result.steps} steps")
+        figure = guidance_figure(world, result.xl, result.xf, title)
+        with atomic_dir(cfg.out) as tmp:
+            save_npz(tmp / "trajectory.npz", {
+                "xl": result.xl, "xf": result.xf, "ul": result.ul, "uf": result.uf,
+                "solve_time": result.solve_time, "iterations": result.iterations,
+                "status": result.status, "fallback": result.fallback})
+            (tmp / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+            figure.savefig(tmp / "trajectory.png", dpi=120)
+        log_run(active.info.run_id, summary, result.solve_time,
+                np.cumsum(leader.control_cost(result.ul)))
+        mlflow.log_artifact(f"{cfg.out}/trajectory.png")
+        log.info("%s from %s: %s after %d steps, final distance %.3f, planning median %.2f ms "
+                 "(p95 %.2f), %d failed solves -> %s", cfg.planner.name, cfg.start.name,
+                 result.reason, result.steps, summary["final_distance"],
+                 summary["planning_ms_median"], summary["planning_ms_p95"],
+                 summary["failed_solves"], cfg.out)
+
+
+def log_run(run_id: str, summary: dict, solve_time: np.ndarray, control_cost: np.ndarray):
+    """Summary numbers as metrics, and per-step series in batched writes."""
+    mlflow.log_metrics({k: float(v) for k, v in summary.items()
+                        if isinstance(v, int | float) and not isinstance(v, str)})
+    mlflow.set_tag("reason", summary["reason"])
+    now = int(time.time() * 1000)
+    series = [Metric("planning_ms", 1e3 * float(t), now, k) for k, t in enumerate(solve_time)]
+    series += [Metric("cumulative_control_cost", float(c), now, k)
+               for k, c in enumerate(control_cost)]
+    client = mlflow.MlflowClient()
+    for i in range(0, len(series), 1000):
+        client.log_batch(run_id, metrics=series[i:i + 1000])
+
+
+main = stage_main("guide", GuideConfig, run)
+
+if __name__ == "__main__":
+    main()
