@@ -8,7 +8,6 @@ from planning_helpers import dmd_model
 from stackguide.follower import FollowerCost
 from stackguide.guidance import TrueFollower, guide, summarize
 from stackguide.planners import FixedControls, LeaderSpec, LearnedPlanner, Plan, SolverSpec
-from stackguide.planners.ocp import rollout
 from stackguide.world import Obstacle, World, heading_state
 
 W = World()
@@ -89,8 +88,7 @@ class Scripted:
         ul = np.array([[0.1 * (self.k + 1), 0.01 * t] for t in range(self.horizon)])
         ok = self.outcomes[self.k]
         self.k += 1
-        return Plan(ul, rollout(self.world, xl, ul), np.full((self.horizon + 1, 4), np.nan), ok,
-                    "ok" if ok else "scripted failure", 1, 1e-3 * self.k)
+        return Plan(ul, ok, "ok" if ok else "scripted failure", 1, 1e-3 * self.k)
 
 
 def test_failed_plans_are_never_applied_and_observations_feed_the_planner():

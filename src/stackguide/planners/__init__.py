@@ -39,9 +39,13 @@ class FixedControls:
 
     def plan(self, xl: np.ndarray, xf: np.ndarray) -> Plan:
         ul = np.tile(self.control, (self.horizon, 1))
-        xf_pred = np.full((self.horizon + 1, 4), np.nan)
-        xf_pred[0] = xf
-        return Plan(ul, rollout(self.world, xl, ul), xf_pred, True, "fixed", 0, 0.0)
+
+        def predict():  # she knows her path; she predicts nothing of the follower
+            xf_pred = np.full((self.horizon + 1, 4), np.nan)
+            xf_pred[0] = xf
+            return rollout(self.world, xl, ul), xf_pred
+
+        return Plan(ul, True, "fixed", 0, 0.0, predict=predict)
 
     def reset(self) -> None:
         """Nothing to forget."""

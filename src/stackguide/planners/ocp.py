@@ -22,13 +22,15 @@ shifted by one step, primal and dual. Solver candidates are named in ``SOLVERS``
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import sys
 import tempfile
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -214,7 +216,7 @@ def solver_options(spec: SolverSpec, nlp: HorizonNLP) -> tuple[str, dict]:
         return "sqpmethod", opts | sqp | {
             "qpsol": "osqp", "qpsol_options": {
                 "error_on_fail": False, "warm_start_primal": True, "warm_start_dual": True,
-                "osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True,
+                "osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "polish": False,
                          "max_iter": 20000}}}
     ipopt = {"ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": spec.max_iter,
              "ipopt.tol": spec.tol, "ipopt.max_wall_time": 5.0}
@@ -252,10 +254,11 @@ class HorizonSolver:
     def __call__(self, p: np.ndarray, x0: np.ndarray, lam_x0: np.ndarray,
                  lam_g0: np.ndarray) -> SolveResult:
         n = self.nlp
-        start = time.perf_counter()
-        sol = self._solver(x0=x0, p=p, lbx=n.lbx, ubx=n.ubx, lbg=n.lbg, ubg=n.ubg,
-                           lam_x0=lam_x0, lam_g0=lam_g0)
-        seconds = time.perf_counter() - start
+        with _c_stdout_silenced():
+            start = time.perf_counter()
+            sol = self._solver(x0=x0, p=p, lbx=n.lbx, ubx=n.ubx, lbg=n.lbg, ubg=n.ubg,
+                               lam_x0=lam_x0, lam_g0=lam_g0)
+            seconds = time.perf_counter() - start
         stats = self._solver.stats()
         x = np.asarray(sol["x"]).ravel()
         ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(x)))
@@ -264,15 +267,21 @@ class HorizonSolver:
                            int(stats.get("iter_count", -1)), seconds)
 
 
+_DEVNULL: int | None = None
+
+
 @contextlib.contextmanager
 def _c_stdout_silenced():
-    """Send what C code writes to file descriptor 1 to /dev/null for the block."""
+    """Send what C code writes to file descriptor 1 to /dev/null for the block (qpOASES prints
+    its banner, and messages about infeasible QPs, whatever its print level). A few us."""
+    global _DEVNULL
+    if _DEVNULL is None:
+        _DEVNULL = os.open(os.devnull, os.O_WRONLY)
     sys.stdout.flush()
     saved = os.dup(1)
     try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 1)
-            yield
+        os.dup2(_DEVNULL, 1)
+        yield
     finally:
         os.dup2(saved, 1)
         os.close(saved)
@@ -282,21 +291,36 @@ def _c_stdout_silenced():
 class Plan:
     """A planner's answer for one step.
 
-    ul (T, 2) leader controls, xl (T+1, 4) her predicted states from the current one, xf (T+1, 4)
-    the predicted follower (row 0: the state the plan was made from), ``success`` the solver's
-    verdict (a failed plan must not be applied), ``solve_time`` in seconds (the solver calls
-    only, the fallback's included), ``iterations`` of the solver(s), their ``status`` text,
-    and whether the fallback solver was needed.
+    ul (T, 2) leader controls; ``success`` the solver's verdict (a failed plan must not be
+    applied); ``solve_time`` in seconds (the solver calls only, the fallback's included);
+    ``iterations`` of the solver(s), their ``status`` text, whether the fallback solver was
+    needed. The predictions ``xl`` (T+1, 4), her states from the current one, and ``xf``
+    (T+1, 4), the follower's (row 0: the state planned from), are computed on first access:
+    the loop needs only the controls.
     """
 
     ul: np.ndarray
-    xl: np.ndarray
-    xf: np.ndarray
     success: bool
     status: str
     iterations: int
     solve_time: float
     fallback: bool = False
+    predict: Callable[[], tuple[np.ndarray, np.ndarray]] | None = field(default=None,
+                                                                         repr=False)
+
+    @functools.cached_property
+    def _predictions(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.predict is None:
+            raise ValueError("this plan carries no predictions")
+        return self.predict()
+
+    @property
+    def xl(self) -> np.ndarray:
+        return self._predictions[0]
+
+    @property
+    def xf(self) -> np.ndarray:
+        return self._predictions[1]
 
 
 class HorizonPlanner(ABC):
@@ -352,9 +376,13 @@ class HorizonPlanner(ABC):
         t = self.horizon
         lo, hi = control_box(self.world, t)
         ul = np.clip(res.x[:2 * t], lo, hi).reshape(t, 2)
-        xl_pred = rollout(self.world, xl, ul)
-        return Plan(ul, xl_pred, self.predict_follower(xl_pred, xf, res.x), res.success,
-                    res.status, res.iterations, res.seconds, used_fallback)
+
+        def predict(x=res.x):
+            xl_pred = rollout(self.world, xl, ul)
+            return xl_pred, self.predict_follower(xl_pred, xf, x)
+
+        return Plan(ul, res.success, res.status, res.iterations, res.seconds, used_fallback,
+                    predict)
 
     @abstractmethod
     def parameters(self, xl: np.ndarray, xf: np.ndarray, q_target: np.ndarray) -> np.ndarray:
