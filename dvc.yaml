@@ -109,3 +109,63 @@ stages:
           cache: false
       - ${profile.out}/reports/tables/spectrum.csv:
           cache: false
+
+  # Guidance of the true follower: one cell per planner and start. The learned planners and the
+  # model-based baseline are two matrix stages only because their dependencies differ (the
+  # learned ones depend on their trained models; DVC cannot vary a dependency list by item).
+  guide:
+    wdir: ${profile.wdir}
+    matrix:
+      planner: ${guide.learned}
+      start: ${guide.starts}
+    cmd: >-
+      python stages/guide.py planner=${item.planner} start=${item.start}
+      model.path=${profile.out}/models/${item.planner}/n${guide.n}/s${guide.seed}
+      out=${profile.out}/runs/guide/${item.planner}/${item.start}
+    deps:
+      - stages/guide.py
+      - src/stackguide/world.py
+      - src/stackguide/follower.py
+      - src/stackguide/config.py
+      - src/stackguide/guidance.py
+      - src/stackguide/plots.py
+      - src/stackguide/io.py
+      - src/stackguide/planners
+      - src/stackguide/models
+      - conf/guide.yaml
+      - conf/world
+      - conf/follower
+      - conf/leader
+      - conf/planner/${item.planner}.yaml
+      - conf/start/${item.start}.yaml
+      - ${profile.out}/models/${item.planner}/n${guide.n}
+    params:
+      - ${profile.params}:
+          - guide.n
+          - guide.seed
+    outs:
+      - ${profile.out}/runs/guide/${item.planner}/${item.start}
+  guide_model_based:
+    wdir: ${profile.wdir}
+    matrix:
+      start: ${guide.starts}
+    cmd: >-
+      python stages/guide.py planner=model_based start=${item.start}
+      out=${profile.out}/runs/guide/model_based/${item.start}
+    deps:
+      - stages/guide.py
+      - src/stackguide/world.py
+      - src/stackguide/follower.py
+      - src/stackguide/config.py
+      - src/stackguide/guidance.py
+      - src/stackguide/plots.py
+      - src/stackguide/io.py
+      - src/stackguide/planners
+      - conf/guide.yaml
+      - conf/world
+      - conf/follower
+      - conf/leader
+      - conf/planner/model_based.yaml
+      - conf/start/${item.start}.yaml
+    outs:
+      - ${profile.out}/runs/guide/model_based/${item.start}

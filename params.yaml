@@ -16,3 +16,8 @@ train:
   seeds: 0,1,2,3,4,5,6,7,8,9            # a Hydra sweep: the seeds of one cell, in one process
   ablation_n: 10000                     # koopman_paper (the authors' protocol) at this N,
   ablation_seeds: 0,1,2                 # with these seeds
+guide:
+  learned: [koopman, nn, dmd, edmdc]   # planners with a learned model: models/<learner>/n<n>/s<seed>
+  starts: [A, B, C]                   # conf/start/<name>.yaml
+  n: 10000
+  seed: 0

@@ -16,3 +16,8 @@ train:
   seeds: 0,1
   ablation_n: 1000
   ablation_seeds: 0
+guide:
+  learned: [koopman, nn, dmd, edmdc]
+  starts: [A, B, C]
+  n: 1000
+  seed: 0
