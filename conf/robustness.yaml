@@ -1,0 +1,23 @@
+# Stage `robustness`: Koopman and the model-based baseline when the true follower is not the
+# one the leader modelled: his weights Q1, Q2, Q3, R each scaled by a factor ~ U[0.7, 1.3] per
+# run, or his position observed with Gaussian noise; the leader keeps the nominal models.
+defaults:
+  - robustness_schema
+  - common
+  - world: paper
+  - follower: paper
+  - leader: paper
+  - planner@planners.koopman: koopman
+  - planner@planners.model_based: model_based
+  - _self_
+name: robustness
+starts: {count: 50, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
+conditions:
+  - {name: weights, weight_range: [0.7, 1.3]}
+  - {name: noise_0.02, noise: 0.02}
+  - {name: noise_0.05, noise: 0.05}
+models: {dir: models, n: 10000, seed: 0}
+guidance: {max_steps: 150, reach_radius: 0.5}
+seed: 0
+workers: 2
+out: runs/robustness
