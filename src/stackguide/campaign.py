@@ -265,14 +265,13 @@ def run_stage(cfg: StudyConfig) -> None:
     one row per run, summary.csv / summary.json per cell, trajectories.npz padded with NaN),
     track one MLflow run (experiment ``study``) with each cell's success rate."""
     import json
+    from dataclasses import asdict, is_dataclass
 
     import mlflow
     import pandas as pd
 
     from stackguide.io import atomic_dir, save_npz
     from stackguide.tracking import flatten, tracked_run
-
-    from dataclasses import asdict, is_dataclass
 
     jobs = make_jobs(cfg)
     record = {"starts": cfg.starts, "spread": cfg.spread, "conditions": cfg.conditions,
