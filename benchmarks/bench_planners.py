@@ -13,10 +13,11 @@
    the whole ``plan()`` call around the solve, to show what the solve time leaves out.
 
 The linear problem uses the trained Koopman model (models/koopman/n10000/s0) when it exists,
-else a linear lifted model of the same size (nz = 14, ``linear_lift.py``); DMD (nz = 4) is
-fitted here on data/interactions.npz with the study's split. Trained nn / edmdc / koopman
-models are used when present. Times are wall-clock on a shared machine: the load average is
-printed before and after.
+else a linear lifted model of the same size (nz = 14, ``linear_lift.py``); the NN planner the
+trained NN, else a ReLU network of its size (``mlp_standin.py``; ``--nn-jit`` to plan with it
+under jit); DMD (nz = 4) is fitted here on data/interactions.npz with the study's split.
+Trained edmdc models are used when present. Times are wall-clock on a shared machine: the load
+average is printed before and after. ``--only planners`` skips the solver table.
 """
 
 from __future__ import annotations
@@ -125,6 +126,10 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cold", type=int, default=100, help="random cold-start situations")
     parser.add_argument("--data", default=str(ROOT / "data" / "interactions.npz"))
+    parser.add_argument("--only", choices=("solvers", "planners"), default=None,
+                        help="run one of the two parts")
+    parser.add_argument("--nn-jit", action="store_true",
+                        help="plan with the NN under jit (conf/planner/nn.yaml ships without)")
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     world = World()
@@ -137,7 +142,8 @@ def main():
     train, test = split(data, data.n, seed=0)
     fitted = {}
     for key, model in (("dmd", models.create("dmd", {})),
-                       ("linear nz=14 (random-feature lift)", _lift14())):
+                       ("linear nz=14 (random-feature lift)",
+                        _standin("linear_lift", "RandomFeatureLift"))):
         model.fit(data.subset(train), data.subset(test), seed=0, progress=False)
         fitted[key] = model
     trained = {}
@@ -152,25 +158,36 @@ def main():
 
     cold = cold_situations(world, args.cold, np.random.default_rng(0))
     # reference trajectories: the shipped configuration in closed loop
-    for title, cfg, model in ((f"linear problem: {linear_key}", "koopman", linear_model),
-                              ("model-based problem", "model_based", None)):
+    tables = () if args.only == "planners" else (
+        (f"linear problem: {linear_key}", "koopman", linear_model),
+        ("model-based problem", "model_based", None))
+    for title, cfg, model in tables:
         planner, _ = build(planner_config(cfg), world, leader, model)
         references, _ = closed_loop(planner, world)
         steps = {k: (r.reason, r.steps) for k, r in references.items()}
         solver_table(f"{title} (reference runs {steps})", cfg, world, leader, model,
                      references, cold)
 
+    if args.only == "solvers":
+        print(f"\nload average after: {os.getloadavg()}")
+        return
     print("\n### every planner, shipped configuration, closed loop from A, B, C\n")
     print("| planner | model | solver (+ fallback) | A | B | C | median ms | p95 | max | "
           "failed | fallbacks | plan() beyond the solve: median ms |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    nn_key = "nn" if "nn" in trained else "10-30-30-4 MLP stand-in"
+    nn_model = trained.get("nn") or _standin("mlp_standin", "MLPStandIn", fitted["dmd"])
     rows = [("dmd", "dmd", fitted["dmd"]),
             ("koopman", linear_key, linear_model),
-            *((name, name, trained[name]) for name in ("nn", "edmdc") if name in trained),
+            ("nn", nn_key, nn_model),
+            *((name, name, trained[name]) for name in ("edmdc",) if name in trained),
             ("model_based", "-", None)]
     for cfg_name, label, model in rows:
         cfg = planner_config(cfg_name)
-        planner, _ = build(cfg, world, leader, model)
+        if args.nn_jit and cfg_name == "nn":
+            cfg.solver.jit = True
+        planner, seconds = build(cfg, world, leader, model)
+        label = f"{label}, built in {seconds:.1f} s{' with jit' if cfg.solver.jit else ''}"
         runs, overhead = closed_loop(planner, world)
         ms = 1e3 * np.concatenate([r.solve_time for r in runs.values()])
         outcome = [f"{r.reason} ({r.steps})" for r in runs.values()]
@@ -182,13 +199,13 @@ def main():
     print(f"\nload average after: {os.getloadavg()}")
 
 
-def _lift14():
+def _standin(module: str, name: str, *args):
+    """A stand-in model from this folder (linear_lift.py, mlp_standin.py)."""
+    import importlib
     import sys
 
     sys.path.insert(0, str(Path(__file__).parent))
-    from linear_lift import RandomFeatureLift
-
-    return RandomFeatureLift()
+    return getattr(importlib.import_module(module), name)(*args)
 
 
 if __name__ == "__main__":

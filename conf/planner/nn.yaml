@@ -4,8 +4,8 @@ kind: learned
 learner: nn
 solver:
   name: sqp_qpoases     # chosen by benchmarks/bench_planners.py (docs/results.md)
-  jit: false            # jit of a 10-30-30-4 MLP composed 5 times with its exact Hessian took
-                        # 235 s of gcc (1.1 s to build without jit); see docs/results.md
+  jit: false            # jit of a 10-30-30-4 ReLU MLP composed 5 times with its exact Hessian
+                        # took 199 s of gcc (0.7 s to build without jit); docs/results.md
   max_iter: 100
   tol: 1.0e-6
   fallback: ipopt       # retries a failed solve from the same warm start (not jitted)
