@@ -131,3 +131,14 @@ def test_infeasible_only_from_invalid_states(world):
 def test_shape_errors_are_clear():
     with pytest.raises(ValueError, match=r"shape \(B, 4\)"):
         best_response(np.zeros((3, 3)), np.zeros((3, 3)))
+
+
+def test_an_empty_world_is_a_box(world):
+    from stackguide.world import World
+
+    empty = World(obstacles=())
+    xf = heading_state(9.5, 5.0, 0.0)[None]  # facing the right wall 0.4 away
+    xl = heading_state(12.0, 5.0, 0.0)[None]  # the leader's pull is through the wall
+    u, ok = best_response(xf, xl, world=empty)
+    assert ok[0] and empty.clearance(xf[:, :2]).shape == (1, 0)
+    assert np.isclose(empty.step(xf, u)[0, 0], 9.9, atol=1e-6)  # stops at the wall

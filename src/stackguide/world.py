@@ -72,12 +72,15 @@ class World:
     def clearance(self, p: np.ndarray) -> np.ndarray:
         """Clearance of positions p (..., 2) to every obstacle, margin included: (..., M)."""
         p = np.asarray(p, dtype=float)
-        return np.stack([_clearance(p[..., 0], p[..., 1], ob, self.margin)
-                         for ob in self.obstacles], axis=-1)
+        out = np.empty((*p.shape[:-1], len(self.obstacles)))
+        for j, ob in enumerate(self.obstacles):
+            out[..., j] = _clearance(p[..., 0], p[..., 1], ob, self.margin)
+        return out
 
     def min_clearance(self, p: np.ndarray) -> np.ndarray:
-        """Smallest clearance over obstacles, (..., 2) -> (...)."""
-        return self.clearance(p).min(axis=-1)
+        """Smallest clearance over obstacles, (..., 2) -> (...); +inf without obstacles."""
+        c = self.clearance(p)
+        return c.min(axis=-1) if c.shape[-1] else np.full(c.shape[:-1], np.inf)
 
     def in_box(self, p: np.ndarray) -> np.ndarray:
         """True where p (..., 2) lies in the closed box [lower, upper]^2."""
@@ -90,7 +93,8 @@ class World:
 
     def is_valid_xy(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
         """``is_valid`` on separate coordinate arrays px, py of one shape (faster when large)."""
-        ok = (px >= self.lower) & (px <= self.upper) & (py >= self.lower) & (py <= self.upper)
+        ok = (np.asarray(px) >= self.lower) & (px <= self.upper) & (py >= self.lower) & (
+            py <= self.upper)
         for ob in self.obstacles:
             ok &= _clearance(px, py, ob, self.margin) >= 0.0
         return ok
@@ -109,8 +113,11 @@ class World:
         obs_lo >= obs_hi). Shapes (B,), (B,), (B, M), (B, M).
         """
         box_lo, box_hi = _ray_box(p, d, self.lower, self.upper)
-        lo, hi = zip(*(_ray_obstacle(p, d, ob, self.margin) for ob in self.obstacles), strict=True)
-        return box_lo, box_hi, np.stack(lo, axis=-1), np.stack(hi, axis=-1)
+        lo = np.empty((len(p), len(self.obstacles)))
+        hi = np.empty_like(lo)
+        for j, ob in enumerate(self.obstacles):
+            lo[:, j], hi[:, j] = _ray_obstacle(p, d, ob, self.margin)
+        return box_lo, box_hi, lo, hi
 
     def max_free_step(self, p: np.ndarray, d: np.ndarray, t_max: float) -> np.ndarray:
         """Largest t in [0, t_max] such that ``p + s d`` is valid for every s in [0, t].
