@@ -1,8 +1,10 @@
 """Table 1 and the Koopman spectra, from the saved models' model.json alone.
 
-Every model folder ``<models>/<learner>/n<N>/s<seed>/model.json`` carries the metrics its
+Every model folder ``<models>/<label>/n<N>/s<seed>/model.json`` carries the metrics its
 training run measured (see ``stackguide.training``); these functions only read and aggregate
-them, so the tables can be rebuilt without retraining or MLflow.
+them, so the tables can be rebuilt without retraining or MLflow. The label is the learner in
+the study's layout (``models/koopman/n10000/s0``); any other folder name (e.g. one per
+variant of a sweep) labels its own rows.
 """
 
 from __future__ import annotations
@@ -40,24 +42,27 @@ class Table1Config:
 
 
 def collect(models_dir: str | Path) -> list[dict]:
-    """One record per saved model: learner, n, seed, its metrics and A's spectrum (if any)."""
+    """One record per saved model: label (folder), learner, n, seed, its metrics and A's
+    spectrum (if any)."""
     out = []
     for meta_file in sorted(Path(models_dir).glob("*/n*/s*/model.json")):
         record = json.loads(meta_file.read_text())
         meta = record["meta"]
-        out.append({"learner": record["learner"], "n": int(meta["n"]),
+        out.append({"label": meta_file.parents[2].name, "learner": record["learner"],
+                    "n": int(meta["n"]),
                     "seed": int(meta["seed"]), **meta["metrics"],
                     "spectrum": meta.get("spectrum")})
     return out
 
 
 def table1(records: list[dict]) -> pd.DataFrame:
-    """Per learner and N: the number of seeds and mean / std (ddof 1) over seeds of each
-    column of ``COLUMNS`` (NaN where a learner has no such metric)."""
+    """Per label (learner) and N: the number of seeds and mean / std (ddof 1) over seeds of
+    each column of ``COLUMNS`` (NaN where a learner has no such metric)."""
     df = pd.DataFrame(records)
     rows = []
-    for (learner, n), group in df.groupby(["learner", "n"]):
-        row = {"learner": learner, "n": n, "seeds": len(group),
+    for (label, n), group in df.groupby(["label", "n"]):
+        learner = group["learner"].iloc[0]
+        row = {"learner": label, "n": n, "seeds": len(group),
                "loss": LOSS_NAMES.get(learner, "")}
         for col, key in COLUMNS.items():
             values = group[key].to_numpy(dtype=float) if key in group else np.full(len(group),
@@ -66,7 +71,8 @@ def table1(records: list[dict]) -> pd.DataFrame:
             row[f"{col}_std"] = float(np.std(values, ddof=1)) if len(values) > 1 else np.nan
         rows.append(row)
     table = pd.DataFrame(rows)
-    table["rank"] = table["learner"].map({name: i for i, name in enumerate(ORDER)})
+    table["rank"] = table["learner"].map({name: i for i, name in enumerate(ORDER)}).fillna(
+        len(ORDER))
     return table.sort_values(["rank", "learner", "n"]).drop(columns="rank").reset_index(
         drop=True)
 
@@ -97,11 +103,12 @@ def markdown(table: pd.DataFrame) -> str:
 
 
 def spectra(records: list[dict]) -> pd.DataFrame:
-    """Eigenvalues of A of every lifted model: learner, n, seed, index, real, imag, modulus."""
+    """Eigenvalues of A of every lifted model: learner (label), n, seed, index, real, imag,
+    modulus."""
     rows = []
     for r in records:
         for i, (re, im) in enumerate(r.get("spectrum") or []):
-            rows.append({"learner": r["learner"], "n": r["n"], "seed": r["seed"], "index": i,
+            rows.append({"learner": r["label"], "n": r["n"], "seed": r["seed"], "index": i,
                          "real": re, "imag": im, "modulus": float(np.hypot(re, im))})
     return pd.DataFrame(rows, columns=["learner", "n", "seed", "index", "real", "imag",
                                        "modulus"])
