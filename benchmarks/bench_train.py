@@ -3,7 +3,8 @@
     python benchmarks/bench_train.py [--n 10000] [--paper-epochs 5] [--threads 1]
 
 Fits each shipped preset (conf/learner/*.yaml) once on the study's data file (seed 0) in this
-process and prints its fit time and held-out 10-step position error. The baseline is the
+process and prints its training time (as Table 1 reports it: initialisation and optimisation,
+not the final evaluation) and held-out 10-step position error. The baseline is the
 koopman_paper preset (the authors' protocol, vectorised) timed for a few epochs in the same
 run and extrapolated to its 1000 epochs; the ratio is that against the fast koopman preset.
 """
@@ -30,11 +31,13 @@ def preset(learner: str) -> dict:
     return OmegaConf.to_container(compose("train", [f"learner={learner}"]).learner)
 
 
-def fit(learner: str, cfg: dict, train, test) -> tuple[float, dict]:
+def fit(learner: str, cfg: dict, train, test) -> tuple[float, float, dict]:
+    """Wall seconds of training (FitResult.seconds, as Table 1 reports it), of the whole
+    fit() call (plus the final float64 losses and diagnostics), and the held-out errors."""
     model = models.create(learner, cfg)
     start = time.perf_counter()
-    model.fit(train, test, seed=0, progress=False)
-    return time.perf_counter() - start, rollout_errors(model, test)
+    result = model.fit(train, test, seed=0, progress=False)
+    return result.seconds, time.perf_counter() - start, rollout_errors(model, test)
 
 
 def main():
@@ -53,14 +56,14 @@ def main():
     print(f"N = {args.n} ({len(tr)} training trajectories), {args.threads} torch thread(s)")
     times = {}
     for learner in ("koopman", "nn", "dmd", "edmdc"):
-        seconds, err = fit(learner, preset(learner), train, test)
+        seconds, call, err = fit(learner, preset(learner), train, test)
         times[learner] = seconds
-        print(f"{learner:>14}: {seconds:7.1f} s   10-step position error "
-              f"{err['err_pos_10']:.3f} m")
+        print(f"{learner:>14}: {seconds:7.1f} s training ({call:5.1f} s with final losses and "
+              f"diagnostics)   10-step position error {err['err_pos_10']:.3f} m")
     paper = preset("koopman_paper")
     full_epochs = paper["optim"]["epochs"]
     paper["optim"]["epochs"] = args.paper_epochs
-    seconds, _ = fit("koopman_paper", paper, train, test)
+    seconds, _, _ = fit("koopman_paper", paper, train, test)
     per_epoch = seconds / args.paper_epochs
     print(f"{'koopman_paper':>14}: {per_epoch:7.3f} s/epoch over {args.paper_epochs} epochs "
           f"-> {per_epoch * full_epochs / 60:.1f} min for {full_epochs} epochs")

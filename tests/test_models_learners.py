@@ -105,6 +105,20 @@ def test_koopman_and_edmdc_beat_dmd_tenfold_on_an_exactly_liftable_system(liftab
     assert e_dmd > 0.5  # the missing x1^2 term makes DMD drift
     assert e_koop < e_dmd / 10, (e_koop, e_dmd)
     assert e_edmdc < e_dmd / 10, (e_edmdc, e_dmd)
+    assert koop.diagnostics(train, test)["h_nonaffine"] > 0.01  # h carries x1^2
+
+
+def test_the_collapse_measures_see_a_lift_that_is_only_a_copy_of_the_state(liftable):
+    train, test = liftable
+    m = models.create("koopman", preset("koopman"))
+    m.h = type(m.h).init(m.sizes, np.random.default_rng(0))
+    m.h.biases[0] = m.h.biases[0] + 100.0  # every ReLU active on these states: h is affine
+    m.fit_theta(train, 0.9)
+    diag = m.diagnostics(train, test)
+    assert diag["h_nonaffine"] < 1e-12 and diag["h_scale"] > 1.0
+    m.h.weights[-1] = 0.0 * m.h.weights[-1]
+    m.h.biases[-1] = 0.0 * m.h.biases[-1]  # h shrunk to nothing
+    assert m.diagnostics(train, test)["h_scale"] == 0.0
 
 
 def test_rollout_loss_from_moments_equals_the_rollout_of_every_window(small_real):

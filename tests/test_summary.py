@@ -2,10 +2,10 @@
 
 import numpy as np
 import pandas as pd
+from test_models_dmd import linear_system_data
 
 from stackguide import models, summary
 from stackguide.models.errors import rollout_errors
-from test_models_dmd import linear_system_data
 
 
 def test_table1_is_mean_and_std_over_seeds_of_the_saved_metrics(tmp_path):

@@ -26,7 +26,7 @@ COLUMNS = {  # column -> metric key in model.json
     "train_loss": "train_loss_final", "test_loss": "test_loss_final",
     "lifted_train": "lifted_train", "lifted_test": "lifted_test",
     "err_pos_10": "err_pos_10", "err_head_10": "err_head_10",
-    "train_seconds": "train_seconds", "h_scale": "h_scale",
+    "train_seconds": "train_seconds", "h_scale": "h_scale", "h_nonaffine": "h_nonaffine",
     "spectral_radius": "spectral_radius"}
 ORDER = ["koopman", "koopman_paper", "edmdc", "dmd", "nn"]
 

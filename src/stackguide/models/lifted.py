@@ -64,14 +64,26 @@ class LiftedLinear(FollowerModel):
 
     def diagnostics(self, train: Interactions, test: Interactions) -> dict[str, float]:
         """The paper's lifted loss (gamma 0.9, squared residual averaged over the nz lifted
-        coordinates as in the paper preset) on train and test, the collapse measure h_scale
-        (RMS of h over the training states; 0 for a collapsed lift) and the spectral radius
-        of A."""
+        coordinates as in the paper preset) on train and test, two collapse measures of h over
+        the training states and the spectral radius of A.
+
+        ``h_scale`` is the RMS of h (0 for an embedding shrunk to nothing); ``h_nonaffine`` is
+        the share of h's variance that no affine function of x^F explains (near 0 for an
+        embedding that is only a linear copy of the state: the lifted states then span no more
+        than [x^F; 1] and A is unconstrained off that span). Both are 0 without an h.
+        """
         y = self.lift(train.xf)
-        h = y[..., 4:]
+        x = train.xf.reshape(-1, 4)
+        h = y[..., 4:].reshape(len(x), self.n_features)
+        nonaffine = 0.0
+        if h.size:
+            design = np.concatenate([x, np.ones((len(x), 1))], axis=1)
+            coef, *_ = np.linalg.lstsq(design, h, rcond=None)
+            nonaffine = float((h - design @ coef).var(0).sum() / max(h.var(0).sum(), 1e-300))
         return {"lifted_train": self.lifted_loss(train, PAPER_GAMMA, y=y, coord_mean=True),
                 "lifted_test": self.lifted_loss(test, PAPER_GAMMA, coord_mean=True),
                 "h_scale": float(np.sqrt(np.mean(h**2))) if h.size else 0.0,
+                "h_nonaffine": nonaffine,
                 "spectral_radius": float(np.abs(self.spectrum()).max())}
 
     def lifted_loss(self, data: Interactions, gamma: float, y: np.ndarray | None = None,
