@@ -122,8 +122,12 @@ def test_the_collapse_measures_see_a_lift_that_is_only_a_copy_of_the_state(lifta
 
 
 def test_rollout_loss_from_moments_equals_the_rollout_of_every_window(small_real):
-    """The hand-written moment algebra against model.rollout (numpy, float64)."""
+    """The hand-written moment algebra against model.rollout (numpy, float64), for the full
+    batch and for a mini-batch of trajectories."""
+    import torch
+
     train, _ = small_real
+    batch = np.array([3, 17, 40, 41, 99])
     for horizon, stride in ((30, 1), (10, 3), (30, 7)):
         cfg = preset("koopman")
         cfg.update(horizon=horizon, stride=stride, dtype="float64")
@@ -132,18 +136,18 @@ def test_rollout_loss_from_moments_equals_the_rollout_of_every_window(small_real
         m.h = type(m.h).init(m.sizes, rng)
         m.theta = 0.3 * rng.normal(size=m.theta.shape) / np.sqrt(m.state_dim)
         m.theta[:, :m.state_dim] += 0.8 * np.eye(m.state_dim)
-        import torch
-
         params = [*m.h.torch_params(torch.float64), torch.tensor(m.theta)]
-        got = float(m._rollout_loss(params, m._tensors(train, torch.float64), None).detach())
-        per_window = []
-        for s in range(0, train.length, stride):  # windows run to the horizon or the end
-            k = min(horizon, train.length - s)
-            pred = m.rollout(train.xf[:, s], train.xl[:, s:s + k], train.ul[:, s:s + k])
-            sq = ((pred - train.xf[:, s + 1:s + k + 1]) ** 2).sum(-1)
-            per_window.append(sq @ 0.9 ** np.arange(k))
-        want = float(np.mean(np.concatenate(per_window)))
-        assert got == pytest.approx(want, rel=1e-9)
+        tensors = m._tensors(train, torch.float64)
+        for idx, data in ((None, train), (torch.as_tensor(batch), train.subset(batch))):
+            got = float(m._rollout_loss(params, tensors, idx).detach())
+            per_window = []
+            for s in range(0, data.length, stride):  # windows run to the horizon or the end
+                k = min(horizon, data.length - s)
+                pred = m.rollout(data.xf[:, s], data.xl[:, s:s + k], data.ul[:, s:s + k])
+                sq = ((pred - data.xf[:, s + 1:s + k + 1]) ** 2).sum(-1)
+                per_window.append(sq @ 0.9 ** np.arange(k))
+            want = float(np.mean(np.concatenate(per_window)))
+            assert got == pytest.approx(want, rel=1e-9)
 
 
 @pytest.mark.parametrize("learner", LEARNERS)
