@@ -4,15 +4,17 @@ h is an MLP 4 -> hidden -> lift_dim (ReLU). Two presets share this code (their c
 ``conf/learner/koopman.yaml`` and ``koopman_paper.yaml``):
 
 * ``koopman`` (our default): standardised input to h, A and B initialised by least squares on
-  the lifted one-step residual given the initial h, then full-batch Adam on the state-space
-  rollout loss (see ``KoopmanConfig``). That loss is measured on x^F only, so shrinking h
-  cannot lower it: the embedding-collapse failure of the lifted loss has no pull here.
+  the lifted one-step residual given the initial h, then full-batch L-BFGS on the state-space
+  rollout loss from windows starting at s = 0, 10, 20 (see ``KoopmanConfig``), evaluated
+  exactly from second moments (``rollout_loss_from_moments``). That loss is measured on x^F
+  only, so shrinking h cannot lower it: the embedding-collapse failure of the lifted loss has
+  no pull here.
 * ``koopman_paper``: the authors' protocol, the lifted loss with every y_k from the true state,
   A and B from U[0, 1), SGD lr 1e-4 momentum 0.6, batch 64 trajectories, 1000 epochs. It is
   vectorised: one forward pass of h over all S+1 states of a batch.
 
-Both report the collapse measure ``h_scale`` (RMS of h over the training states) and the
-paper's lifted loss (gamma 0.9), which is what the paper's Table 1 lists.
+Both report the collapse measures ``h_scale`` and ``h_nonaffine`` and the paper's lifted loss
+(gamma 0.9), which is what the paper's Table 1 lists (see ``LiftedLinear.diagnostics``).
 """
 
 from __future__ import annotations
