@@ -105,11 +105,29 @@ def test_koopman_and_edmdc_beat_dmd_tenfold_on_an_exactly_liftable_system(liftab
     assert e_dmd > 0.5  # the missing x1^2 term makes DMD drift
     assert e_koop < e_dmd / 10, (e_koop, e_dmd)
     assert e_edmdc < e_dmd / 10, (e_edmdc, e_dmd)
+    assert koop.diagnostics(train, test)["h_nonaffine"] > 0.01  # h carries x1^2
+
+
+def test_the_collapse_measures_see_a_lift_that_is_only_a_copy_of_the_state(liftable):
+    train, test = liftable
+    m = models.create("koopman", preset("koopman"))
+    m.h = type(m.h).init(m.sizes, np.random.default_rng(0))
+    m.h.biases[0] = m.h.biases[0] + 100.0  # every ReLU active on these states: h is affine
+    m.fit_theta(train, 0.9)
+    diag = m.diagnostics(train, test)
+    assert diag["h_nonaffine"] < 1e-12 and diag["h_scale"] > 1.0
+    m.h.weights[-1] = 0.0 * m.h.weights[-1]
+    m.h.biases[-1] = 0.0 * m.h.biases[-1]  # h shrunk to nothing
+    assert m.diagnostics(train, test)["h_scale"] == 0.0
 
 
 def test_rollout_loss_from_moments_equals_the_rollout_of_every_window(small_real):
-    """The hand-written moment algebra against model.rollout (numpy, float64)."""
+    """The hand-written moment algebra against model.rollout (numpy, float64), for the full
+    batch and for a mini-batch of trajectories."""
+    import torch
+
     train, _ = small_real
+    batch = np.array([3, 17, 40, 41, 99])
     for horizon, stride in ((30, 1), (10, 3), (30, 7)):
         cfg = preset("koopman")
         cfg.update(horizon=horizon, stride=stride, dtype="float64")
@@ -118,18 +136,18 @@ def test_rollout_loss_from_moments_equals_the_rollout_of_every_window(small_real
         m.h = type(m.h).init(m.sizes, rng)
         m.theta = 0.3 * rng.normal(size=m.theta.shape) / np.sqrt(m.state_dim)
         m.theta[:, :m.state_dim] += 0.8 * np.eye(m.state_dim)
-        import torch
-
         params = [*m.h.torch_params(torch.float64), torch.tensor(m.theta)]
-        got = float(m._rollout_loss(params, m._tensors(train, torch.float64), None).detach())
-        per_window = []
-        for s in range(0, train.length, stride):  # windows run to the horizon or the end
-            k = min(horizon, train.length - s)
-            pred = m.rollout(train.xf[:, s], train.xl[:, s:s + k], train.ul[:, s:s + k])
-            sq = ((pred - train.xf[:, s + 1:s + k + 1]) ** 2).sum(-1)
-            per_window.append(sq @ 0.9 ** np.arange(k))
-        want = float(np.mean(np.concatenate(per_window)))
-        assert got == pytest.approx(want, rel=1e-9)
+        tensors = m._tensors(train, torch.float64)
+        for idx, data in ((None, train), (torch.as_tensor(batch), train.subset(batch))):
+            got = float(m._rollout_loss(params, tensors, idx).detach())
+            per_window = []
+            for s in range(0, data.length, stride):  # windows run to the horizon or the end
+                k = min(horizon, data.length - s)
+                pred = m.rollout(data.xf[:, s], data.xl[:, s:s + k], data.ul[:, s:s + k])
+                sq = ((pred - data.xf[:, s + 1:s + k + 1]) ** 2).sum(-1)
+                per_window.append(sq @ 0.9 ** np.arange(k))
+            want = float(np.mean(np.concatenate(per_window)))
+            assert got == pytest.approx(want, rel=1e-9)
 
 
 @pytest.mark.parametrize("learner", LEARNERS)
