@@ -10,7 +10,7 @@ variant of a sweep) labels its own rows.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -112,3 +112,41 @@ def spectra(records: list[dict]) -> pd.DataFrame:
                          "real": re, "imag": im, "modulus": float(np.hypot(re, im))})
     return pd.DataFrame(rows, columns=["learner", "n", "seed", "index", "real", "imag",
                                        "modulus"])
+
+
+@dataclass
+class AblationConfig:
+    models: str = "models"
+    learners: list[str] = field(default_factory=lambda: ["koopman", "koopman_paper"])
+    n: int = 10000
+    seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
+    out: str = "metrics"
+
+    def validate(self) -> None:
+        require(Path(self.models).is_dir(), "models", self.models, "a folder of saved models")
+        require(len(self.learners) >= 2, "learners", list(self.learners), "two or more learners")
+        require(bool(self.seeds), "seeds", list(self.seeds), "at least one seed")
+
+
+ABLATION_METRICS = ("err_pos_1", "err_pos_10", "err_pos_30", "err_head_10", "lifted_test",
+                    "train_seconds", "spectral_radius", "h_scale")
+
+
+def ablation(records: list[dict], learners: list[str], n: int, seeds: list[int]) -> pd.DataFrame:
+    """Per learner: its models at size n with the given seeds, mean and std of each of
+    ``ABLATION_METRICS`` (held-out errors, the lifted loss, train time, spectral radius, the
+    collapse measure). Raises ValueError naming what is missing."""
+    df = pd.DataFrame(records)
+    rows = []
+    for learner in learners:
+        g = df[(df.label == learner) & (df.n == n) & (df.seed.isin(seeds))] if len(df) else df
+        missing = sorted(set(seeds) - set(g.seed)) if len(g) else sorted(seeds)
+        if missing:
+            raise ValueError(f"no {learner} models at n{n} for seeds {missing}")
+        row = {"learner": learner, "n": n, "seeds": len(g)}
+        for key in ABLATION_METRICS:
+            v = g[key].to_numpy(dtype=float) if key in g else np.full(len(g), np.nan)
+            row[f"{key}_mean"] = float(np.mean(v))
+            row[f"{key}_std"] = float(np.std(v, ddof=1)) if len(v) > 1 else 0.0
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,36 @@
+"""Stage `ablation`: the fast Koopman preset against the authors' protocol, same data and seeds.
+
+    python stages/ablation.py [models=models] [n=10000] [seeds=[0,1,2]] [out=metrics]
+
+Reads the models' model.json only (the held-out errors and train times their training runs
+measured) and writes <out>/ablation.csv and <out>/ablation.json.
+"""
+
+import logging
+from pathlib import Path
+
+from stackguide import summary
+from stackguide.cli import StageError, stage_main
+from stackguide.io import atomic_path, write_json
+
+log = logging.getLogger("stackguide.ablation")
+
+
+def run(cfg: summary.AblationConfig) -> None:
+    try:
+        table = summary.ablation(summary.collect(cfg.models), list(cfg.learners), cfg.n,
+                                 list(cfg.seeds))
+    except ValueError as err:
+        raise StageError(f"models={cfg.models!r}: {err}") from err
+    out = Path(cfg.out)
+    with atomic_path(out / "ablation.csv") as tmp:
+        table.to_csv(tmp, index=False, float_format="%.6g")
+    write_json(out / "ablation.json", {r["learner"]: r for r in table.to_dict(orient="records")})
+    log.info("ablation of %s at n%d, seeds %s -> %s", list(cfg.learners), cfg.n,
+             list(cfg.seeds), out)
+
+
+main = stage_main("ablation", summary.AblationConfig, run)
+
+if __name__ == "__main__":
+    main()

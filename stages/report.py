@@ -1,0 +1,38 @@
+"""Stage `report`: reports/study.md and a self-contained reports/study.html, regenerated from
+the stage outputs only (Table 1, metrics/, runs/), plus reports/numbers.json with every headline
+number the report prints and the figures under reports/figures/.
+
+    python stages/report.py [tables=...] [metrics=...] [runs=...] [out=reports]
+"""
+
+import json
+import logging
+from pathlib import Path
+
+from stackguide.cli import StageError, stage_main
+from stackguide.io import write_text
+from stackguide.report_study import Inputs, ReportConfig, build
+
+log = logging.getLogger("stackguide.report")
+
+
+def run(cfg: ReportConfig) -> None:
+    try:
+        inputs = Inputs.load(cfg)
+    except FileNotFoundError as err:
+        raise StageError(f"missing input {err.filename}: run the stages before the report "
+                         "(dvc repro)") from err
+    out = Path(cfg.out)
+    doc, numbers = build(cfg, inputs, out)
+    write_text(out / "study.md", doc.to_markdown())
+    write_text(out / "study.html", doc.to_html(out))
+    write_text(out / "numbers.json", json.dumps(numbers, indent=2, sort_keys=True) + "\n")
+    verdicts = numbers["claims"].values()
+    log.info("report -> %s: %d claims, %d reproduced", out / "study.md", len(verdicts),
+             sum(v == "reproduced" for v in verdicts))
+
+
+main = stage_main("report", ReportConfig, run)
+
+if __name__ == "__main__":
+    main()
