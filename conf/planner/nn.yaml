@@ -3,8 +3,9 @@ name: nn
 kind: learned
 learner: nn
 solver:
-  name: sqp_qpoases     # chosen by benchmarks/bench_planners.py (docs/results.md)
-  jit: false            # jit of a 10-30-30-4 ReLU MLP composed 5 times with its exact Hessian
+  name: fatrop          # the tanh MLP is nonlinear: SQP needed the IPOPT retry on 126 of 150
+                        # steps from A (141 ms median); FATROP solved every step, 26 ms median
+  jit: false            # jit of a 10-30-30-4 MLP composed 5 times with its exact Hessian
                         # took 199 s of gcc (0.7 s to build without jit); docs/results.md
   max_iter: 100
   tol: 1.0e-6

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stackguide.config import ConfigError, require
+from stackguide.models.mlp import ACTIVATIONS
 
 
 @dataclass
@@ -144,10 +145,13 @@ class KoopmanConfig:
 @dataclass
 class NNConfig:
     """One-step MLP [x^F, x^L, u^L] (10) -> x^F' (4) on all transitions; ``residual`` predicts
-    x^F' - x^F instead of x^F'. The defaults are conf/learner/nn.yaml."""
+    x^F' - x^F instead of x^F'. ``activation`` is tanh by default: the planner's Newton-type
+    solver needs a smooth model (with ReLU it stalls; docs/results.md). The defaults are
+    conf/learner/nn.yaml."""
 
     name: str = "nn"
     hidden: list[int] = field(default_factory=lambda: [30, 30])
+    activation: str = "tanh"
     residual: bool = True
     standardize: bool = True
     dtype: str = "float32"
@@ -156,6 +160,8 @@ class NNConfig:
 
     def validate(self, key: str = "learner") -> None:
         _check_hidden(f"{key}.hidden", self.hidden)
+        require(self.activation in ACTIVATIONS, f"{key}.activation", self.activation,
+                f"one of {', '.join(ACTIVATIONS)}")
         require(self.dtype in ("float32", "float64"), f"{key}.dtype", self.dtype,
                 "one of float32, float64")
         self.optim.validate(f"{key}.optim")

@@ -1,7 +1,9 @@
 """Multilayer perceptrons shared by the learners: trained in torch, evaluated in numpy and casadi.
 
-An MLP is a list of layers (W (out, in), b (out,)) with ReLU between layers and a linear output
-layer, applied to standardised inputs (x - mean) / scale. The same weights run in three
+An MLP is a list of layers (W (out, in), b (out,)) with an activation between layers (ReLU or
+tanh) and a linear output layer, applied to standardised inputs (x - mean) / scale. tanh makes
+the net smooth, which a Newton-type planner needs: with ReLU its Hessian is zero almost
+everywhere and undefined at the kinks. The same weights run in three
 places: torch (training, float32 or float64), numpy (float64 prediction) and casadi (the
 symbolic step the planners use), so all three compute the same function.
 """
@@ -13,19 +15,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+ACTIVATIONS = ("relu", "tanh")
+
 
 @dataclass
 class MLP:
     """Weights of an MLP with sizes [n_in, h_1, ..., n_out] (numpy float64).
 
     ``weights[i]`` is (sizes[i+1], sizes[i]), ``biases[i]`` is (sizes[i+1],); ``mean`` and
-    ``scale`` (n_in,) standardise the input.
+    ``scale`` (n_in,) standardise the input; ``activation`` is one of ``ACTIVATIONS``.
     """
 
     weights: list[np.ndarray]
     biases: list[np.ndarray]
     mean: np.ndarray
     scale: np.ndarray
+    activation: str = "relu"
 
     @staticmethod
     def shapes(sizes: list[int], prefix: str) -> dict[str, tuple[int, ...]]:
@@ -44,14 +49,15 @@ class MLP:
         return out
 
     @classmethod
-    def from_tensors(cls, tensors: dict[str, np.ndarray], prefix: str, n_layers: int) -> MLP:
+    def from_tensors(cls, tensors: dict[str, np.ndarray], prefix: str, n_layers: int,
+                     activation: str = "relu") -> MLP:
         return cls([tensors[f"{prefix}.w{i}"] for i in range(n_layers)],
                    [tensors[f"{prefix}.b{i}"] for i in range(n_layers)],
-                   tensors[f"{prefix}.mean"], tensors[f"{prefix}.scale"])
+                   tensors[f"{prefix}.mean"], tensors[f"{prefix}.scale"], activation)
 
     @classmethod
     def init(cls, sizes: list[int], rng: np.random.Generator, mean: np.ndarray | None = None,
-             scale: np.ndarray | None = None) -> MLP:
+             scale: np.ndarray | None = None, activation: str = "relu") -> MLP:
         """torch.nn.Linear's default initialisation, U(-1/sqrt(fan_in), 1/sqrt(fan_in)) for
         weights and biases, drawn from ``rng`` (so a seed fixes the net)."""
         weights, biases = [], []
@@ -61,7 +67,7 @@ class MLP:
             biases.append(rng.uniform(-bound, bound, n_out))
         mean = np.zeros(sizes[0]) if mean is None else np.asarray(mean, dtype=float)
         scale = np.ones(sizes[0]) if scale is None else np.asarray(scale, dtype=float)
-        return cls(weights, biases, mean, scale)
+        return cls(weights, biases, mean, scale, activation)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Inputs (..., n_in) -> outputs (..., n_out), float64."""
@@ -69,7 +75,7 @@ class MLP:
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             a = a @ w.T + b
             if i < len(self.weights) - 1:
-                a = np.maximum(a, 0.0)
+                a = np.maximum(a, 0.0) if self.activation == "relu" else np.tanh(a)
         return a
 
     def sym(self, x):
@@ -80,7 +86,7 @@ class MLP:
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             a = ca.mtimes(ca.DM(w), a) + ca.DM(b)
             if i < len(self.weights) - 1:
-                a = ca.fmax(a, 0)
+                a = ca.fmax(a, 0) if self.activation == "relu" else ca.tanh(a)
         return a
 
     # ------------------------------------------------------------------ torch
@@ -104,7 +110,7 @@ class MLP:
         for i in range(n):
             a = torch.nn.functional.linear(a, params[2 * i], params[2 * i + 1])
             if i < n - 1:
-                a = torch.relu(a)
+                a = torch.relu(a) if self.activation == "relu" else torch.tanh(a)
         return a
 
     def set_from_torch(self, params: list) -> None:

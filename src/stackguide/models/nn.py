@@ -1,4 +1,4 @@
-"""One-step neural model: x^F' = f(x^F, x^L, u^L) by an MLP 10 -> hidden -> 4 (ReLU).
+"""One-step neural model: x^F' = f(x^F, x^L, u^L) by an MLP 10 -> hidden -> 4 (tanh or ReLU).
 
 Trained on every transition of the training trajectories (the authors used only the first
 transition of each) on the squared one-step error ||x^F' - f(.)||^2 in state units, averaged
@@ -28,7 +28,8 @@ class NN(FollowerModel):
         self.cfg = from_dict(NNConfig, config, self.learner)
         super().__init__(to_dict(self.cfg))
         self.sizes = [10, *self.cfg.hidden, 4]
-        self.net = MLP.init(self.sizes, np.random.default_rng(0))  # replaced by fit or load
+        self.net = MLP.init(self.sizes, np.random.default_rng(0),  # replaced by fit or load
+                            activation=self.cfg.activation)
         self.out_mean, self.out_scale = np.zeros(4), np.ones(4)
 
     @property
@@ -61,7 +62,7 @@ class NN(FollowerModel):
         target = nxt - xf if cfg.residual else nxt
         self.out_mean, self.out_scale = standardiser(target)
         mean, scale = standardiser(inputs) if cfg.standardize else (None, None)
-        self.net = MLP.init(self.sizes, rng, mean, scale)
+        self.net = MLP.init(self.sizes, rng, mean, scale, cfg.activation)
         dtype = getattr(torch, cfg.dtype)
         params = self.net.torch_params(dtype)
         tr, te = self._tensors(train, dtype), self._tensors(test, dtype)
@@ -107,4 +108,4 @@ class NN(FollowerModel):
 
     def load_tensors(self, tensors):
         self.out_mean, self.out_scale = tensors["out_mean"], tensors["out_scale"]
-        self.net = MLP.from_tensors(tensors, "net", len(self.sizes) - 1)
+        self.net = MLP.from_tensors(tensors, "net", len(self.sizes) - 1, self.cfg.activation)
