@@ -169,3 +169,201 @@ stages:
       - conf/start/${item.start}.yaml
     outs:
       - ${profile.out}/runs/guide/model_based/${item.start}
+
+  # Open-loop prediction errors of every trained model on the fixed held-out 20%.
+  evaluate:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/evaluate.py data.path=${profile.out}/data/interactions.npz
+      models=${profile.out}/models out=${profile.out}/metrics
+    deps:
+      - stages/evaluate.py
+      - src/stackguide/evaluation.py
+      - src/stackguide/models
+      - src/stackguide/data.py
+      - conf/evaluate.yaml
+      - ${profile.out}/data/interactions.npz
+      - ${profile.out}/models
+    metrics:
+      - ${profile.out}/metrics/prediction.json:
+          cache: false
+    plots:
+      - ${profile.out}/metrics/prediction_steps.csv:
+          cache: false
+          x: k
+          y: mean
+      - ${profile.out}/metrics/prediction_single.csv:
+          cache: false
+    outs:
+      - ${profile.out}/metrics/prediction_models.csv:
+          cache: false
+      - ${profile.out}/metrics/prediction_paper.csv:
+          cache: false
+
+  # The fast Koopman preset against the authors' protocol on the same data size and seeds.
+  ablation:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/ablation.py models=${profile.out}/models n=${train.ablation_n}
+      seeds=[${train.ablation_seeds}] out=${profile.out}/metrics
+    deps:
+      - stages/ablation.py
+      - src/stackguide/summary.py
+      - conf/ablation.yaml
+      - ${profile.out}/models/koopman/n${train.ablation_n}
+      - ${profile.out}/models/koopman_paper/n${train.ablation_n}
+    params:
+      - ${profile.params}:
+          - train.ablation_n
+          - train.ablation_seeds
+    metrics:
+      - ${profile.out}/metrics/ablation.json:
+          cache: false
+    outs:
+      - ${profile.out}/metrics/ablation.csv:
+          cache: false
+
+  # The three studies beyond the paper: many random starts (every planner, same starts), the
+  # follower without guidance from the same starts, and robustness to a mis-modelled follower.
+  random_starts:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/random_starts.py starts.count=${study.starts}
+      spread.seeds=[${study.spread_seeds}] spread.starts=${study.spread_starts}
+      models.dir=${profile.out}/models models.n=${guide.n} models.seed=${guide.seed}
+      out=${profile.out}/runs/random_starts
+    deps:
+      - stages/random_starts.py
+      - src/stackguide/campaign.py
+      - src/stackguide/guidance.py
+      - src/stackguide/world.py
+      - src/stackguide/follower.py
+      - src/stackguide/config.py
+      - src/stackguide/planners
+      - src/stackguide/models
+      - conf/random_starts.yaml
+      - conf/world
+      - conf/follower
+      - conf/leader
+      - conf/planner
+      - ${profile.out}/models/koopman/n${guide.n}
+      - ${profile.out}/models/nn/n${guide.n}
+      - ${profile.out}/models/dmd/n${guide.n}
+      - ${profile.out}/models/edmdc/n${guide.n}
+    params:
+      - ${profile.params}:
+          - study
+          - guide.n
+          - guide.seed
+    metrics:
+      - ${profile.out}/runs/random_starts/summary.json:
+          cache: false
+    outs:
+      - ${profile.out}/runs/random_starts/results.csv:
+          cache: false
+      - ${profile.out}/runs/random_starts/summary.csv:
+          cache: false
+      - ${profile.out}/runs/random_starts/trajectories.npz
+
+  no_guidance:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/no_guidance.py starts.count=${study.starts}
+      out=${profile.out}/runs/no_guidance
+    deps:
+      - stages/no_guidance.py
+      - src/stackguide/campaign.py
+      - src/stackguide/guidance.py
+      - src/stackguide/world.py
+      - src/stackguide/follower.py
+      - src/stackguide/config.py
+      - conf/no_guidance.yaml
+      - conf/world
+      - conf/follower
+    params:
+      - ${profile.params}:
+          - study.starts
+    metrics:
+      - ${profile.out}/runs/no_guidance/summary.json:
+          cache: false
+    outs:
+      - ${profile.out}/runs/no_guidance/results.csv:
+          cache: false
+      - ${profile.out}/runs/no_guidance/summary.csv:
+          cache: false
+      - ${profile.out}/runs/no_guidance/trajectories.npz
+
+  robustness:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/robustness.py starts.count=${study.robustness_starts}
+      models.dir=${profile.out}/models models.n=${guide.n} models.seed=${guide.seed}
+      out=${profile.out}/runs/robustness
+    deps:
+      - stages/robustness.py
+      - src/stackguide/campaign.py
+      - src/stackguide/guidance.py
+      - src/stackguide/world.py
+      - src/stackguide/follower.py
+      - src/stackguide/config.py
+      - src/stackguide/planners
+      - src/stackguide/models
+      - conf/robustness.yaml
+      - conf/world
+      - conf/follower
+      - conf/leader
+      - conf/planner/koopman.yaml
+      - conf/planner/model_based.yaml
+      - ${profile.out}/models/koopman/n${guide.n}
+    params:
+      - ${profile.params}:
+          - study.robustness_starts
+          - guide.n
+          - guide.seed
+    metrics:
+      - ${profile.out}/runs/robustness/summary.json:
+          cache: false
+    outs:
+      - ${profile.out}/runs/robustness/results.csv:
+          cache: false
+      - ${profile.out}/runs/robustness/summary.csv:
+          cache: false
+      - ${profile.out}/runs/robustness/trajectories.npz
+
+  # The report: reproduces Table 1 and Figs. 3-5 and the studies, from the outputs above only.
+  report:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/report.py profile=${profile.name} tables=${profile.out}/reports/tables
+      metrics=${profile.out}/metrics runs=${profile.out}/runs out=${profile.out}/reports
+    deps:
+      - stages/report.py
+      - src/stackguide/report_study.py
+      - src/stackguide/report.py
+      - src/stackguide/plots.py
+      - src/stackguide/evaluation.py
+      - conf/report.yaml
+      - ${profile.out}/reports/tables/table1.csv
+      - ${profile.out}/reports/tables/spectrum.csv
+      - ${profile.out}/metrics/prediction.json
+      - ${profile.out}/metrics/prediction_steps.csv
+      - ${profile.out}/metrics/prediction_models.csv
+      - ${profile.out}/metrics/prediction_single.csv
+      - ${profile.out}/metrics/ablation.csv
+      - ${profile.out}/runs/guide
+      - ${profile.out}/runs/random_starts/summary.csv
+      - ${profile.out}/runs/random_starts/results.csv
+      - ${profile.out}/runs/random_starts/trajectories.npz
+      - ${profile.out}/runs/no_guidance/summary.csv
+      - ${profile.out}/runs/no_guidance/results.csv
+      - ${profile.out}/runs/robustness/summary.csv
+      - ${profile.out}/runs/robustness/results.csv
+    metrics:
+      - ${profile.out}/reports/numbers.json:
+          cache: false
+    outs:
+      - ${profile.out}/reports/study.md:
+          cache: false
+      - ${profile.out}/reports/study.html:
+          cache: false
+      - ${profile.out}/reports/figures

@@ -21,3 +21,8 @@ guide:
   starts: [A, B, C]                   # conf/start/<name>.yaml
   n: 10000
   seed: 0
+study:
+  starts: 100               # random_starts and no_guidance: start pairs (the same for every planner)
+  spread_seeds: 1,2         # random_starts: the learned planners also with these model seeds,
+  spread_starts: 30         # on the first this many starts
+  robustness_starts: 50     # robustness: start pairs per condition
