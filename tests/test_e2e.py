@@ -1,0 +1,113 @@
+"""The whole pipeline, end to end: the quick profile in a temporary git clone.
+
+`dvc repro quick/dvc.yaml` runs every stage (generate, train, evaluate, ablation, guide, the
+three studies, the report) at toy scale; the report's numbers are then recomputed from the
+stage outputs they came from (the per-run files, not the report's own tables), and a second
+`dvc repro` must be a no-op.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+
+def sh(cmd: str, cwd: Path) -> str:
+    env = {**os.environ, "PATH": f"{BIN}:{os.environ['PATH']}", "PYTHONPATH": str(cwd / "src")}
+    res = subprocess.run(cmd, cwd=cwd, shell=True, capture_output=True, text=True, env=env)
+    assert res.returncode == 0, f"{cmd}\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}"
+    return res.stdout + res.stderr
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    """A clone of this checkout (its committed state plus the working tree's edits) after
+    `dvc repro quick/dvc.yaml`; returns (clone root, output of a second repro)."""
+    clone = tmp_path_factory.mktemp("e2e") / "repo"
+    sh(f"git clone -q {ROOT} {clone}", clone.parent)
+    diff = subprocess.run(["git", "diff", "HEAD"], cwd=ROOT, capture_output=True).stdout
+    if diff:  # test the code as it is on disk, not only as last committed
+        subprocess.run(["git", "apply", "-"], cwd=clone, input=diff, check=True)
+    sh("dvc repro quick/dvc.yaml", clone)
+    return clone, sh("dvc repro quick/dvc.yaml", clone)
+
+
+@pytest.mark.slow
+def test_a_second_repro_runs_nothing(quick):
+    clone, rerun = quick
+    assert "Running stage" not in rerun, rerun
+    assert "up to date" in sh("dvc status quick/dvc.yaml", clone)
+    assert not (clone / "data").exists(), "the quick profile wrote outside quick/"
+
+
+@pytest.mark.slow
+def test_the_report_numbers_are_the_stage_outputs(quick):
+    clone, _ = quick
+    q = clone / "quick"
+    numbers = json.loads((q / "reports" / "numbers.json").read_text())
+    assert numbers["profile"] == "quick"
+    report = (q / "reports" / "study.md").read_text()
+
+    # Fig. 4: each outcome is the reason in that run's own summary; planning times are the
+    # medians of the per-step solve times in the runs' trajectory files
+    planners = ["koopman", "nn", "dmd", "edmdc", "model_based"]
+    for p in planners:
+        times = []
+        for s in "ABC":
+            run = q / "runs" / "guide" / p / s
+            assert numbers["guide"][p][s] == json.loads((run / "summary.json").read_text())["reason"]
+            with np.load(run / "trajectory.npz") as z:
+                times.append(z["solve_time"])
+        assert numbers["planning_ms_median"][p] == pytest.approx(
+            1e3 * np.median(np.concatenate(times)), rel=1e-12)
+
+    # Fig. 3: the headline prediction errors are the evaluate stage's, recomputed from its
+    # per-model rows (mean over seeds at the largest N)
+    models = pd.read_csv(q / "metrics" / "prediction_models.csv")
+    for learner, errs in numbers["prediction"].items():
+        rows = models[(models.learner == learner) & (models.n == models.n.max())]
+        assert len(rows) == 2  # the quick profile's two seeds
+        assert errs["pos_10"] == pytest.approx(rows.pos_10.mean(), rel=1e-5)
+
+    # Table 1: the train times and 10-step errors are the models' own metadata
+    for key, row in numbers["table1"].items():
+        learner, n = key.split("/n")
+        meta = [json.loads(f.read_text())["meta"]["metrics"]
+                for f in (q / "models" / learner / f"n{n}").glob("s*/model.json")]
+        assert row["train_seconds"] == pytest.approx(np.mean([m["train_seconds"] for m in meta]),
+                                                     rel=1e-5), key
+        assert row["err_pos_10"] == pytest.approx(np.mean([m["err_pos_10"] for m in meta]),
+                                                  rel=1e-5), key
+
+    # the studies: success counts recounted from one row per closed-loop run
+    for study in ("random_starts", "no_guidance", "robustness"):
+        results = pd.read_csv(q / "runs" / study / "results.csv")
+        assert len(results) and set(results.reason) <= {
+            "reached", "max_steps", "collision_leader", "collision_follower",
+            "follower_infeasible"}
+        for key, rate in numbers[study].items():
+            condition, planner, seed = key.split("/")
+            rows = results[(results.condition == condition) & (results.model_seed == int(seed[1:]))]
+            if planner != "none":
+                rows = rows[rows.planner == planner]
+            assert rate["runs"] == len(rows), key
+            assert rate["successes"] == int((rows.reason == "reached").sum()), key
+            assert rate["successes"] == int(rows.success.sum()), key
+    assert len(pd.read_csv(q / "runs" / "random_starts" / "results.csv")) == 4 * 5 + 2 * 4
+
+    # every claim has a verdict, and the report prints it
+    assert len(numbers["claims"]) == 8
+    for claim, verdict in numbers["claims"].items():
+        assert verdict in ("reproduced", "not reproduced")
+        assert claim in report
+    for fig in ("fig3a_prediction_10.png", "fig3b_single.png", "fig4_guidance.png",
+                "fig5_planning.png"):
+        assert (q / "reports" / "figures" / fig).stat().st_size > 10_000
