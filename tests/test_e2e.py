@@ -63,7 +63,8 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
         times = []
         for s in "ABC":
             run = q / "runs" / "guide" / p / s
-            assert numbers["guide"][p][s] == json.loads((run / "summary.json").read_text())["reason"]
+            summary = json.loads((run / "summary.json").read_text())
+            assert numbers["guide"][p][s] == summary["reason"]
             with np.load(run / "trajectory.npz") as z:
                 times.append(z["solve_time"])
         assert numbers["planning_ms_median"][p] == pytest.approx(
@@ -95,7 +96,8 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
             "follower_infeasible"}
         for key, rate in numbers[study].items():
             condition, planner, seed = key.split("/")
-            rows = results[(results.condition == condition) & (results.model_seed == int(seed[1:]))]
+            rows = results[(results.condition == condition)
+                           & (results.model_seed == int(seed[1:]))]
             if planner != "none":
                 rows = rows[rows.planner == planner]
             assert rate["runs"] == len(rows), key

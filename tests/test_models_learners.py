@@ -227,7 +227,8 @@ def test_learner_configs_are_checked_with_the_key_named():
         models.create("koopman", {"horizn": 3})
     with pytest.raises(ConfigError, match=r"learner\.hidden=\[\]"):
         models.create("nn", {"hidden": []})
-    with pytest.raises(ConfigError, match=r"learner\.activation='sigmoid': expected one of relu, tanh"):
+    with pytest.raises(ConfigError, match=r"learner\.activation='sigmoid': expected one "
+                                          r"of relu, tanh"):
         models.create("nn", {"activation": "sigmoid"})
     with pytest.raises(ConfigError, match=r"learner\.name='nn': expected 'dmd'"):
         models.create("dmd", {"name": "nn"})

@@ -6,11 +6,9 @@ from hypothesis import strategies as st
 
 from stackguide.follower import FollowerCost
 from stackguide.study import (
-    follower_alone,
     perturbed_cost,
     sample_start_pairs,
     wilson_interval,
-    without_leader,
 )
 
 
@@ -48,18 +46,3 @@ def test_perturbed_cost_scales_each_weight_in_range():
                   c.q_align / base.q_align, c.r[0] / base.r[0]]
         assert all(0.7 <= r <= 1.3 for r in ratios)
         assert c.q_leader[0] / base.q_leader[0] == c.q_leader[1] / base.q_leader[1]
-
-
-def test_follower_alone_matches_step_by_step_best_responses(world):
-    from stackguide.follower import best_response
-    from stackguide.world import heading_state
-
-    _, starts = sample_start_pairs(world, 20, seed=1)
-    cost = without_leader(FollowerCost())
-    res = follower_alone(world, cost, starts, max_steps=10)
-    x = heading_state(starts[:, 0], starts[:, 1], starts[:, 2])
-    for _ in range(10):
-        u, _ = best_response(x, np.zeros_like(x), cost, world)
-        x = world.step(x, u)
-    np.testing.assert_allclose(res.positions[:, -1], x[:, :2], atol=1e-12)
-    assert world.is_valid(res.positions).all()

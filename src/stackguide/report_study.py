@@ -19,8 +19,8 @@ from matplotlib.figure import Figure
 
 from stackguide.config import WorldConfig, check_output, require
 from stackguide.plots import animation_frames, draw_world, guidance_grid
-from stackguide.report import Bullets, Code, Document, Figure as FigureBlock, Heading, Paragraph
-from stackguide.report import Table
+from stackguide.report import Bullets, Code, Document, Heading, Paragraph, Table
+from stackguide.report import Figure as FigureBlock
 
 LEARNERS = ("koopman", "nn", "dmd", "edmdc")
 COLOURS = {"koopman": "tab:blue", "nn": "tab:orange", "dmd": "tab:green", "edmdc": "tab:purple",
@@ -125,7 +125,7 @@ def fig_prediction_bars(per_model: pd.DataFrame) -> Figure:
         means, errs = [], []
         for n in sizes:
             v = per_model[(per_model.learner == learner) & (per_model.n == n)].paper_state
-            mean, _, lo, hi = mean_interval(v.to_numpy()) if len(v) else (np.nan,) * 4
+            mean, _, _, hi = mean_interval(v.to_numpy()) if len(v) else (np.nan,) * 4
             means.append(mean)
             errs.append(hi - mean)
         ax.bar(np.arange(len(sizes)) + (i - (len(learners) - 1) / 2) * width, means, width,

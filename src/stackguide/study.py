@@ -3,12 +3,12 @@ perturbed followers, and the follower left alone (no guidance)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 
-from stackguide.follower import FollowerCost, best_response
-from stackguide.world import World, heading_state
+from stackguide.follower import FollowerCost
+from stackguide.world import World
 
 
 def sample_start_pairs(world: World, n: int, seed: int, leader_radius: float = 2.0,
@@ -64,36 +64,3 @@ def without_leader(cost: FollowerCost) -> FollowerCost:
     """The follower's own cost with the leader's terms (distance to her, heading alignment)
     removed: the premise of guidance is that with it alone he does not reach the target."""
     return replace(cost, q_leader=(0.0, 0.0), q_align=0.0)
-
-
-@dataclass(frozen=True)
-class AloneResult:
-    """Follower-alone runs: positions (B, K+1, 2), whether and when each reached the target."""
-
-    positions: np.ndarray
-    reached: np.ndarray
-    steps: np.ndarray
-
-
-def follower_alone(world: World, cost: FollowerCost, starts: np.ndarray, max_steps: int = 150,
-                   reach_radius: float = 0.5) -> AloneResult:
-    """Run the follower with no leader term from starts (B, 3) = [x, y, theta], all at once.
-
-    ``cost`` must not depend on the leader (see ``without_leader``); a run stops counting when
-    he is within ``reach_radius`` of the target.
-    """
-    if any(cost.q_leader) or cost.q_align:
-        raise ValueError("follower_alone needs a cost without leader terms (q_leader = 0, "
-                         "q_align = 0)")
-    x = heading_state(starts[:, 0], starts[:, 1], starts[:, 2])
-    positions = [x[:, :2]]
-    reached = world.distance_to_target(x[:, :2]) <= reach_radius
-    steps = np.where(reached, 0, max_steps)
-    for k in range(1, max_steps + 1):
-        u, ok = best_response(x, x, cost, world)  # the leader argument is ignored by the cost
-        x = np.where(ok[:, None], world.step(x, np.nan_to_num(u)), x)
-        positions.append(x[:, :2])
-        now = world.distance_to_target(x[:, :2]) <= reach_radius
-        steps = np.where(now & ~reached, k, steps)
-        reached |= now
-    return AloneResult(np.stack(positions, axis=1), reached, steps)
