@@ -110,22 +110,26 @@ stages:
       - ${profile.out}/reports/tables/spectrum.csv:
           cache: false
 
-  # Guidance of the true follower: one cell per planner and start. The learned planners and the
-  # model-based baseline are two matrix stages only because their dependencies differ (the
-  # learned ones depend on their trained models; DVC cannot vary a dependency list by item).
+  # Guidance of the true follower: one cell per planner, start and leader problem (`paper`, or
+  # `geodesic`: ours, the target term measured along the shortest free path). The learned
+  # planners and the model-based baseline are two matrix stages only because their
+  # dependencies differ (the learned ones depend on their trained models; DVC cannot vary a
+  # dependency list by item).
   guide:
     wdir: ${profile.wdir}
     matrix:
       planner: ${guide.learned}
       start: ${guide.starts}
+      leader: ${guide.leaders}
     cmd: >-
-      python stages/guide.py planner=${item.planner} start=${item.start}
+      python stages/guide.py planner=${item.planner} start=${item.start} leader=${item.leader}
       model.path=${profile.out}/models/${item.planner}/n${guide.n}/s${guide.seed}
-      out=${profile.out}/runs/guide/${item.planner}/${item.start}
+      out=${profile.out}/runs/guide/${item.leader}/${item.planner}/${item.start}
     deps:
       - stages/guide.py
       - src/stackguide/world.py
       - src/stackguide/follower.py
+      - src/stackguide/leader.py
       - src/stackguide/config.py
       - src/stackguide/guidance.py
       - src/stackguide/plots.py
@@ -144,18 +148,20 @@ stages:
           - guide.n
           - guide.seed
     outs:
-      - ${profile.out}/runs/guide/${item.planner}/${item.start}
+      - ${profile.out}/runs/guide/${item.leader}/${item.planner}/${item.start}
   guide_model_based:
     wdir: ${profile.wdir}
     matrix:
       start: ${guide.starts}
+      leader: ${guide.leaders}
     cmd: >-
-      python stages/guide.py planner=model_based start=${item.start}
-      out=${profile.out}/runs/guide/model_based/${item.start}
+      python stages/guide.py planner=model_based start=${item.start} leader=${item.leader}
+      out=${profile.out}/runs/guide/${item.leader}/model_based/${item.start}
     deps:
       - stages/guide.py
       - src/stackguide/world.py
       - src/stackguide/follower.py
+      - src/stackguide/leader.py
       - src/stackguide/config.py
       - src/stackguide/guidance.py
       - src/stackguide/plots.py
@@ -168,8 +174,7 @@ stages:
       - conf/planner/model_based.yaml
       - conf/start/${item.start}.yaml
     outs:
-      - ${profile.out}/runs/guide/model_based/${item.start}
-
+      - ${profile.out}/runs/guide/${item.leader}/model_based/${item.start}
   # Open-loop prediction errors of every trained model on the fixed held-out 20%.
   evaluate:
     wdir: ${profile.wdir}
@@ -238,6 +243,7 @@ stages:
       - src/stackguide/guidance.py
       - src/stackguide/world.py
       - src/stackguide/follower.py
+      - src/stackguide/leader.py
       - src/stackguide/config.py
       - src/stackguide/planners
       - src/stackguide/models
@@ -264,6 +270,44 @@ stages:
       - ${profile.out}/runs/random_starts/summary.csv:
           cache: false
       - ${profile.out}/runs/random_starts/trajectories.npz
+
+  # The same starts with the geodesic target cost (conf/random_starts_geodesic.yaml).
+  random_starts_geodesic:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/random_starts.py --config-name random_starts_geodesic
+      starts.count=${study.starts} models.dir=${profile.out}/models models.n=${guide.n}
+      models.seed=${guide.seed} out=${profile.out}/runs/random_starts_geodesic
+    deps:
+      - stages/random_starts.py
+      - src/stackguide/campaign.py
+      - src/stackguide/guidance.py
+      - src/stackguide/world.py
+      - src/stackguide/follower.py
+      - src/stackguide/leader.py
+      - src/stackguide/config.py
+      - src/stackguide/planners
+      - src/stackguide/models
+      - conf/random_starts_geodesic.yaml
+      - conf/world
+      - conf/follower
+      - conf/leader
+      - conf/planner
+      - ${profile.out}/models/koopman/n${guide.n}
+    params:
+      - ${profile.params}:
+          - study.starts
+          - guide.n
+          - guide.seed
+    metrics:
+      - ${profile.out}/runs/random_starts_geodesic/summary.json:
+          cache: false
+    outs:
+      - ${profile.out}/runs/random_starts_geodesic/results.csv:
+          cache: false
+      - ${profile.out}/runs/random_starts_geodesic/summary.csv:
+          cache: false
+      - ${profile.out}/runs/random_starts_geodesic/trajectories.npz
 
   no_guidance:
     wdir: ${profile.wdir}
@@ -354,6 +398,8 @@ stages:
       - ${profile.out}/runs/random_starts/summary.csv
       - ${profile.out}/runs/random_starts/results.csv
       - ${profile.out}/runs/random_starts/trajectories.npz
+      - ${profile.out}/runs/random_starts_geodesic/summary.csv
+      - ${profile.out}/runs/random_starts_geodesic/results.csv
       - ${profile.out}/runs/no_guidance/summary.csv
       - ${profile.out}/runs/no_guidance/results.csv
       - ${profile.out}/runs/robustness/summary.csv

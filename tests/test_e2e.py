@@ -59,16 +59,17 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
     # Fig. 4: each outcome is the reason in that run's own summary; planning times are the
     # medians of the per-step solve times in the runs' trajectory files
     planners = ["koopman", "nn", "dmd", "edmdc", "model_based"]
-    for p in planners:
-        times = []
-        for s in "ABC":
-            run = q / "runs" / "guide" / p / s
-            summary = json.loads((run / "summary.json").read_text())
-            assert numbers["guide"][p][s] == summary["reason"]
-            with np.load(run / "trajectory.npz") as z:
-                times.append(z["solve_time"])
-        assert numbers["planning_ms_median"][p] == pytest.approx(
-            1e3 * np.median(np.concatenate(times)), rel=1e-12)
+    for leader, suffix in (("paper", ""), ("geodesic", "_geodesic")):
+        for p in planners:
+            times = []
+            for s in "ABC":
+                run = q / "runs" / "guide" / leader / p / s
+                summary = json.loads((run / "summary.json").read_text())
+                assert numbers["guide" + suffix][p][s] == summary["reason"]
+                with np.load(run / "trajectory.npz") as z:
+                    times.append(z["solve_time"])
+            assert numbers["planning_ms_median" + suffix][p] == pytest.approx(
+                1e3 * np.median(np.concatenate(times)), rel=1e-12)
 
     # Fig. 3: the headline prediction errors are the evaluate stage's, recomputed from its
     # per-model rows (mean over seeds at the largest N)
@@ -89,7 +90,7 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
                                                   rel=1e-5), key
 
     # the studies: success counts recounted from one row per closed-loop run
-    for study in ("random_starts", "no_guidance", "robustness"):
+    for study in ("random_starts", "random_starts_geodesic", "no_guidance", "robustness"):
         results = pd.read_csv(q / "runs" / study / "results.csv")
         assert len(results) and set(results.reason) <= {
             "reached", "max_steps", "collision_leader", "collision_follower",
@@ -104,6 +105,7 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
             assert rate["successes"] == int((rows.reason == "reached").sum()), key
             assert rate["successes"] == int(rows.success.sum()), key
     assert len(pd.read_csv(q / "runs" / "random_starts" / "results.csv")) == 4 * 5 + 2 * 4
+    assert len(pd.read_csv(q / "runs" / "random_starts_geodesic" / "results.csv")) == 4 * 2
 
     # every claim has a verdict, and the report prints it
     assert len(numbers["claims"]) == 8

@@ -8,3 +8,5 @@ q_target_far: [0.1, 0.1]        # Q2 otherwise: go back to the follower
 switch_distance: 1.0            # lambda
 stand_in_order: 16              # p-norm order of the smooth obstacle stand-in (even)
 safety_margin: 0.001            # extra clearance kept on the stand-in and the box
+target_cost: euclidean          # the paper's ||pL_t - target||^2_Q2; `geodesic` in leader/geodesic.yaml
+field_spacing: 0.1              # grid of the geodesic distance field (unused by `euclidean`)

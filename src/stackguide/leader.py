@@ -1,5 +1,7 @@
 """Leader trajectory generators for the data stage: random feasible controls and goal-directed
-paths steered by one distance field computed from the (fixed) target.
+paths steered by one distance field computed from the (fixed) target. The same field, made
+continuous and smooth (``DistanceField.smooth_sym``), is the planners' optional geodesic
+target cost.
 
 Both keep every leader state valid: the speed is capped by the largest collision-free step along
 the heading (``World.max_free_step``), so each straight Euler step stays in the free space.
@@ -75,6 +77,26 @@ class DistanceField:
                + (1 - fx) * fy * v[i0, j0 + 1] + fx * fy * v[i0 + 1, j0 + 1])
         outside = (g[..., 0] < 0) | (g[..., 0] > n - 1) | (g[..., 1] < 0) | (g[..., 1] > n - 1)
         return np.where(outside, self.blocked_value, out)
+
+    def filled(self) -> np.ndarray:
+        """The values (G, G) with each blocked node set to the value of its nearest free node
+        plus the distance to that node: continuous everywhere, so an interpolant of it has no
+        cliff at the obstacles (which the planners keep clear of by constraints anyway)."""
+        from scipy import ndimage
+
+        blocked = self.values >= self.blocked_value
+        gap, (i, j) = ndimage.distance_transform_edt(blocked, return_distances=True,
+                                                     return_indices=True)
+        return np.where(blocked, self.values[i, j] + gap * self.spacing, self.values)
+
+    def smooth_sym(self):
+        """casadi Function p (2, 1) -> (1, 1): the cubic B-spline through ``filled()``, twice
+        continuously differentiable, for gradient-based planners."""
+        import casadi as ca
+
+        grid = list(np.arange(self.values.shape[0]) * self.spacing)
+        return ca.interpolant("geodesic", "bspline", [grid, grid],
+                              self.filled().ravel(order="F"))
 
 
 @dataclass(frozen=True)

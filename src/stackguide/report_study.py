@@ -8,6 +8,7 @@ report also writes ``numbers.json``, the headline numbers it printed, so tests a
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import dataclass, field
@@ -23,6 +24,7 @@ from stackguide.report import Bullets, Code, Document, Heading, Paragraph, Table
 from stackguide.report import Figure as FigureBlock
 
 LEARNERS = ("koopman", "nn", "dmd", "edmdc")
+STUDIES = ("random_starts", "random_starts_geodesic", "no_guidance", "robustness")
 COLOURS = {"koopman": "tab:blue", "nn": "tab:orange", "dmd": "tab:green", "edmdc": "tab:purple",
            "model_based": "tab:red", "koopman_paper": "tab:gray"}
 
@@ -44,6 +46,8 @@ class ReportConfig:
     runs: str = "runs"
     planners: list[str] = field(default_factory=lambda: [*LEARNERS, "model_based"])
     starts: list[str] = field(default_factory=lambda: ["A", "B", "C"])
+    # leader problems (conf/leader/<name>): the first is the paper's, judged against its claims
+    leaders: list[str] = field(default_factory=lambda: ["paper", "geodesic"])
     detail_start: str = "C"  # the paper's Fig. 5 start
     speedup_rule: float = 0.5  # Koopman's median planning time at most this x the baseline's
     gif: GifConfig = field(default_factory=GifConfig)
@@ -56,6 +60,8 @@ class ReportConfig:
         require(0 < self.speedup_rule <= 1, "speedup_rule", self.speedup_rule, "in (0, 1]")
         require("koopman" in self.planners and "model_based" in self.planners, "planners",
                 list(self.planners), "a list including koopman and model_based")
+        require(len(self.leaders) >= 1 and self.leaders[0] == "paper", "leaders",
+                list(self.leaders), "a list starting with paper (the paper's leader problem)")
         check_output(str(Path(self.out) / "study.md"), "out")
 
 
@@ -85,24 +91,23 @@ class Inputs:
     steps: pd.DataFrame  # evaluate: per learner, n, k over seeds
     per_model: pd.DataFrame  # evaluate: one row per model
     single: pd.DataFrame  # evaluate: one trajectory step by step
-    guide: dict  # (planner, start) -> {"summary": dict, "traj": dict of arrays}
+    guide: dict  # leader -> (planner, start) -> {"summary": dict, "traj": dict of arrays}
     studies: dict  # name -> {"summary": DataFrame, "results": DataFrame}
     ablation: pd.DataFrame
 
     @classmethod
     def load(cls, cfg: ReportConfig) -> Inputs:
         tables, metrics, runs = Path(cfg.tables), Path(cfg.metrics), Path(cfg.runs)
-        guide = {}
-        for planner in cfg.planners:
-            for start in cfg.starts:
-                folder = runs / "guide" / planner / start
-                with np.load(folder / "trajectory.npz") as z:
-                    traj = {k: z[k] for k in z.files}
-                guide[(planner, start)] = {
-                    "summary": json.loads((folder / "summary.json").read_text()), "traj": traj}
+        guide: dict = {leader: {} for leader in cfg.leaders}
+        for leader, planner, start in itertools.product(cfg.leaders, cfg.planners, cfg.starts):
+            folder = runs / "guide" / leader / planner / start
+            with np.load(folder / "trajectory.npz") as z:
+                traj = {k: z[k] for k in z.files}
+            guide[leader][(planner, start)] = {
+                "summary": json.loads((folder / "summary.json").read_text()), "traj": traj}
         studies = {name: {"summary": pd.read_csv(runs / name / "summary.csv"),
                           "results": pd.read_csv(runs / name / "results.csv")}
-                   for name in ("random_starts", "no_guidance", "robustness")}
+                   for name in STUDIES}
         return cls(pd.read_csv(tables / "table1.csv"), pd.read_csv(tables / "spectrum.csv"),
                    pd.read_csv(metrics / "prediction_steps.csv"),
                    pd.read_csv(metrics / "prediction_models.csv"),
@@ -236,7 +241,7 @@ def claims(inp: Inputs, cfg: ReportConfig, n_max: int) -> list[dict]:
         " / ".join(num(v) for v in t1.sort_values("n").lifted_train_mean) +
         " (lifted loss, the paper's measure)",
         "the paper's lifted training loss varies by less than 10% across N", spread < 0.10)
-    g = inp.guide
+    g = inp.guide["paper"]
     reached = {p: [s for s in cfg.starts if g[(p, s)]["summary"]["success"]]
                for p in cfg.planners}
     add("Koopman guides the follower to the destination from all three starts (Fig. 4)",
@@ -364,43 +369,26 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
                           f"set, N = {n_max}: mean [95% CI] over seeds"))
 
     # --- guidance
-    runs = {key: (v["traj"]["xl"], v["traj"]["xf"],
-                  f"{v['summary']['reason']} ({v['summary']['steps']})")
-            for key, v in inp.guide.items()}
+    paper = inp.guide["paper"]
     doc.add(Heading("Guidance from the paper's starts (Fig. 4)"), Paragraph(
         "Algorithm 1 closed on the true follower (exact best response), at most 150 steps; "
         "success is the follower within 0.5 of the destination with no collision. Learned "
-        f"planners use the seed-0 models at N = {n_max}. Source: `runs/guide/` (stage `guide`)."),
-        FigureBlock(save(guidance_grid(world, runs, cfg.planners, cfg.starts),
+        f"planners use the seed-0 models at N = {n_max}. Source: `runs/guide/paper/` (stage "
+        "`guide`)."),
+        FigureBlock(save(guidance_grid(world, _paths(paper), cfg.planners, cfg.starts),
                          "fig4_guidance.png"),
-                    "Fig. 4: leader (blue) and follower (red) paths, one row per planner"))
-    rows = []
-    for p in cfg.planners:
-        row = [p]
-        for s in cfg.starts:
-            sm = inp.guide[(p, s)]["summary"]
-            row.append(f"{sm['reason']}, {sm['steps']} steps, {num(sm['final_distance'])} "
-                       f"from goal")
-        rows.append(row)
-        numbers.setdefault("guide", {})[p] = {
-            s: inp.guide[(p, s)]["summary"]["reason"] for s in cfg.starts}
-    doc.add(Table(["planner", *cfg.starts], rows, caption="Outcome of each planner and start"))
-    rows = []
-    for p in cfg.planners:
-        ms = 1e3 * np.concatenate([inp.guide[(p, s)]["traj"]["solve_time"] for s in cfg.starts])
-        fails = sum(inp.guide[(p, s)]["summary"]["failed_solves"] for s in cfg.starts)
-        rows.append([p, num(float(np.median(ms))), num(float(np.percentile(ms, 95))),
-                     num(float(ms.max())), str(len(ms)), str(fails)])
-        numbers.setdefault("planning_ms_median", {})[p] = float(np.median(ms))
-    doc.add(Table(["planner", "median [ms]", "p95 [ms]", "max [ms]", "steps", "failed solves"],
-                  rows, caption="Planning time per step over the three starts"))
+                    "Fig. 4: leader (blue) and follower (red) paths, one row per planner"),
+        _outcome_table(paper, cfg.planners, cfg.starts),
+        _planning_table(paper, cfg.planners, cfg.starts))
+    numbers["guide"] = _outcomes(paper, cfg.planners, cfg.starts)
+    numbers["planning_ms_median"] = _planning_medians(paper, cfg.planners, cfg.starts)
     leader_r = [2.0, 1.0]
     doc.add(Heading(f"Planning time and control cost from start {cfg.detail_start} (Fig. 5)"),
-            FigureBlock(save(fig_planning(inp.guide, cfg.planners, cfg.detail_start, leader_r),
+            FigureBlock(save(fig_planning(paper, cfg.planners, cfg.detail_start, leader_r),
                              "fig5_planning.png"),
                         "Fig. 5: (a) planning time per step, (b) cumulative leader control cost"))
-    frames = animation_frames(world, inp.guide[(cfg.gif.planner, cfg.gif.start)]["traj"]["xl"],
-                              inp.guide[(cfg.gif.planner, cfg.gif.start)]["traj"]["xf"],
+    frames = animation_frames(world, paper[(cfg.gif.planner, cfg.gif.start)]["traj"]["xl"],
+                              paper[(cfg.gif.planner, cfg.gif.start)]["traj"]["xf"],
                               f"{cfg.gif.planner}, start {cfg.gif.start}")
     gif = figs / f"guidance_{cfg.gif.planner}_{cfg.gif.start}.gif"
     frames[0].save(gif, save_all=True, append_images=frames[1:], duration=80, loop=0)
@@ -440,6 +428,30 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
         _study_table(rb))
     numbers["robustness"] = _rates(rb)
 
+    for leader in cfg.leaders[1:]:
+        runs_l = inp.guide[leader]
+        doc.add(Heading(f"Beyond the paper: the {leader} target cost"), Paragraph(
+            "The paper's leader cost pulls her along the straight line to the destination, "
+            "which has local minima wherever an obstacle faces the destination (the leader "
+            "parks at the diamond's vertex from B). Here the target term is instead the "
+            "shortest obstacle-free path length to the destination (a Dijkstra distance field "
+            "smoothed by a cubic B-spline, conf/leader/geodesic.yaml); everything else is "
+            f"unchanged. Source: `runs/guide/{leader}/`."),
+            FigureBlock(save(guidance_grid(world, _paths(runs_l), cfg.planners, cfg.starts),
+                             f"guidance_{leader}.png"),
+                        f"Guidance with the {leader} target cost, one row per planner"),
+            _outcome_table(runs_l, cfg.planners, cfg.starts),
+            _planning_table(runs_l, cfg.planners, cfg.starts))
+        numbers[f"guide_{leader}"] = _outcomes(runs_l, cfg.planners, cfg.starts)
+        numbers[f"planning_ms_median_{leader}"] = _planning_medians(runs_l, cfg.planners,
+                                                                    cfg.starts)
+    geo = inp.studies["random_starts_geodesic"]["summary"]
+    doc.add(Paragraph(
+        "The random-start study's start pairs with the geodesic target cost, Koopman and the "
+        "baseline. Source: `runs/random_starts_geodesic/` (stage `random_starts_geodesic`)."),
+        _study_table(geo))
+    numbers["random_starts_geodesic"] = _rates(geo)
+
     ab = inp.ablation
     doc.add(Heading("Beyond the paper: ablation koopman vs koopman_paper"), Paragraph(
         "The fast preset (state-space rollout loss, least-squares initial A, B, full-batch "
@@ -460,6 +472,44 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
             "Each model folder's `model.json` names the MLflow run that trained it; each "
             "guidance `summary.json` names its run."]))
     return doc, numbers
+
+
+def _paths(runs: dict) -> dict:
+    """(planner, start) -> (leader xy, follower xy, label) for ``guidance_grid``."""
+    return {key: (v["traj"]["xl"], v["traj"]["xf"],
+                  f"{v['summary']['reason']} ({v['summary']['steps']})")
+            for key, v in runs.items()}
+
+
+def _outcomes(runs: dict, planners: list[str], starts: list[str]) -> dict:
+    return {p: {s: runs[(p, s)]["summary"]["reason"] for s in starts} for p in planners}
+
+
+def _outcome_table(runs: dict, planners: list[str], starts: list[str]) -> Table:
+    rows = [[p, *(f"{runs[(p, s)]['summary']['reason']}, {runs[(p, s)]['summary']['steps']} "
+                  f"steps, {num(runs[(p, s)]['summary']['final_distance'])} from goal"
+                  for s in starts)] for p in planners]
+    return Table(["planner", *starts], rows, caption="Outcome of each planner and start")
+
+
+def _solve_ms(runs: dict, planner: str, starts: list[str]) -> np.ndarray:
+    """Planning time per step [ms] of one planner over the given starts, concatenated."""
+    return 1e3 * np.concatenate([runs[(planner, s)]["traj"]["solve_time"] for s in starts])
+
+
+def _planning_medians(runs: dict, planners: list[str], starts: list[str]) -> dict:
+    return {p: float(np.median(_solve_ms(runs, p, starts))) for p in planners}
+
+
+def _planning_table(runs: dict, planners: list[str], starts: list[str]) -> Table:
+    rows = []
+    for p in planners:
+        ms = _solve_ms(runs, p, starts)
+        fails = sum(runs[(p, s)]["summary"]["failed_solves"] for s in starts)
+        rows.append([p, num(float(np.median(ms))), num(float(np.percentile(ms, 95))),
+                     num(float(ms.max())), str(len(ms)), str(fails)])
+    return Table(["planner", "median [ms]", "p95 [ms]", "max [ms]", "steps", "failed solves"],
+                 rows, caption="Planning time per step over the three starts")
 
 
 def _cell(v) -> str:

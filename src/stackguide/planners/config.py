@@ -21,7 +21,7 @@ from stackguide.config import (
     require,
 )
 from stackguide.planners.model_based import BarrierSpec
-from stackguide.planners.ocp import SOLVERS, LeaderSpec, SolverSpec
+from stackguide.planners.ocp import SOLVERS, TARGET_COSTS, LeaderSpec, SolverSpec
 from stackguide.world import World, heading_state
 
 PLANNER_KINDS = ("learned", "model_based")
@@ -39,7 +39,8 @@ def _diag(key: str, value, nonnegative: bool = True) -> tuple[float, float]:
 @dataclass
 class LeaderConfig:
     """The leader's horizon problem (paper: T = 5, Q1 = diag(2,2), R = diag(2,1), Q2 switched
-    at lambda = 1 between diag(1,1) near the follower and diag(0.1,0.1) away from him)."""
+    at lambda = 1 between diag(1,1) near the follower and diag(0.1,0.1) away from him).
+    ``target_cost`` is the paper's "euclidean" or our "geodesic" (see planners.ocp)."""
 
     horizon: int = 5
     q_follower: list[float] = field(default_factory=lambda: [2.0, 2.0])
@@ -49,6 +50,8 @@ class LeaderConfig:
     switch_distance: float = 1.0
     stand_in_order: int = 16
     safety_margin: float = 1e-3
+    target_cost: str = "euclidean"
+    field_spacing: float = 0.1
 
     def build(self, key: str = "leader") -> LeaderSpec:
         require(1 <= self.horizon <= 50, f"{key}.horizon", self.horizon, "an integer in 1..50")
@@ -60,11 +63,16 @@ class LeaderConfig:
                 f"{key}.stand_in_order", self.stand_in_order, "an even integer >= 2")
         require(0 <= self.safety_margin < 0.5, f"{key}.safety_margin", self.safety_margin,
                 "a number in [0, 0.5)")
+        require(self.target_cost in TARGET_COSTS, f"{key}.target_cost", self.target_cost,
+                f"one of {', '.join(TARGET_COSTS)}")
+        require(0.01 <= self.field_spacing <= 0.5, f"{key}.field_spacing", self.field_spacing,
+                "a grid spacing in [0.01, 0.5] m")
         return LeaderSpec(int(self.horizon), _diag(f"{key}.q_follower", self.q_follower), r,
                           _diag(f"{key}.q_target_near", self.q_target_near),
                           _diag(f"{key}.q_target_far", self.q_target_far),
                           float(self.switch_distance), int(self.stand_in_order),
-                          float(self.safety_margin))
+                          float(self.safety_margin), self.target_cost,
+                          float(self.field_spacing))
 
 
 @dataclass

@@ -10,7 +10,11 @@ constants of the problem, so a planner minimises
 where p^F_t is the planner's prediction of the follower (a learned model, or the model-based
 follower) and Q2 is a parameter: ``q_target_near`` when the current leader-follower distance is
 at most ``switch_distance`` (head to the destination), else ``q_target_far`` (return to the
-follower). For t = 1..T the leader keeps the smooth outer obstacle stand-in
+follower). With ``target_cost = "geodesic"`` (ours, not the paper's) the target term is
+mean(Q2) d(p^L_t)^2 instead, d the shortest obstacle-free path length to the destination
+(``leader.DistanceField`` on a grid of ``field_spacing``, smoothed by a cubic B-spline): the
+straight-line term has local minima behind every obstacle that faces the destination.
+For t = 1..T the leader keeps the smooth outer obstacle stand-in
 (``planners.shapes``) and the box, both with an extra ``safety_margin``, so a solution that
 meets them to solver tolerance is valid under the exact clearance.
 
@@ -41,6 +45,16 @@ from stackguide.world import World
 log = logging.getLogger(__name__)
 
 SOLVERS = ("sqp_qpoases", "sqp_qpoases_gn", "sqp_osqp", "ipopt", "ipopt_warm", "fatrop")
+TARGET_COSTS = ("euclidean", "geodesic")
+
+
+@functools.lru_cache(maxsize=4)
+def geodesic_distance_sym(world: World, spacing: float):
+    """The smooth geodesic distance to ``world.target`` as a casadi Function (2, 1) -> (1, 1);
+    built once per world and grid (a Dijkstra pass and a B-spline fit, ~0.1 s at 0.1 m)."""
+    from stackguide.leader import DistanceField
+
+    return DistanceField.compute(world, spacing=spacing, clearance=0.0).smooth_sym()
 
 
 @dataclass(frozen=True)
@@ -55,6 +69,8 @@ class LeaderSpec:
     switch_distance: float = 1.0
     stand_in_order: int = 16
     safety_margin: float = 1e-3
+    target_cost: str = "euclidean"  # one of TARGET_COSTS
+    field_spacing: float = 0.1  # grid of the geodesic distance field (m)
 
     def q_target(self, xl: np.ndarray, xf: np.ndarray) -> np.ndarray:
         """Q2 diagonal (2,) for the current leader and follower states (4,) each."""
@@ -108,14 +124,21 @@ class LeaderHorizon:
     def residuals(self, pf: list, q_target):
         """The objective as a sum of squares, f = ||r||^2, for predicted follower positions
         pf[t-1] = p^F_t (2, 1), t = 1..T, and the Q2 diagonal q_target (2, 1) (a parameter):
-        r = [sqrt(R) u_t; sqrt(Q1) (p^L_t - p^F_t); sqrt(Q2) (p^L_t - target)]."""
+        r = [sqrt(R) u_t; sqrt(Q1) (p^L_t - p^F_t); sqrt(Q2) (p^L_t - target)], the last block
+        sqrt(mean(Q2)) d(p^L_t) for the geodesic target cost."""
         s = self.spec
         sqrt_r, sqrt_q1 = ca.sqrt(ca.DM(s.r)), ca.sqrt(ca.DM(s.q_follower))
-        sqrt_q2, target = ca.sqrt(q_target), ca.DM(self.world.target)
+        geodesic = s.target_cost == "geodesic"
+        if geodesic:
+            distance = geodesic_distance_sym(self.world, s.field_spacing)
+            sqrt_q2 = ca.sqrt(ca.sum1(q_target) / 2)
+        else:
+            sqrt_q2, target = ca.sqrt(q_target), ca.DM(self.world.target)
         r = [sqrt_r * self.control(t) for t in range(s.horizon)]
         for t in range(1, s.horizon + 1):
             pl = self.states[t][:2]
-            r += [sqrt_q1 * (pl - pf[t - 1]), sqrt_q2 * (pl - target)]
+            r += [sqrt_q1 * (pl - pf[t - 1]),
+                  sqrt_q2 * (distance(pl) if geodesic else pl - target)]
         return ca.vertcat(*r)
 
     def control_bounds(self) -> tuple[np.ndarray, np.ndarray]:

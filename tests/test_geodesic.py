@@ -1,0 +1,81 @@
+"""The geodesic target cost: the smoothed distance field against independent truths (the
+straight-line distance where nothing is in the way, the Dijkstra values it interpolates), and
+the leader problem built on it against its numpy definition."""
+
+import casadi as ca
+import numpy as np
+import pytest
+from planning_helpers import dmd_model
+
+from stackguide.config import ConfigError
+from stackguide.leader import DistanceField
+from stackguide.planners import LeaderSpec, LearnedPlanner, SolverSpec
+from stackguide.planners.config import LeaderConfig
+from stackguide.planners.ocp import geodesic_distance_sym, rollout
+from stackguide.world import World
+
+
+def test_without_obstacles_the_geodesic_distance_is_the_straight_line():
+    world = World(obstacles=())
+    d = geodesic_distance_sym(world, 0.1)
+    rng = np.random.default_rng(0)
+    for p in rng.uniform(0.2, 9.8, (200, 2)):
+        straight = np.hypot(*(p - np.asarray(world.target)))
+        # the 16-neighbour grid overestimates a straight line by at most ~2.7%
+        assert float(d(p)) == pytest.approx(straight, rel=0.03, abs=0.02)
+
+
+def test_the_spline_passes_through_the_field_and_the_fill_is_continuous_at_obstacles(world):
+    field = DistanceField.compute(world, spacing=0.1, clearance=0.0)
+    d = geodesic_distance_sym(world, 0.1)
+    free = field.values < field.blocked_value
+    i, j = np.nonzero(free)
+    pick = np.random.default_rng(1).choice(len(i), 300, replace=False)
+    for a, b in zip(i[pick], j[pick], strict=True):
+        assert float(d([a * 0.1, b * 0.1])) == pytest.approx(field.values[a, b], abs=1e-6)
+    filled = field.filled()
+    np.testing.assert_array_equal(filled[free], field.values[free])
+    # a free node and its blocked neighbour differ by a few spacings, not by the blocked value
+    # (~40): the fill is the nearest free node's value plus the distance to it
+    assert field.blocked_value > 30
+    for axis in (0, 1):
+        step = np.abs(np.diff(filled, axis=axis))
+        edge = np.diff(free.astype(int), axis=axis) != 0
+        assert edge.sum() > 100 and step[edge].max() <= 4 * 0.1
+
+
+def test_behind_an_obstacle_the_geodesic_distance_is_longer_than_the_straight_line(world):
+    d = geodesic_distance_sym(world, 0.1)
+    behind = np.array([4.5, 7.5])  # the diamond (centre (6, 8)) is on its line to (9, 9)
+    assert world.is_valid(behind)
+    straight = np.hypot(*(behind - np.asarray(world.target)))
+    assert float(d(behind)) > straight + 0.05
+
+
+def test_geodesic_leader_problem_equals_its_definition(world):
+    """The planner's objective with the geodesic target term equals the cost written out in
+    numpy with the field's own interpolation (the paper's terms unchanged)."""
+    spec = LeaderSpec(target_cost="geodesic")
+    planner = LearnedPlanner(dmd_model(), world, spec, SolverSpec("ipopt", fallback=""))
+    d = geodesic_distance_sym(world, spec.field_spacing)
+    rng = np.random.default_rng(2)
+    xl = np.array([3.0, 5.0, 1.0, 0.0])
+    xf = np.array([2.5, 5.5, 1.0, 0.0])
+    ul = rng.uniform([0, -1], [1.5, 1], (spec.horizon, 2))
+    q2 = np.array([1.0, 0.5])  # the geodesic term weighs d^2 by mean(Q2) = 0.75
+    xl_traj = rollout(world, xl, ul)
+    pf = planner.model.rollout(xf[None], xl_traj[None, :-1], ul[None])[0, :, :2]
+    want = (spec.control_cost(ul).sum()
+            + sum(2.0 * np.sum((xl_traj[t, :2] - pf[t - 1]) ** 2)
+                  + 0.75 * float(d(xl_traj[t, :2])) ** 2 for t in range(1, spec.horizon + 1)))
+    f = ca.Function("f", [planner.nlp.x, planner.nlp.p], [planner.nlp.f])
+    got = float(f(ul.ravel(), planner.parameters(xl, xf, q2)))
+    assert got == pytest.approx(want, rel=1e-9)
+
+
+def test_an_unknown_target_cost_is_named():
+    with pytest.raises(ConfigError, match=r"leader\.target_cost='manhattan': expected one of "
+                                          r"euclidean, geodesic"):
+        LeaderConfig(target_cost="manhattan").build()
+    with pytest.raises(ConfigError, match=r"leader\.field_spacing=0\.0"):
+        LeaderConfig(target_cost="geodesic", field_spacing=0.0).build()
