@@ -26,6 +26,7 @@ shifted by one step, primal and dual. Solver candidates are named in ``SOLVERS``
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import logging
 import os
@@ -357,6 +358,11 @@ class HorizonPlanner(ABC):
     label = "planner"
 
     def __init__(self, world: World, leader: LeaderSpec, solver: SolverSpec, nlp: HorizonNLP):
+        if solver.jit and leader.target_cost == "geodesic":
+            # the B-spline's 10^4 coefficients are compiled into every derivative: 76 s of gcc
+            # for the baseline, for a gain of a few ms per step (docs/results.md)
+            log.info("%s: jit skipped for the geodesic target cost", self.label)
+            solver = dataclasses.replace(solver, jit=False)
         self.world, self.leader, self.solver_spec = world, leader, solver
         self.nlp = nlp
         self.solver = HorizonSolver(nlp, solver, self.label)
