@@ -80,22 +80,52 @@ def sh(cmd, cwd, **env):
     return res.stdout + res.stderr
 
 
+def tracked_runs() -> dict[str, int]:
+    """Runs per experiment in the test's MLflow store (the autouse fixture's, which the
+    stages run by dvc inherit through MLFLOW_TRACKING_URI)."""
+    import mlflow
+
+    client = mlflow.MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    return {e.name: len(client.search_runs([e.experiment_id]))
+            for e in client.search_experiments() if e.name != "Default"}
+
+
+def shrink_study(params: Path) -> None:
+    """params.yaml of a clone at toy scale: 60 trajectories, one dmd cell of one seed."""
+    import yaml
+
+    p = yaml.safe_load(params.read_text())
+    p["data"].update(n=60, length=10)
+    p["train"].update(learners=["dmd"], sizes=[40], seeds="0")
+    params.write_text(yaml.safe_dump(p, sort_keys=False))
+
+
 @pytest.mark.slow
-def test_a_second_clone_pulls_data_from_a_dvc_remote_instead_of_recomputing(tmp_path):
+def test_a_second_clone_pulls_data_and_models_from_a_dvc_remote_instead_of_recomputing(
+        tmp_path):
+    # Only the top-level pipeline's generate and one train cell: quick/dvc.yaml's outputs (its
+    # dvc.lock is committed) are in no remote, so a bare `dvc pull` would fail on them.
     a, b, remote = tmp_path / "a", tmp_path / "b", tmp_path / "remote"
+    targets = "generate train@dmd-40"
     sh(f"git clone -q {ROOT} {a}", tmp_path)
     sh("git config user.email t@t && git config user.name t", a)
-    params = (a / "params.yaml").read_text().replace("n: 10000", "n: 60")
-    (a / "params.yaml").write_text(params)
-    sh("dvc repro generate", a)
-    sh(f"dvc remote add -d shared {remote} && dvc push", a)
-    sh("git add -A && git commit -qm 'small data, shared remote'", a)
+    shrink_study(a / "params.yaml")
+    built = sh(f"dvc repro {targets}", a)
+    assert built.count("Running stage") == 2, built
+    model = Path("models/dmd/n40/s0")
+    assert (a / model / "model.safetensors").is_file()
+    before = tracked_runs()
+    assert before == {"generate": 1, "train": 2}, before  # a train cell: the sweep + its run
+    sh(f"dvc remote add -d shared {remote} && dvc push {targets}", a)
+    sh("git add -A && git commit -qm 'toy study, shared remote'", a)
+
     sh(f"git clone -q {a} {b}", tmp_path)
-    out = sh("dvc pull", b)
-    assert (b / "data" / "interactions.npz").read_bytes() == (
-        a / "data" / "interactions.npz").read_bytes()
-    status = sh("dvc status", b)
+    assert not (b / "data" / "interactions.npz").exists() and not (b / model).exists()
+    sh(f"dvc pull {targets}", b)
+    for f in ("data/interactions.npz", model / "model.safetensors", model / "model.json"):
+        assert (b / f).read_bytes() == (a / f).read_bytes(), f
+    status = sh(f"dvc status {targets}", b)
     assert "up to date" in status, status
-    rerun = sh("dvc repro generate", b)
+    rerun = sh(f"dvc repro {targets}", b)
     assert "Running stage" not in rerun, rerun
-    assert "interactions.npz" in out or "added" in out.lower()
+    assert tracked_runs() == before  # nothing was generated or trained in the clone
