@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,12 @@ from stackguide.io import OutputError
 from stackguide.tracking import Terminated, ensure_store, install_signal_handlers
 
 log = logging.getLogger("stackguide")
+
+# conf/hydra/launcher/joblib.yaml shadows the joblib plugin's config of the same name on
+# purpose (dvc.yaml asks for hydra/launcher=joblib); Hydra validates it against the plugin's
+# schema and says so on every multirun. The file is complete without that schema.
+warnings.filterwarnings("ignore", category=UserWarning,
+                        message=r"\s*'hydra/launcher/joblib' is validated against ConfigStore")
 
 def _conf_dir() -> Path:
     """conf/ of the checkout the running stage script lives in (stages/<name>.py), else the
