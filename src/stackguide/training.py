@@ -118,7 +118,7 @@ def run(cfg: TrainConfig) -> dict[str, float]:
     from stackguide.models.optim import TrainingDiverged
     from stackguide.tracking import flatten, tracked_run
 
-    torch.set_num_threads(max(1, cfg.train.threads // parallel_jobs()))
+    torch.set_num_threads(threads_per_job(cfg.train.threads))
     name, n, seed = cfg.learner.name, cfg.train.n, cfg.seed
     try:
         data = datamod.load(cfg.data.path)
@@ -130,7 +130,8 @@ def run(cfg: TrainConfig) -> dict[str, float]:
     model = models.create(name, to_dict(cfg.learner))
     record = dataclasses.asdict(cfg)
     del record["out"], record["data"]  # where things are is not what they are
-    tags = {"learner": name, "n": n, "seed": seed, "data_md5": digest, "out": cfg.out}
+    tags = {"learner": name, "n": n, "seed": seed, "data_md5": digest, "out": cfg.out,
+            "torch_threads": torch.get_num_threads()}
     with tracked_run(EXPERIMENT, cell=f"train:{Path(cfg.out).resolve()}",
                      run_name=f"{name}-n{n}-s{seed}", tags=tags, params=flatten(record),
                      parent_run_id=parent_run_id()) as active:
@@ -209,6 +210,19 @@ def parallel_jobs() -> int:
         return 1
     n = int(HydraConfig.get().launcher.get("n_jobs", 1) or 1)
     return n if n > 0 else max(1, (os.cpu_count() or 1) + 1 + n)
+
+
+def threads_per_job(total: int) -> int:
+    """Torch threads of this job: the ``cpus_per_task`` a submitit launcher (SLURM, or its
+    local stand-in) gave the job, else an even share of ``total`` among the parallel jobs."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN:
+        cpus = HydraConfig.get().launcher.get("cpus_per_task")
+        if cpus:
+            return int(cpus)
+    return max(1, total // parallel_jobs())
 
 
 class ParentRunCallback(Callback):
