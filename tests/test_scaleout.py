@@ -1,5 +1,7 @@
-"""Scale-out on existing engines: an MLflow tracking server, a DVC remote."""
+"""Scale-out on existing engines: parallel Hydra launchers (joblib, submitit) sharing one
+SQLite MLflow store, an MLflow tracking server, a DVC remote."""
 
+import json
 import os
 import signal
 import socket
@@ -11,8 +13,103 @@ from pathlib import Path
 
 import pytest
 
+from stackguide import data as datamod
+from stackguide.config import LeaderDataConfig
+from stackguide.follower import FollowerCost
+from stackguide.io import md5
+from stackguide.world import World
+
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
+
+
+DB_ERRORS = ("database is locked", "OperationalError", "Traceback")
+
+
+@pytest.fixture(scope="module")
+def data_file(tmp_path_factory):
+    """250 trajectories of 30 steps from the real generator (~1 s)."""
+    world = World()
+    leader = datamod.make_leader(world, LeaderDataConfig())
+    d = datamod.generate(world, FollowerCost(), 250, 30, seed=4, leader=leader,
+                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
+    path = tmp_path_factory.mktemp("data") / "interactions.npz"
+    datamod.save(path, d)
+    return path
+
+
+def train(cwd, *args, timeout=300):
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    return subprocess.run([sys.executable, str(ROOT / "stages" / "train.py"), *args], cwd=cwd,
+                          capture_output=True, text=True, env=env, timeout=timeout)
+
+
+def train_runs(uri=None):
+    """(parents, children) of experiment `train` in the store at uri (the test's by default)."""
+    import mlflow
+
+    client = mlflow.MlflowClient(uri or os.environ["MLFLOW_TRACKING_URI"])
+    exp = client.get_experiment_by_name("train")
+    all_runs = client.search_runs([exp.experiment_id])
+    children = [r for r in all_runs if "mlflow.parentRunId" in r.data.tags]
+    return [r for r in all_runs if r not in children], children
+
+
+def assert_run_matches_its_model(run, folder: Path):
+    """The run is FINISHED and holds the metrics the saved model carries (an independent
+    record written by the job itself), and the model names the run."""
+    meta = json.loads((folder / "model.json").read_text())["meta"]
+    assert run.info.status == "FINISHED", run.info
+    assert meta["mlflow_run_id"] == run.info.run_id
+    for key in ("err_pos_1", "err_pos_10", "err_head_30", "test_loss_final"):
+        assert run.data.metrics[key] == pytest.approx(meta["metrics"][key]), key
+
+
+def test_hydra_launcher_joblib_resolves_to_the_projects_config(tmp_path):
+    # dvc.yaml's `hydra/launcher=joblib` is conf/hydra/launcher/joblib.yaml, not the plugin's
+    # default (n_jobs=-1), and the schema-matching notice does not reach stderr
+    res = train(tmp_path, "hydra/launcher=joblib", "--cfg", "hydra", "-p", "hydra.launcher")
+    assert res.returncode == 0, res.stderr
+    assert "n_jobs: 2\n" in res.stdout and "JoblibLauncher" in res.stdout, res.stdout
+    assert res.stderr == ""
+
+
+@pytest.mark.slow
+def test_a_parallel_joblib_multirun_tracks_every_run_in_one_sqlite_store(tmp_path, data_file):
+    res = train(tmp_path, "-m", "hydra/launcher=joblib", "learner=dmd,edmdc", "seed=0,1,2",
+                "train.n=200", f"data.path={data_file}")
+    assert res.returncode == 0, res.stderr
+    for bad in DB_ERRORS:
+        assert bad not in res.stderr, res.stderr
+    (parent,), children = train_runs()
+    assert parent.info.status == "FINISHED"
+    assert len(children) == 6
+    assert {r.data.tags["mlflow.parentRunId"] for r in children} == {parent.info.run_id}
+    assert {(r.data.tags["learner"], r.data.tags["seed"]) for r in children} == {
+        (learner, str(seed)) for learner in ("dmd", "edmdc") for seed in range(3)}
+    for r in children:
+        assert_run_matches_its_model(r, tmp_path / r.data.tags["out"])
+        assert r.data.tags["torch_threads"] == "1"  # train.threads=2 shared by 2 jobs
+
+
+@pytest.mark.slow
+def test_the_slurm_code_path_runs_through_submitit_local(tmp_path, data_file):
+    res = train(tmp_path, "-m", "hydra/launcher=slurm_local", "learner=dmd", "seed=0,1",
+                "train.n=100", f"data.path={data_file}")
+    assert res.returncode == 0, res.stderr
+    for bad in DB_ERRORS:
+        assert bad not in res.stderr, res.stderr
+    (parent,), children = train_runs()
+    assert parent.info.status == "FINISHED" and len(children) == 2
+    assert {r.data.tags["seed"] for r in children} == {"0", "1"}
+    for r in children:
+        folder = tmp_path / "models" / "dmd" / "n100" / f"s{r.data.tags['seed']}"
+        assert r.data.tags["out"] == str(folder.relative_to(tmp_path))
+        assert_run_matches_its_model(r, folder)
+        assert r.data.tags["torch_threads"] == "1"  # the job's cpus_per_task (slurm_local)
+    # submitit ran the jobs: its job folders (under $TMPDIR, the test's tmp_path) hold them
+    logs = list((tmp_path / "stackguide-submitit").glob("*/*_result.pkl"))
+    assert len(logs) == 2, list((tmp_path / "stackguide-submitit").rglob("*"))
 
 
 def free_port() -> int:
@@ -21,9 +118,11 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture
-def mlflow_server(tmp_path):
-    """`mlflow server` on 127.0.0.1 with a SQLite backend; stopped by its PID afterwards."""
+@pytest.fixture(scope="module")
+def mlflow_server(tmp_path_factory):
+    """`mlflow server` on 127.0.0.1 with a SQLite backend; stopped by its PID afterwards.
+    Shared by this module's tests, which track to different experiments."""
+    tmp_path = tmp_path_factory.mktemp("server")
     port = free_port()
     proc = subprocess.Popen(
         [str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
@@ -50,6 +149,8 @@ def mlflow_server(tmp_path):
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
+    with pytest.raises(OSError):  # stopped: the port no longer answers
+        urllib.request.urlopen(f"{url}/health", timeout=2)
 
 
 @pytest.mark.slow
@@ -70,6 +171,29 @@ def test_a_stage_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch
 
     assert run.data.tags["output_md5"] == md5(out)
     assert not (tmp_path / "mlflow.db").exists()  # nothing went to a local store
+
+
+@pytest.mark.slow
+def test_a_training_run_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch,
+                                                   data_file):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
+    res = train(tmp_path, "learner=dmd", "train.n=150", "seed=2", f"data.path={data_file}")
+    assert res.returncode == 0, res.stderr
+    import mlflow
+
+    client = mlflow.MlflowClient(tracking_uri=mlflow_server)
+    ((run,), children) = train_runs(mlflow_server)
+    assert children == []
+    folder = tmp_path / "models" / "dmd" / "n150" / "s2"
+    assert_run_matches_its_model(run, folder)
+    assert (run.data.params["learner.name"], run.data.params["train.n"]) == ("dmd", "150")
+    assert run.data.params["seed"] == "2"
+    assert run.data.tags["data_md5"] == md5(data_file)
+    # the model artifact went through the server's artifact proxy, byte for byte
+    got = Path(client.download_artifacts(run.info.run_id, "model", str(tmp_path / "dl")))
+    for name in ("model.safetensors", "model.json"):
+        assert md5(got / name) == md5(folder / name), name
+    assert not (tmp_path / "mlflow.db").exists() and not (tmp_path / "mlartifacts").exists()
 
 
 def sh(cmd, cwd, **env):
