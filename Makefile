@@ -3,7 +3,15 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 export PATH := $(abspath $(VENV))/bin:$(PATH)
 
-.PHONY: install study quick test lint bench
+# The tracking store the stages write by default (stackguide.tracking: ./mlflow.db and
+# ./mlartifacts/ in the folder they run in). The server binds 127.0.0.1 only; HOST=0.0.0.0
+# opens it to the network (then put it behind authentication).
+HOST ?= 127.0.0.1
+PORT ?= 5000
+MLFLOW_DB ?= $(CURDIR)/mlflow.db
+MLFLOW_ARTIFACTS ?= $(CURDIR)/mlartifacts
+
+.PHONY: install study quick test lint bench mlflow-server mlflow-ui
 
 install: $(VENV)/.installed
 
@@ -27,3 +35,13 @@ lint: install
 
 bench: install  ## the benchmark scripts, each prints ratios against its baseline
 	for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+
+mlflow-server: install  ## tracking server for parallel or remote writers: MLFLOW_TRACKING_URI=http://127.0.0.1:$(PORT)
+	mlflow server --host $(HOST) --port $(PORT) --workers 2 \
+	  --backend-store-uri sqlite:///$(abspath $(MLFLOW_DB)) \
+	  --artifacts-destination $(abspath $(MLFLOW_ARTIFACTS))
+
+mlflow-ui: install  ## browse the local store read-mostly (one worker), same binding and port
+	mlflow ui --host $(HOST) --port $(PORT) \
+	  --backend-store-uri sqlite:///$(abspath $(MLFLOW_DB)) \
+	  --artifacts-destination $(abspath $(MLFLOW_ARTIFACTS))

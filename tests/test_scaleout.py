@@ -1,6 +1,7 @@
 """Scale-out on existing engines: parallel Hydra launchers (joblib, submitit) sharing one
 SQLite MLflow store, an MLflow tracking server, a DVC remote."""
 
+import contextlib
 import json
 import os
 import signal
@@ -118,17 +119,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="module")
-def mlflow_server(tmp_path_factory):
-    """`mlflow server` on 127.0.0.1 with a SQLite backend; stopped by its PID afterwards.
-    Shared by this module's tests, which track to different experiments."""
-    tmp_path = tmp_path_factory.mktemp("server")
-    port = free_port()
-    proc = subprocess.Popen(
-        [str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
-         "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
-         "--artifacts-destination", str(tmp_path / "server-artifacts"), "--workers", "1"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+@contextlib.contextmanager
+def serving(cmd: list[str], port: int, cwd=None):
+    """Run a server command in its own process group until /health answers on 127.0.0.1:port;
+    afterwards stop the group by the server's PID and check the port is closed."""
+    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
     url = f"http://127.0.0.1:{port}"
     deadline = time.time() + 120
     while True:
@@ -139,18 +135,65 @@ def mlflow_server(tmp_path_factory):
         except OSError:
             pass
         if proc.poll() is not None or time.time() > deadline:
-            proc.kill()
-            pytest.fail("mlflow server did not start")
+            os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail(f"server did not start: {cmd}")
         time.sleep(0.5)
-    yield url
-    os.killpg(proc.pid, signal.SIGTERM)
     try:
-        proc.wait(timeout=30)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+        yield url
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     with pytest.raises(OSError):  # stopped: the port no longer answers
         urllib.request.urlopen(f"{url}/health", timeout=2)
+
+
+@pytest.fixture(scope="module")
+def mlflow_server(tmp_path_factory):
+    """`mlflow server` on 127.0.0.1 with a SQLite backend; stopped by its PID afterwards.
+    Shared by this module's tests, which track to different experiments."""
+    tmp_path = tmp_path_factory.mktemp("server")
+    port = free_port()
+    with serving([str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
+                  "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
+                  "--artifacts-destination", str(tmp_path / "server-artifacts"),
+                  "--workers", "1"], port) as url:
+        yield url
+
+
+def listening_addresses(port: int) -> set[str]:
+    """IPv4/IPv6 addresses with a socket in LISTEN state on port, from /proc/net/tcp{,6}."""
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            address, hex_port = local.split(":")
+            if state == "0A" and int(hex_port, 16) == port:
+                found.add(address)
+    return found
+
+
+@pytest.mark.slow
+def test_make_mlflow_server_serves_the_store_on_127_0_0_1_only(tmp_path):
+    port = free_port()
+    venv = Path(sys.executable).parents[1]
+    db = tmp_path / "store" / "mlflow.db"
+    db.parent.mkdir()
+    with serving(["make", "-C", str(ROOT), "-o", f"{venv}/.installed", "mlflow-server",
+                  f"VENV={venv}", f"PORT={port}", f"MLFLOW_DB={db}",
+                  f"MLFLOW_ARTIFACTS={tmp_path / 'artifacts'}"], port) as url:
+        assert listening_addresses(port) == {"0100007F"}  # 127.0.0.1, no 0.0.0.0 or ::
+        import mlflow
+
+        client = mlflow.MlflowClient(url)
+        exp = client.create_experiment("probe")
+        client.create_run(exp)
+    # the server wrote to the store the Makefile was given (read back without the server)
+    local = mlflow.MlflowClient(f"sqlite:///{db}")
+    assert len(local.search_runs([local.get_experiment_by_name("probe").experiment_id])) == 1
 
 
 @pytest.mark.slow
