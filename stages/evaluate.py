@@ -18,6 +18,7 @@ import mlflow
 from stackguide import data as datamod
 from stackguide import evaluation
 from stackguide.cli import StageError, stage_main
+from stackguide.config import require
 from stackguide.io import atomic_path, md5, write_json
 from stackguide.tracking import tracked_run
 
@@ -31,6 +32,11 @@ def run(cfg: evaluation.EvaluateConfig) -> None:
         raise StageError(str(err)) from err
     _, test_idx = datamod.split(data, data.n, seed=0)  # the test set does not depend on N/seed
     test = data.subset(test_idx)
+    # what the config can only be checked against once the data file is known
+    require(cfg.horizon <= data.length, "horizon", cfg.horizon,
+            f"at most {data.length}, the steps per trajectory in {cfg.data.path}")
+    require(cfg.single_trajectory < test.n, "single_trajectory", cfg.single_trajectory,
+            f"an index below {test.n}, the test trajectories of {cfg.data.path}")
     out = Path(cfg.out)
     with tracked_run("evaluate", cell=f"evaluate:{out.resolve()}", run_name="evaluate",
                      tags={"data_md5": md5(cfg.data.path)},
