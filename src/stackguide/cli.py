@@ -8,20 +8,26 @@ command with ``error: ...`` on one line, exit status 2, before any output is tou
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import sys
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import hydra
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from stackguide.config import ConfigError
 from stackguide.io import OutputError
-from stackguide.tracking import Terminated, ensure_store, install_signal_handlers
+from stackguide.tracking import (
+    Terminated,
+    ensure_store,
+    install_signal_handlers,
+    note_interrupted,
+)
 
 log = logging.getLogger("stackguide")
 
@@ -55,6 +61,15 @@ class StageError(RuntimeError):
 USER_ERRORS = (ConfigError, StageError, OutputError)
 
 
+def user_errors() -> tuple[type[BaseException], ...]:
+    """USER_ERRORS plus the loaders' errors on bad data and model files (imported late: the
+    model package is not needed to start every stage)."""
+    from stackguide.data import DataFileError, SplitError
+    from stackguide.models.base import ModelFileError
+
+    return (*USER_ERRORS, DataFileError, SplitError, ModelFileError)
+
+
 def stage_main(name: str, schema: type, task: Callable[[Any], Any]) -> Callable[[], Any]:
     """Entry point running ``task(validated_config)`` for the primary config ``conf/<name>.yaml``.
 
@@ -66,8 +81,10 @@ def stage_main(name: str, schema: type, task: Callable[[Any], Any]) -> Callable[
     def _hydra_entry(cfg: DictConfig) -> Any:
         try:
             return task(to_validated(cfg, schema))
-        except USER_ERRORS as err:
-            fail(name, err)
+        except Exception as err:
+            if isinstance(err, user_errors()):  # e.g. a damaged model file, in any stage
+                fail(name, err)
+            raise
 
     def entry() -> Any:
         args = sys.argv[1:]
@@ -82,9 +99,11 @@ def stage_main(name: str, schema: type, task: Callable[[Any], Any]) -> Callable[
                 ensure_store()  # before parallel jobs (joblib, submitit) race to create it
             return _hydra_entry()
         except KeyboardInterrupt:
+            note_interrupted("SIGINT")
             print(f"error: {name}: interrupted; outputs not written", file=sys.stderr)
             sys.exit(EXIT_INTERRUPTED)
         except Terminated:
+            note_interrupted("SIGTERM")
             print(f"error: {name}: terminated; outputs not written", file=sys.stderr)
             sys.exit(EXIT_TERMINATED)
 
@@ -99,11 +118,35 @@ def fail(stage: str, err: BaseException) -> None:
 
 def to_validated(cfg: DictConfig, schema: type) -> Any:
     """DictConfig -> validated schema instance (raises ConfigError)."""
+    extra = next(unknown_keys(cfg), None)
+    if extra is not None:
+        raise ConfigError(f"unknown config key '{extra}'")
     obj = OmegaConf.to_object(cfg)
     if not isinstance(obj, schema):
         raise ConfigError(f"config is not a {schema.__name__}")
     obj.validate()
     return obj
+
+
+def unknown_keys(node: Any, prefix: str = "") -> Iterator[str]:
+    """Full keys in ``node`` that its dataclass schema does not declare.
+
+    A plain ``key=value`` override of an undeclared key fails at composition, but Hydra's
+    append syntax (``+data.nn=5``) opens the struct flag, and OmegaConf.to_object then sets the
+    stray key as an attribute of the dataclass, where nothing reads it: a typo ignored.
+    """
+    if isinstance(node, DictConfig):
+        schema = OmegaConf.get_type(node)
+        declared = ({f.name for f in dataclasses.fields(schema)}
+                    if dataclasses.is_dataclass(schema) else None)
+        for key in node.keys():
+            full = f"{prefix}{key}"
+            if declared is not None and key not in declared and full != "hydra":
+                yield full
+            yield from unknown_keys(node._get_node(key), f"{full}.")
+    elif isinstance(node, ListConfig):
+        for i in range(len(node)):
+            yield from unknown_keys(node._get_node(i), f"{prefix.rstrip('.')}[{i}].")
 
 
 def compose(name: str, overrides: list[str]) -> DictConfig:

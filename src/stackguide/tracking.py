@@ -31,6 +31,19 @@ def _raise_terminated(signum, frame):
     raise Terminated(f"terminated by signal {signum}")
 
 
+_interrupted: list[str] = []
+
+
+def note_interrupted(reason: str) -> None:
+    """Record that this process is stopping on Ctrl-C or SIGTERM (read by exit handlers that
+    end runs, such as the sweep's parent run, after the exception itself has been handled)."""
+    _interrupted.append(reason)
+
+
+def was_interrupted() -> bool:
+    return bool(_interrupted)
+
+
 def install_signal_handlers() -> None:
     """Turn SIGTERM into an exception (SIGINT already raises KeyboardInterrupt)."""
     signal.signal(signal.SIGTERM, _raise_terminated)

@@ -16,7 +16,6 @@ import atexit
 import dataclasses
 import logging
 import os
-import sys
 import time
 import zipfile
 from dataclasses import dataclass, field
@@ -69,9 +68,23 @@ class TrainConfig:
         require(self.seed >= 0, "seed", self.seed, "a seed >= 0")
         require(self.train.threads >= 1, "train.threads", self.train.threads, "at least 1")
         require(bool(self.out), "out", self.out, "a model folder")
+        problem = folder_problem(self.out)
+        require(problem is None, "out", self.out, f"a writable model folder ({problem})")
         total = count_trajectories(self.data.path)
         require(1 <= self.train.n <= total, "train.n", self.train.n,
                 f"1..{total}, the trajectories in {self.data.path}")
+
+
+def folder_problem(path: str) -> str | None:
+    """Why ``path`` cannot be written as an output folder, or None (checked before training,
+    so a model that cannot be saved is not trained first)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        return "it exists and is not a folder"
+    for parent in path.parents:
+        if parent.exists():
+            return None if parent.is_dir() else f"{parent} is not a folder"
+    return None
 
 
 def register_configs() -> None:
@@ -228,10 +241,12 @@ def threads_per_job(total: int) -> int:
 class ParentRunCallback(Callback):
     """A parent MLflow run per multirun: FINISHED when every job succeeded, FAILED when one
     failed, KILLED on Ctrl-C / SIGTERM. Creating it also creates the SQLite store before any
-    parallel job starts."""
+    parallel job starts. When the sweep stops early, its children still RUNNING are marked
+    KILLED: their jobs went down with the sweep (joblib's workers are stopped at exit)."""
 
     def __init__(self) -> None:
         self.run_id: str | None = None
+        self.exp_id: str | None = None
         self.status = "FAILED"  # unless the sweep ends or is interrupted
 
     def on_multirun_start(self, config, **kwargs) -> None:
@@ -247,24 +262,14 @@ class ParentRunCallback(Callback):
 
         overrides = " ".join(config.hydra.overrides.task)
         cell = f"train-sweep:{Path.cwd()}:{overrides}"
-        exp_id = experiment_id(EXPERIMENT)
-        kill_stale_runs(exp_id, cell)
+        self.exp_id = experiment_id(EXPERIMENT)
+        kill_stale_runs(self.exp_id, cell)
         run = mlflow.MlflowClient().create_run(
-            exp_id, run_name=f"sweep {overrides}",
+            self.exp_id, run_name=f"sweep {overrides}",
             tags={CELL_TAG: cell, "git_sha": git_sha(), "sweep": overrides})
         self.run_id = run.info.run_id
         os.environ[PARENT_ENV] = self.run_id  # inherited by joblib's worker processes
         install_signal_handlers()
-        previous_hook = sys.excepthook
-
-        def note_interrupt(kind, value, tb):
-            from stackguide.tracking import Terminated
-
-            if issubclass(kind, KeyboardInterrupt | Terminated):
-                self.status = "KILLED"
-            previous_hook(kind, value, tb)
-
-        sys.excepthook = note_interrupt
         atexit.register(self._end)
 
     def on_multirun_end(self, config, **kwargs) -> None:
@@ -274,9 +279,18 @@ class ParentRunCallback(Callback):
     def _end(self) -> None:
         import mlflow
 
+        from stackguide.tracking import was_interrupted
+
         if self.run_id is None:
             return
-        mlflow.MlflowClient().set_terminated(self.run_id, status=self.status)
-        log.info("sweep parent run %s %s", self.run_id, self.status)
+        client = mlflow.MlflowClient()
+        status = "KILLED" if was_interrupted() else self.status
+        if status != "FINISHED":
+            for child in client.search_runs([self.exp_id], filter_string=(
+                    f"tags.`mlflow.parentRunId` = '{self.run_id}' "
+                    "and attributes.status = 'RUNNING'")):
+                client.set_terminated(child.info.run_id, status="KILLED")
+        client.set_terminated(self.run_id, status=status)
+        log.info("sweep parent run %s %s", self.run_id, status)
         self.run_id = None
         os.environ.pop(PARENT_ENV, None)
