@@ -162,9 +162,12 @@ def load(path: str | Path, world: World | None = None) -> Interactions:
             bad = np.argwhere(~np.isfinite(a))[0].tolist()
             raise DataFileError(f"{path}: array {k} holds non-finite values (first at {bad})")
     n, s1 = arrays["xf"].shape[:2]
+    if n < 1 or s1 < 2:
+        raise DataFileError(f"{path}: array xf has shape {arrays['xf'].shape}, expected "
+                            "(N, S+1, 4) with N >= 1 trajectories of S >= 1 steps")
     expected = {"xf": (n, s1, 4), "xl": (n, s1, 4), "uf": (n, s1 - 1, 2), "ul": (n, s1 - 1, 2)}
     for k, shape in expected.items():
-        if arrays[k].shape != shape or s1 < 2 or n < 1:
+        if arrays[k].shape != shape:
             raise DataFileError(f"{path}: array {k} has shape {arrays[k].shape}, expected "
                                 f"{shape} to match xf {arrays['xf'].shape}")
     data = Interactions(**arrays, meta=meta)
