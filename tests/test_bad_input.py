@@ -1,0 +1,343 @@
+"""Bad input of every kind: configs and command-line overrides, data files, model files.
+
+Each case checks the exact one-line message, which names the key or the file. Most run
+in-process (the pre-flight check a stage runs before Hydra, or the loaders); the stage-level
+cases at the end run the real commands and check the exit status, that stderr is that one
+line, and that an existing good output and the tracking store were left alone.
+tests/test_data.py, test_train_stage.py, test_guide_stage.py, test_models_dmd.py and
+test_faults.py hold the earlier cases; docs/reliability.md lists them all.
+"""
+
+import json
+import os
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra.core.config_store import ConfigStore
+from planning_helpers import dmd_model
+
+from stackguide import cli, models, training
+from stackguide import data as datamod
+from stackguide.config import ConfigError, GenerateConfig, LeaderDataConfig
+from stackguide.evaluation import EvaluateConfig
+from stackguide.follower import FollowerCost
+from stackguide.io import save_npz
+from stackguide.models.base import ModelFileError
+from stackguide.planners.config import GuideConfig
+from stackguide.world import World
+
+ROOT = Path(__file__).resolve().parents[1]
+SCHEMAS = {"generate": GenerateConfig, "evaluate": EvaluateConfig, "guide": GuideConfig,
+           "train": training.TrainConfig}
+
+
+@pytest.fixture(scope="module", autouse=True)
+def schemas():
+    """What importing stages/<name>.py does: the primary configs' schemas in the store."""
+    training.register_configs()
+    for name, schema in SCHEMAS.items():
+        ConfigStore.instance().store(name=f"{name}_schema", node=schema)
+
+
+@pytest.fixture(scope="module")
+def data_file(tmp_path_factory):
+    """120 trajectories of 10 steps from the real generator."""
+    world = World()
+    leader = datamod.make_leader(world, LeaderDataConfig())
+    d = datamod.generate(world, FollowerCost(), 120, 10, seed=3, leader=leader,
+                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
+    path = tmp_path_factory.mktemp("data") / "interactions.npz"
+    datamod.save(path, d)
+    return path
+
+
+# ---------------------------------------------------------------- configs and overrides
+CONFIG_CASES = [
+    ("generate", ["world.dt=-0.1"], "world.dt=-0.1: expected a positive number"),
+    ("generate", ["world.obstacles.0.norm=l3"],
+     "world.obstacles[0].norm='l3': expected one of l1, l2, linf"),
+    ("generate", ["world.obstacles.0.radius=0"],
+     "world.obstacles[0].radius=0.0: expected a positive number"),
+    ("generate", ["data.leader.goal_fraction=1.5"],
+     "data.leader.goal_fraction=1.5: expected a fraction in [0, 1]"),
+    ("generate", ["follower.q_align=nan"], "follower.q_align=nan: expected a finite number"),
+    ("generate", ["data.seed=-1"], "data.seed=-1: expected a seed >= 0"),
+    ("generate", ["data.length=3.5"],
+     "data.length: Value '3.5' of type 'float' could not be converted to Integer"),
+    ("generate", ["+data.nn=5"], "unknown config key 'data.nn'"),
+    ("generate", ["+world.obstacles.0.spin=2"], "unknown config key 'world.obstacles[0].spin'"),
+    ("generate", ["data.n=[1,2"],
+     "cannot parse overrides ['data.n=[1,2']: no viable alternative at input '[1,2'"),
+    ("generate", ["world=mars"], "In 'generate': Could not find 'world/mars'"),
+    ("evaluate", ["horizon=0"], "horizon=0: expected at least 1 step"),
+    ("evaluate", ["paper_horizon=40"], "paper_horizon=40: expected 1..horizon=30"),
+    ("guide", ["planner=magic"], "In 'guide': Could not find 'planner/magic'"),
+    ("guide", ["start=Z"], "In 'guide': Could not find 'start/Z'"),
+    ("guide", ["planner=model_based", "guidance.reach_radius=-1"],
+     "guidance.reach_radius=-1.0: expected a positive distance"),
+    ("guide", ["planner=model_based", "start.name=x", "start.leader=[1,8,nan]"],
+     "start.leader=[1.0, 8.0, nan]: expected [x, y, theta] as 3 finite numbers"),
+    ("guide", ["planner=model_based", "+planner.horizon=5"],
+     "unknown config key 'planner.horizon'"),
+    ("train", ["learner=dmd", "train.n=100", "train.threads=0", "data.path={data}"],
+     "train.threads=0: expected at least 1"),
+    ("train", ["learner=dmd", "train.n=0", "data.path={data}"],
+     "train.n=0: expected 1..120, the trajectories in {data}"),
+    ("train", ["learner=edmdc", "train.n=100", "learner.features=magic", "data.path={data}"],
+     "learner.features='magic': expected one of rff, rbf"),
+    ("train", ["learner=dmd", "data.path={tmp}/notes.txt"],
+     "data.path='{tmp}/notes.txt': not a data file (File is not a zip file)"),
+    ("train", ["learner=dmd", "train.n=100", "data.path={data}", "out={tmp}/notes.txt/m"],
+     "out='{tmp}/notes.txt/m': expected a writable model folder ({tmp}/notes.txt is not a "
+     "folder)"),
+    ("train", ["learner=dmd", "train.n=100", "data.path={data}", "out=/dev/full"],
+     "out='/dev/full': expected a writable model folder (it exists and is not a folder)"),
+]
+
+
+@pytest.mark.parametrize("stage, overrides, message", CONFIG_CASES,
+                         ids=[" ".join(c[1]) for c in CONFIG_CASES])
+def test_a_bad_config_is_one_line_naming_the_key(tmp_path, data_file, stage, overrides,
+                                                 message):
+    (tmp_path / "notes.txt").write_text("a regular file")
+    fill = {"data": data_file, "tmp": tmp_path}
+    with pytest.raises(ConfigError) as err:
+        cli.preflight(stage, SCHEMAS[stage], [o.format(**fill) for o in overrides])
+    assert str(err.value) == message.format(**fill)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+
+
+def test_the_same_overrides_without_the_fault_pass(data_file):
+    """The cases above fail for the reason named, not because the base is broken."""
+    cli.preflight("generate", GenerateConfig, ["data.n=5"])
+    cli.preflight("evaluate", EvaluateConfig, [])
+    cli.preflight("guide", GuideConfig, ["planner=model_based"])
+    for learner in ("dmd", "edmdc"):
+        cli.preflight("train", training.TrainConfig, [f"learner={learner}", "train.n=100",
+                                                      f"data.path={data_file}"])
+
+
+# ---------------------------------------------------------------- data files
+class Trap:
+    """Unpickling this creates the file ``marker``: proof that a loader unpickled."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def arrays_of(path):
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def test_a_pickle_in_a_data_file_is_refused_and_never_unpickled(data_file, tmp_path):
+    marker = tmp_path / "unpickled"
+    arrays = arrays_of(data_file)
+    np.savez(tmp_path / "evil.npz", **{**arrays, "xf": np.array([Trap(marker)], dtype=object)})
+    with pytest.raises(datamod.DataFileError) as err:
+        datamod.load(tmp_path / "evil.npz")
+    assert str(err.value) == (f"{tmp_path / 'evil.npz'}: not a readable .npz data file "
+                              "(Object arrays cannot be loaded when allow_pickle=False)")
+    assert not marker.exists()
+    pickle.loads(pickle.dumps(Trap(marker)))  # the trap works when something does unpickle
+    assert marker.exists()
+
+
+def _with(data_file, out, **changes):
+    arrays = arrays_of(data_file)
+    for k, f in changes.items():
+        arrays[k] = f(arrays[k])
+    save_npz(out, arrays)
+    return out
+
+
+def _inf_at_2_3_0(a):
+    a = a.copy()
+    a[2, 3, 0] = np.inf
+    return a
+
+
+def _unit_heading_broken(a):
+    a = a.copy()
+    a[5, 0, 2:] *= 1.01
+    return a
+
+
+DATA_CASES = [
+    ("meta not JSON", {"meta": lambda m: np.array("{not json")},
+     "{f}: meta is not valid JSON (Expecting property name enclosed in double quotes: "
+     "line 1 column 2 (char 1))"),
+    ("no schema version", {"meta": lambda m: np.array("[]")},
+     "{f}: schema_version None, expected 1"),
+    ("heading not a unit vector", {"xf": _unit_heading_broken},
+     "{f}: xf[5, 0] heading is not a unit vector"),
+    ("one state per trajectory", {k: (lambda a: a[:, :1]) for k in ("xf", "xl")} |
+     {k: (lambda a: a[:, :0]) for k in ("uf", "ul")},
+     "{f}: array xf has shape (120, 1, 4), expected (N, S+1, 4) with N >= 1 trajectories of "
+     "S >= 1 steps"),
+    ("no trajectories", {k: (lambda a: a[:0]) for k in ("xf", "uf", "xl", "ul")},
+     "{f}: array xf has shape (0, 11, 4), expected (N, S+1, 4) with N >= 1 trajectories of "
+     "S >= 1 steps"),
+    ("integer controls", {"ul": lambda a: a.astype(np.int64)},
+     "{f}: array ul has dtype int64, expected float64"),
+    ("lengths that disagree", {"ul": lambda a: a[:, :-1]},
+     "{f}: array ul has shape (120, 9, 2), expected (120, 10, 2) to match xf (120, 11, 4)"),
+    ("a 2-d array", {"uf": lambda a: a[:, 0]}, "{f}: array uf has shape (120, 2), expected "
+     "(N, *, 2)"),
+]
+
+
+@pytest.mark.parametrize("name, changes, message", DATA_CASES, ids=[c[0] for c in DATA_CASES])
+def test_a_bad_data_file_is_one_line_naming_the_file(data_file, tmp_path, name, changes,
+                                                     message):
+    bad = _with(data_file, tmp_path / "bad.npz", **changes)
+    with pytest.raises(datamod.DataFileError) as err:
+        datamod.load(bad)
+    assert str(err.value) == message.format(f=bad)
+
+
+def test_data_of_another_world_breaks_its_dynamics(data_file):
+    datamod.load(data_file, World())  # the world it was generated in
+    with pytest.raises(datamod.DataFileError) as err:
+        datamod.load(data_file, World(dt=0.25))
+    assert str(err.value).startswith(
+        f"{data_file}: transition 0 of trajectory 0 breaks the unicycle dynamics (xf[0, 1] is "
+        "off by ")
+
+
+# ---------------------------------------------------------------- model files
+@pytest.fixture()
+def model_dir(tmp_path):
+    folder = tmp_path / "model"
+    dmd_model().save(folder, meta={"note": "test"})
+    return folder
+
+
+def _set_tensor(folder, name, value):
+    from safetensors.numpy import load_file, save_file
+
+    tensors = load_file(str(folder / "model.safetensors"))
+    if value is None:
+        del tensors[name]
+    else:
+        tensors[name] = value(tensors[name])
+    save_file(tensors, str(folder / "model.safetensors"))
+
+
+MODEL_CASES = [
+    ("truncated weights", lambda f: (f / "model.safetensors").write_bytes(
+        (f / "model.safetensors").read_bytes()[:40]),
+     "{f}/model.safetensors: not a readable safetensors file (Error while deserializing "
+     "header: invalid header length)"),
+    ("empty weights", lambda f: (f / "model.safetensors").write_bytes(b""),
+     "{f}/model.safetensors: not a readable safetensors file (Error while deserializing "
+     "header: header too small)"),
+    ("NaN in a tensor", lambda f: _set_tensor(f, "theta", lambda t: t * np.nan),
+     "{f}/model.safetensors: tensor theta holds non-finite values"),
+    ("a missing tensor", lambda f: _set_tensor(f, "theta", None),
+     "{f}/model.safetensors: tensors [], expected ['theta'] for learner dmd"),
+    ("model.json not JSON", lambda f: (f / "model.json").write_text("{"),
+     "{f}/model.json: not valid JSON (Expecting property name enclosed in double quotes: "
+     "line 1 column 2 (char 1))"),
+    ("a model of an unknown kind", lambda f: (f / "model.json").write_text(json.dumps(
+        {**json.loads((f / "model.json").read_text()), "learner": "gpt"})),
+     "{f}/model.json: unknown learner 'gpt', expected one of ['dmd', 'edmdc', 'koopman', "
+     "'koopman_paper', 'nn']"),
+    ("no weights file", lambda f: (f / "model.safetensors").unlink(),
+     "{f}: not a model folder (needs model.json and model.safetensors)"),
+]
+
+
+@pytest.mark.parametrize("name, damage, message", MODEL_CASES, ids=[c[0] for c in MODEL_CASES])
+def test_a_bad_model_file_is_one_line_naming_the_file(model_dir, name, damage, message):
+    models.load(model_dir)  # good before the damage
+    damage(model_dir)
+    with pytest.raises(ModelFileError) as err:
+        models.load(model_dir)
+    assert str(err.value) == message.format(f=model_dir)
+
+
+def test_a_pickle_as_model_weights_is_refused_and_never_unpickled(model_dir, tmp_path):
+    marker = tmp_path / "unpickled"
+    (model_dir / "model.safetensors").write_bytes(pickle.dumps(Trap(marker)))
+    with pytest.raises(ModelFileError, match=r"model\.safetensors: not a readable safetensors"):
+        models.load(model_dir)
+    assert not marker.exists()
+
+
+# ---------------------------------------------------------------- through the stages
+def stage(name, *overrides, cwd):
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    return subprocess.run([sys.executable, str(ROOT / "stages" / f"{name}.py"), *overrides],
+                          cwd=cwd, capture_output=True, text=True, env=env, timeout=300)
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file()}
+
+
+def assert_one_line(res, stage_name, message):
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.strip() == f"error: {stage_name}: {message}", res.stderr
+
+
+def test_guide_on_a_truncated_model_fails_on_one_line_and_keeps_the_old_run(tmp_path,
+                                                                             model_dir):
+    out = tmp_path / "runs" / "dmd" / "B"
+    out.mkdir(parents=True)
+    (out / "summary.json").write_text('{"from": "an earlier good run"}\n')
+    before = snapshot(tmp_path / "runs")
+    weights = model_dir / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:40])
+    res = stage("guide", "planner=dmd", "start=B", f"model.path={model_dir}", f"out={out}",
+                cwd=tmp_path)
+    assert_one_line(res, "guide", f"{weights}: not a readable safetensors file (Error while "
+                    "deserializing header: invalid header length)")
+    assert snapshot(tmp_path / "runs") == before
+    assert not (tmp_path / "mlflow.db").exists()  # stopped before any tracked run
+
+
+def test_train_on_a_corrupted_data_file_keeps_the_existing_model(tmp_path, data_file,
+                                                                  model_dir):
+    bad = _with(data_file, tmp_path / "bad.npz", xf=_inf_at_2_3_0)
+    before = snapshot(model_dir)
+    res = stage("train", "learner=dmd", "train.n=100", f"data.path={bad}", f"out={model_dir}",
+                cwd=tmp_path)
+    assert_one_line(res, "train", f"{bad}: array xf holds non-finite values (first at "
+                    "[2, 3, 0])")
+    assert snapshot(model_dir) == before
+    assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_evaluate_with_a_horizon_beyond_the_data_keeps_the_old_metrics(tmp_path, data_file):
+    metrics = tmp_path / "metrics"
+    metrics.mkdir()
+    (metrics / "prediction.json").write_text('{"from": "an earlier good run"}\n')
+    res = stage("evaluate", f"data.path={data_file}", "horizon=11", "paper_horizon=10",
+                f"out={metrics}", cwd=tmp_path)
+    assert_one_line(res, "evaluate", f"horizon=11: expected at most 10, the steps per "
+                    f"trajectory in {data_file}")
+    res = stage("evaluate", f"data.path={data_file}", "horizon=10", "single_trajectory=24",
+                f"out={metrics}", cwd=tmp_path)
+    assert_one_line(res, "evaluate", f"single_trajectory=24: expected an index below 24, the "
+                    f"test trajectories of {data_file}")
+    assert snapshot(metrics) == {"prediction.json": b'{"from": "an earlier good run"}\n'}
+    assert not (tmp_path / "mlflow.db").exists()
+
+
+def test_an_appended_unknown_key_stops_generate(tmp_path):
+    out = tmp_path / "d.npz"
+    out.write_bytes(b"a good file from an earlier run")
+    res = stage("generate", "data.n=20", "data.length=2", "+data.nn=5", f"data.out={out}",
+                cwd=tmp_path)
+    assert_one_line(res, "generate", "unknown config key 'data.nn'")
+    assert out.read_bytes() == b"a good file from an earlier run"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz"]
