@@ -36,6 +36,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """
     path = Path(path)
     _refuse_special(path)
+    _refuse_file_ancestor(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -61,6 +62,7 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputError(f"cannot write {path}: it exists and is not a folder")
+    _refuse_file_ancestor(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
@@ -99,10 +101,30 @@ def output_problem(path: str | os.PathLike) -> str | None:
     return None
 
 
+def output_dir_problem(path: str | os.PathLike) -> str | None:
+    """Why ``path`` cannot be written as an output folder (``atomic_dir``), or None."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        return "it exists and is not a folder"
+    for parent in path.parents:
+        if parent.exists():
+            return None if parent.is_dir() else f"{parent} is not a folder"
+    return None
+
+
 def _refuse_special(path: Path) -> None:
     """Outputs replace regular files only: never a device such as /dev/full, or a folder."""
     if path.exists() and not path.is_file():
         raise OutputError(f"cannot write {path}: it exists and is not a regular file")
+
+
+def _refuse_file_ancestor(path: Path) -> None:
+    """A path under a regular file cannot be created; mkdir would only say 'File exists'."""
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputError(f"cannot write {path}: {parent} is not a folder")
+            return
 
 
 def _current_umask() -> int:
