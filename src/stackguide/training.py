@@ -28,6 +28,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import MISSING
 
 from stackguide.config import ConfigError, require
+from stackguide.io import output_dir_problem
 from stackguide.models.config import DMDConfig, EDMDcConfig, KoopmanConfig, NNConfig, to_dict
 
 log = logging.getLogger(__name__)
@@ -68,23 +69,11 @@ class TrainConfig:
         require(self.seed >= 0, "seed", self.seed, "a seed >= 0")
         require(self.train.threads >= 1, "train.threads", self.train.threads, "at least 1")
         require(bool(self.out), "out", self.out, "a model folder")
-        problem = folder_problem(self.out)
+        problem = output_dir_problem(self.out)
         require(problem is None, "out", self.out, f"a writable model folder ({problem})")
         total = count_trajectories(self.data.path)
         require(1 <= self.train.n <= total, "train.n", self.train.n,
                 f"1..{total}, the trajectories in {self.data.path}")
-
-
-def folder_problem(path: str) -> str | None:
-    """Why ``path`` cannot be written as an output folder, or None (checked before training,
-    so a model that cannot be saved is not trained first)."""
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        return "it exists and is not a folder"
-    for parent in path.parents:
-        if parent.exists():
-            return None if parent.is_dir() else f"{parent} is not a folder"
-    return None
 
 
 def register_configs() -> None:

@@ -20,6 +20,7 @@ from stackguide.config import (
     check_valid_position,
     require,
 )
+from stackguide.io import output_dir_problem
 from stackguide.planners.model_based import BarrierSpec
 from stackguide.planners.ocp import SOLVERS, LeaderSpec, SolverSpec
 from stackguide.world import World, heading_state
@@ -193,6 +194,8 @@ class GuideConfig:
         self.start.validate(world, presets=presets)
         self.guidance.validate()
         require(bool(self.out), "out", self.out, "an output folder")
+        problem = output_dir_problem(self.out)
+        require(problem is None, "out", self.out, f"a writable output folder ({problem})")
         if self.planner.kind == "learned":
             path = Path(self.model.path)
             if not (path / "model.json").is_file():
