@@ -2,6 +2,7 @@
 runs never stay RUNNING, and failed writes fail cleanly."""
 
 import errno
+import json
 import os
 import signal
 import subprocess
@@ -114,3 +115,217 @@ def test_generate_fails_cleanly_on_unwritable_outputs(tmp_path, out, message):
     assert Path("/dev/full").is_char_device()
     assert (tmp_path / "plain.txt").read_text() == "a regular file, not a folder"
     assert not (tmp_path / "mlflow.db").exists()  # rejected before any work or tracking
+
+
+# ---------------------------------------------------------------- a training cell
+def start_stage(name, tmp_path, *overrides):
+    """A stage in its own process group (its joblib workers too), stderr piped."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    return subprocess.Popen([sys.executable, str(ROOT / "stages" / f"{name}.py"), *overrides],
+                            cwd=tmp_path, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                            text=True, env=env, start_new_session=True)
+
+
+def group_gone(pgid, timeout=60.0) -> bool:
+    """Wait until no process of the group is left (workers included)."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.2)
+    os.killpg(pgid, signal.SIGKILL)
+    return False
+
+
+def train_runs():
+    client = mlflow.MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    exp = client.get_experiment_by_name("train")
+    every = client.search_runs([exp.experiment_id], order_by=["attributes.start_time ASC"])
+    children = [r for r in every if "mlflow.parentRunId" in r.data.tags]
+    return [r for r in every if r not in children], children
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def data_file(tmp_path_factory):
+    from stackguide import data as datamod
+    from stackguide.config import LeaderDataConfig
+    from stackguide.follower import FollowerCost
+    from stackguide.world import World
+
+    world = World()
+    leader = datamod.make_leader(world, LeaderDataConfig())
+    d = datamod.generate(world, FollowerCost(), 250, 30, seed=1, leader=leader,
+                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
+    path = tmp_path_factory.mktemp("data") / "interactions.npz"
+    datamod.save(path, d)
+    return path
+
+
+def train_args(data_file, epochs, sweep=True):
+    """A DVC train cell at toy size: two seeds of the slow koopman_paper in 2 joblib jobs
+    (or one seed as a single run)."""
+    head = ["-m", "hydra/launcher=joblib", "seed=0,1"] if sweep else ["seed=0"]
+    return [*head, "learner=koopman_paper", "train.n=50", f"learner.optim.epochs={epochs}",
+            f"data.path={data_file}"]
+
+
+@pytest.fixture()
+def good_model(tmp_path):
+    """An earlier good model at the cell's seed-0 folder (a stand-in: only its bytes count)."""
+    folder = tmp_path / "models" / "koopman_paper" / "n50" / "s0"
+    folder.mkdir(parents=True)
+    (folder / "model.json").write_text('{"from": "an earlier good run"}\n')
+    return folder
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code, sweep", [(signal.SIGTERM, 143, True),
+                                              (signal.SIGINT, 130, False)])
+def test_an_interrupted_training_cell_saves_nothing_and_ends_every_run_killed(
+        tmp_path, data_file, good_model, sig, code, sweep):
+    before = snapshot(tmp_path / "models")
+    proc = start_stage("train", tmp_path, *train_args(data_file, 100_000, sweep))
+    wait_for(proc, "trajectories, seed")  # a training loop is running
+    proc.send_signal(sig)
+    rest = proc.communicate(timeout=60)[1]
+    assert proc.returncode == code, rest
+    assert "error: train: " in rest and "outputs not written" in rest
+    assert group_gone(proc.pid)  # no worker is left training
+    assert snapshot(tmp_path / "models") == before  # no temporary folder beside it either
+    parents, children = train_runs()
+    if sweep:
+        assert [r.info.status for r in parents] == ["KILLED"]
+        assert len(children) >= 1 and {r.info.status for r in children} == {"KILLED"}
+    else:
+        assert [r.info.status for r in parents] == ["KILLED"] and children == []
+
+
+@pytest.mark.slow
+def test_a_sigkilled_training_sweep_leaves_no_output_and_the_rerun_cleans_up(
+        tmp_path, data_file, good_model):
+    before = snapshot(tmp_path / "models")
+    args = train_args(data_file, 300)
+    proc = start_stage("train", tmp_path, *args)
+    wait_for(proc, "trajectories, seed")
+    os.killpg(proc.pid, signal.SIGKILL)  # the whole cell at once: main process and workers
+    proc.wait(timeout=30)
+    assert group_gone(proc.pid)
+    assert snapshot(tmp_path / "models") == before
+    (parent,), children = train_runs()
+    assert {parent.info.status} | {r.info.status for r in children} == {"RUNNING"}
+    # the next run of the same cell (as `dvc repro` reruns it) ends every stale run
+    again = start_stage("train", tmp_path, *args)
+    assert again.wait(timeout=300) == 0, again.stderr.read()
+    (old, new), children = train_runs()
+    assert (old.info.status, new.info.status) == ("KILLED", "FINISHED")
+    assert "RUNNING" not in {r.info.status for r in children}
+    new_children = [r for r in children if r.data.tags["mlflow.parentRunId"] == new.info.run_id]
+    assert sorted(r.info.status for r in new_children) == ["FINISHED", "FINISHED"]
+    from stackguide import models
+
+    for seed in (0, 1):
+        assert models.load(good_model.parent / f"s{seed}").meta["mlflow_run_id"] in {
+            r.info.run_id for r in new_children}
+
+
+# ---------------------------------------------------------------- guide
+def guide_args(out, steps=100_000):
+    # the model-based planner needs no model; a tiny reach radius keeps the loop going
+    return ["planner=model_based", "start=C", "planner.solver.jit=false",
+            f"guidance.max_steps={steps}", "guidance.reach_radius=1e-9", f"out={out}"]
+
+
+def guide_runs():
+    client = mlflow.MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    exp = client.get_experiment_by_name("guide")
+    return client.search_runs([exp.experiment_id], order_by=["attributes.start_time ASC"])
+
+
+@pytest.fixture()
+def old_guide_run(tmp_path):
+    out = tmp_path / "runs" / "model_based" / "C"
+    out.mkdir(parents=True)
+    (out / "summary.json").write_text('{"from": "an earlier good run"}\n')
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143),
+                                       (signal.SIGKILL, -9)])
+def test_a_killed_guide_run_keeps_the_old_output_and_its_run_never_stays_running(
+        tmp_path, old_guide_run, sig, code):
+    before = snapshot(tmp_path / "runs")
+    proc = start_stage("guide", tmp_path, *guide_args(old_guide_run))
+    wait_for(proc, "guide: ")  # the receding-horizon loop has started
+    proc.send_signal(sig)
+    rest = proc.communicate(timeout=60)[1]
+    assert proc.returncode == code, rest
+    assert snapshot(tmp_path / "runs") == before  # no temporary folder beside it either
+    (run,) = guide_runs()
+    if sig == signal.SIGKILL:
+        assert run.info.status == "RUNNING"
+        again = start_stage("guide", tmp_path, *guide_args(old_guide_run, steps=3))
+        assert again.wait(timeout=120) == 0, again.stderr.read()
+        assert [r.info.status for r in guide_runs()] == ["KILLED", "FINISHED"]
+        assert json.loads((old_guide_run / "summary.json").read_text())["steps"] == 3
+    else:
+        assert "outputs not written" in rest.strip().splitlines()[-1]
+        assert run.info.status == "KILLED"
+
+
+# ---------------------------------------------------------------- failed writes
+@pytest.mark.parametrize("out, message", [
+    ("/dev/full", "out='/dev/full': expected a writable output folder (it exists and is not "
+                  "a folder)"),
+    ("{tmp}/plain.txt/run", "out='{tmp}/plain.txt/run': expected a writable output folder "
+                            "({tmp}/plain.txt is not a folder)"),
+])
+def test_guide_refuses_an_output_it_could_not_write_before_planning(tmp_path, out, message):
+    (tmp_path / "plain.txt").write_text("a regular file, not a folder")
+    out = out.format(tmp=tmp_path)
+    proc = start_stage("guide", tmp_path, *guide_args(out, steps=3))
+    err = proc.communicate(timeout=120)[1]
+    assert proc.returncode == 2, err
+    assert err.strip() == f"error: guide: {message.format(tmp=tmp_path)}"
+    assert (tmp_path / "plain.txt").read_text() == "a regular file, not a folder"
+    assert Path("/dev/full").is_char_device()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plain.txt"]  # no run, no store
+
+
+@pytest.mark.parametrize("target", ["{tmp}/plain.txt/run", "/dev/full"])
+def test_a_folder_that_cannot_be_created_fails_the_write_cleanly(tmp_path, target):
+    """The write itself, for outputs that got past the checks (e.g. made a file meanwhile)."""
+    (tmp_path / "plain.txt").write_text("a regular file, not a folder")
+    target = target.format(tmp=tmp_path)
+    reason = ("it exists and is not a folder" if target == "/dev/full"
+              else f"{tmp_path}/plain.txt is not a folder")
+    with pytest.raises(sio.OutputError) as err, sio.atomic_dir(target) as tmp:
+        (tmp / "x").write_text("never")
+    assert str(err.value) == f"cannot write {target}: {reason}"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plain.txt"]
+
+
+def test_a_full_disk_while_saving_a_model_keeps_the_old_one(tmp_path, monkeypatch):
+    import safetensors.numpy
+    from planning_helpers import dmd_model
+
+    model = dmd_model()
+    folder = tmp_path / "m"
+    model.save(folder, meta={"generation": "old"})
+    before = snapshot(folder)
+
+    def disk_full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(safetensors.numpy, "save_file", disk_full)
+    with pytest.raises(sio.OutputError, match=rf"^cannot write {folder}: No space left on device$"):
+        model.save(folder, meta={"generation": "new"})
+    assert snapshot(folder) == before
+    assert [p.name for p in tmp_path.iterdir()] == ["m"]  # no temporary folder left
