@@ -4,6 +4,7 @@ SQLite MLflow store, an MLflow tracking server, a DVC remote."""
 import contextlib
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -257,13 +258,13 @@ def tracked_runs() -> dict[str, int]:
             for e in client.search_experiments() if e.name != "Default"}
 
 
-def shrink_study(params: Path) -> None:
-    """params.yaml of a clone at toy scale: 60 trajectories, one dmd cell of one seed."""
+def shrink_study(params: Path, learners=("dmd",)) -> None:
+    """params.yaml of a clone at toy scale: 60 trajectories, cells of one seed at N = 40."""
     import yaml
 
     p = yaml.safe_load(params.read_text())
     p["data"].update(n=60, length=10)
-    p["train"].update(learners=["dmd"], sizes=[40], seeds="0")
+    p["train"].update(learners=list(learners), sizes=[40], seeds="0")
     params.write_text(yaml.safe_dump(p, sort_keys=False))
 
 
@@ -296,3 +297,34 @@ def test_a_second_clone_pulls_data_and_models_from_a_dvc_remote_instead_of_recom
     rerun = sh(f"dvc repro {targets}", b)
     assert "Running stage" not in rerun, rerun
     assert tracked_runs() == before  # nothing was generated or trained in the clone
+
+
+@pytest.mark.slow
+def test_a_killed_repro_resumes_without_redoing_finished_cells(tmp_path):
+    a = tmp_path / "a"
+    sh(f"git clone -q {ROOT} {a}", tmp_path)
+    shrink_study(a / "params.yaml", learners=("dmd", "edmdc"))
+    targets = "generate train@dmd-40 train@edmdc-40"
+    env = {**os.environ, "PATH": f"{BIN}:{os.environ['PATH']}", "PYTHONPATH": str(a / "src"),
+           "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([str(BIN / "dvc"), "repro", *targets.split()], cwd=a, env=env,
+                            text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    seen, started = "", []
+    while len(started) < 2:  # kill as the second cell starts: the first is done and locked
+        line = proc.stdout.readline()
+        assert line, seen
+        seen += line
+        started += re.findall(r"Running stage '(train@\w+-40)'", line)
+    os.killpg(proc.pid, signal.SIGKILL)  # dvc and the stage it runs, at once
+    proc.wait(timeout=30)  # reaped: dvc's lock names a PID that no longer exists
+    done, killed = (s.split("@")[1].split("-")[0] for s in started)
+    model = a / "models" / done / "n40" / "s0" / "model.safetensors"
+    first = model.read_bytes()
+    assert not (a / "models" / killed / "n40" / "s0").exists()
+    rerun = sh(f"dvc repro {targets}", a)
+    assert "Stage 'generate' didn't change, skipping" in rerun, rerun
+    assert f"Stage '{started[0]}' didn't change, skipping" in rerun, rerun
+    assert rerun.count("Running stage") == 1 and f"Running stage '{started[1]}'" in rerun
+    assert model.read_bytes() == first
+    assert "up to date" in sh(f"dvc status {targets}", a)
