@@ -11,9 +11,15 @@ from stackguide.world import World, heading_state
 @pytest.fixture(autouse=True)
 def isolated_mlflow(tmp_path, monkeypatch):
     """Point MLflow at a per-test SQLite file and artifact folder; never the project's store."""
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    import mlflow
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
     monkeypatch.setenv("STACKGUIDE_ARTIFACT_ROOT", str(tmp_path / "mlartifacts"))
     monkeypatch.setenv("TMPDIR", str(tmp_path))
+    # mlflow.set_tracking_uri (called by in-process helpers) outlives the environment
+    # variable: without this, a later test's fluent calls would read an earlier test's store
+    mlflow.set_tracking_uri(uri)
     yield
     os.environ.pop("MLFLOW_RUN_ID", None)
 
