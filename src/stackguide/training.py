@@ -16,7 +16,6 @@ import atexit
 import dataclasses
 import logging
 import os
-import sys
 import time
 import zipfile
 from dataclasses import dataclass, field
@@ -29,6 +28,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import MISSING
 
 from stackguide.config import ConfigError, require
+from stackguide.io import output_dir_problem
 from stackguide.models.config import DMDConfig, EDMDcConfig, KoopmanConfig, NNConfig, to_dict
 
 log = logging.getLogger(__name__)
@@ -69,6 +69,8 @@ class TrainConfig:
         require(self.seed >= 0, "seed", self.seed, "a seed >= 0")
         require(self.train.threads >= 1, "train.threads", self.train.threads, "at least 1")
         require(bool(self.out), "out", self.out, "a model folder")
+        problem = output_dir_problem(self.out)
+        require(problem is None, "out", self.out, f"a writable model folder ({problem})")
         total = count_trajectories(self.data.path)
         require(1 <= self.train.n <= total, "train.n", self.train.n,
                 f"1..{total}, the trajectories in {self.data.path}")
@@ -118,7 +120,7 @@ def run(cfg: TrainConfig) -> dict[str, float]:
     from stackguide.models.optim import TrainingDiverged
     from stackguide.tracking import flatten, tracked_run
 
-    torch.set_num_threads(max(1, cfg.train.threads // parallel_jobs()))
+    torch.set_num_threads(threads_per_job(cfg.train.threads))
     name, n, seed = cfg.learner.name, cfg.train.n, cfg.seed
     try:
         data = datamod.load(cfg.data.path)
@@ -130,7 +132,8 @@ def run(cfg: TrainConfig) -> dict[str, float]:
     model = models.create(name, to_dict(cfg.learner))
     record = dataclasses.asdict(cfg)
     del record["out"], record["data"]  # where things are is not what they are
-    tags = {"learner": name, "n": n, "seed": seed, "data_md5": digest, "out": cfg.out}
+    tags = {"learner": name, "n": n, "seed": seed, "data_md5": digest, "out": cfg.out,
+            "torch_threads": torch.get_num_threads()}
     with tracked_run(EXPERIMENT, cell=f"train:{Path(cfg.out).resolve()}",
                      run_name=f"{name}-n{n}-s{seed}", tags=tags, params=flatten(record),
                      parent_run_id=parent_run_id()) as active:
@@ -211,13 +214,28 @@ def parallel_jobs() -> int:
     return n if n > 0 else max(1, (os.cpu_count() or 1) + 1 + n)
 
 
+def threads_per_job(total: int) -> int:
+    """Torch threads of this job: the ``cpus_per_task`` a submitit launcher (SLURM, or its
+    local stand-in) gave the job, else an even share of ``total`` among the parallel jobs."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN:
+        cpus = HydraConfig.get().launcher.get("cpus_per_task")
+        if cpus:
+            return int(cpus)
+    return max(1, total // parallel_jobs())
+
+
 class ParentRunCallback(Callback):
     """A parent MLflow run per multirun: FINISHED when every job succeeded, FAILED when one
     failed, KILLED on Ctrl-C / SIGTERM. Creating it also creates the SQLite store before any
-    parallel job starts."""
+    parallel job starts. When the sweep stops early, its children still RUNNING are marked
+    KILLED: their jobs went down with the sweep (joblib's workers are stopped at exit)."""
 
     def __init__(self) -> None:
         self.run_id: str | None = None
+        self.exp_id: str | None = None
         self.status = "FAILED"  # unless the sweep ends or is interrupted
 
     def on_multirun_start(self, config, **kwargs) -> None:
@@ -233,24 +251,14 @@ class ParentRunCallback(Callback):
 
         overrides = " ".join(config.hydra.overrides.task)
         cell = f"train-sweep:{Path.cwd()}:{overrides}"
-        exp_id = experiment_id(EXPERIMENT)
-        kill_stale_runs(exp_id, cell)
+        self.exp_id = experiment_id(EXPERIMENT)
+        kill_stale_runs(self.exp_id, cell)
         run = mlflow.MlflowClient().create_run(
-            exp_id, run_name=f"sweep {overrides}",
+            self.exp_id, run_name=f"sweep {overrides}",
             tags={CELL_TAG: cell, "git_sha": git_sha(), "sweep": overrides})
         self.run_id = run.info.run_id
         os.environ[PARENT_ENV] = self.run_id  # inherited by joblib's worker processes
         install_signal_handlers()
-        previous_hook = sys.excepthook
-
-        def note_interrupt(kind, value, tb):
-            from stackguide.tracking import Terminated
-
-            if issubclass(kind, KeyboardInterrupt | Terminated):
-                self.status = "KILLED"
-            previous_hook(kind, value, tb)
-
-        sys.excepthook = note_interrupt
         atexit.register(self._end)
 
     def on_multirun_end(self, config, **kwargs) -> None:
@@ -260,9 +268,18 @@ class ParentRunCallback(Callback):
     def _end(self) -> None:
         import mlflow
 
+        from stackguide.tracking import was_interrupted
+
         if self.run_id is None:
             return
-        mlflow.MlflowClient().set_terminated(self.run_id, status=self.status)
-        log.info("sweep parent run %s %s", self.run_id, self.status)
+        client = mlflow.MlflowClient()
+        status = "KILLED" if was_interrupted() else self.status
+        if status != "FINISHED":
+            for child in client.search_runs([self.exp_id], filter_string=(
+                    f"tags.`mlflow.parentRunId` = '{self.run_id}' "
+                    "and attributes.status = 'RUNNING'")):
+                client.set_terminated(child.info.run_id, status="KILLED")
+        client.set_terminated(self.run_id, status=status)
+        log.info("sweep parent run %s %s", self.run_id, status)
         self.run_id = None
         os.environ.pop(PARENT_ENV, None)
