@@ -8,6 +8,8 @@ stages:
       data.seed=${data.seed} data.out=${profile.out}/data/interactions.npz
     deps:
       - stages/generate.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/world.py
       - src/stackguide/follower.py
       - src/stackguide/leader.py
@@ -38,6 +40,8 @@ stages:
       data.path=${profile.out}/data/interactions.npz
     deps:
       - stages/train.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/training.py
       - src/stackguide/models/__init__.py
       - src/stackguide/models/base.py
@@ -49,10 +53,10 @@ stages:
       - src/stackguide/models/${item.learner}.py
       - src/stackguide/data.py
       - src/stackguide/io.py
-      - src/stackguide/cli.py
       - src/stackguide/config.py
       - conf/train.yaml
       - conf/common.yaml
+      - conf/hydra
       - conf/learner/${item.learner}.yaml
       - ${profile.out}/data/interactions.npz
     params:
@@ -70,6 +74,8 @@ stages:
       data.path=${profile.out}/data/interactions.npz
     deps:
       - stages/train.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/training.py
       - src/stackguide/models/__init__.py
       - src/stackguide/models/base.py
@@ -81,10 +87,10 @@ stages:
       - src/stackguide/models/koopman.py
       - src/stackguide/data.py
       - src/stackguide/io.py
-      - src/stackguide/cli.py
       - src/stackguide/config.py
       - conf/train.yaml
       - conf/common.yaml
+      - conf/hydra
       - conf/learner/koopman_paper.yaml
       - ${profile.out}/data/interactions.npz
     params:
@@ -99,6 +105,8 @@ stages:
     cmd: python stages/table1.py models=${profile.out}/models out=${profile.out}/reports/tables
     deps:
       - stages/table1.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/summary.py
       - conf/table1.yaml
       - ${profile.out}/models
@@ -127,6 +135,8 @@ stages:
       out=${profile.out}/runs/guide/${item.leader}/${item.planner}/${item.start}
     deps:
       - stages/guide.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/world.py
       - src/stackguide/follower.py
       - src/stackguide/leader.py
@@ -159,6 +169,8 @@ stages:
       out=${profile.out}/runs/guide/${item.leader}/model_based/${item.start}
     deps:
       - stages/guide.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/world.py
       - src/stackguide/follower.py
       - src/stackguide/leader.py
@@ -183,6 +195,8 @@ stages:
       models=${profile.out}/models out=${profile.out}/metrics
     deps:
       - stages/evaluate.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/evaluation.py
       - src/stackguide/models
       - src/stackguide/data.py
@@ -213,6 +227,8 @@ stages:
       seeds=[${train.ablation_seeds}] out=${profile.out}/metrics
     deps:
       - stages/ablation.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/summary.py
       - conf/ablation.yaml
       - ${profile.out}/models/koopman/n${train.ablation_n}
@@ -239,6 +255,8 @@ stages:
       out=${profile.out}/runs/random_starts
     deps:
       - stages/random_starts.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/campaign.py
       - src/stackguide/guidance.py
       - src/stackguide/world.py
@@ -280,6 +298,8 @@ stages:
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_geodesic
     deps:
       - stages/random_starts.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/campaign.py
       - src/stackguide/guidance.py
       - src/stackguide/world.py
@@ -316,6 +336,8 @@ stages:
       out=${profile.out}/runs/no_guidance
     deps:
       - stages/no_guidance.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/campaign.py
       - src/stackguide/guidance.py
       - src/stackguide/world.py
@@ -345,6 +367,8 @@ stages:
       out=${profile.out}/runs/robustness
     deps:
       - stages/robustness.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/campaign.py
       - src/stackguide/guidance.py
       - src/stackguide/world.py
@@ -382,6 +406,8 @@ stages:
       metrics=${profile.out}/metrics runs=${profile.out}/runs out=${profile.out}/reports
     deps:
       - stages/report.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
       - src/stackguide/report_study.py
       - src/stackguide/report.py
       - src/stackguide/plots.py
