@@ -45,7 +45,9 @@ def test_a_second_repro_runs_nothing(quick):
     clone, rerun = quick
     assert "Running stage" not in rerun, rerun
     assert "up to date" in sh("dvc status quick/dvc.yaml", clone)
-    assert not (clone / "data").exists(), "the quick profile wrote outside quick/"
+    outside = [f for top in ("data", "models", "metrics", "runs", "reports")
+               for f in (clone / top).rglob("*") if f.is_file() and f.name != ".gitignore"]
+    assert not outside, f"the quick profile wrote outside quick/: {outside[:5]}"
 
 
 @pytest.mark.slow
