@@ -438,4 +438,5 @@ stages:
           cache: false
       - ${profile.out}/reports/study.html:
           cache: false
-      - ${profile.out}/reports/figures
+      - ${profile.out}/reports/figures:   # in git with study.md, so the report reads on GitHub
+          cache: false
