@@ -13,6 +13,7 @@ defaults:
 name: robustness
 starts: {count: 50, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
 conditions:
+  - {name: nominal}            # the same 50 starts with the nominal follower, for comparison
   - {name: weights, weight_range: [0.7, 1.3]}
   - {name: noise_0.02, noise: 0.02}
   - {name: noise_0.05, noise: 0.05}

@@ -423,8 +423,8 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
     doc.add(Heading("Beyond the paper: robustness"), Paragraph(
         "Koopman and the baseline keep their nominal models while the true follower differs: "
         "his weights Q1, Q2, Q3, R each scaled by a factor drawn in [0.7, 1.3] per run, or his "
-        "position observed with Gaussian noise (std 0.02 or 0.05). The nominal rates on the "
-        "same starts are the first rows of the random-start study. Source: `runs/robustness/`."),
+        "position observed with Gaussian noise (std 0.02 or 0.05); `nominal` is the same "
+        "starts with the nominal follower. Source: `runs/robustness/`."),
         _study_table(rb))
     numbers["robustness"] = _rates(rb)
 
