@@ -11,6 +11,12 @@ defaults:
   - planner@planners.model_based: model_based
   - _self_
 name: robustness
+# FATROP (the baseline's solver elsewhere) never returned from some horizon problems of the
+# perturbed and noisy runs (docs/results.md); here the baseline uses IPOPT, which has a
+# wall-time limit per solve, with FATROP as the retry never needed
+planners:
+  model_based:
+    solver: {name: ipopt, fallback: ""}
 starts: {count: 50, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
 conditions:
   - {name: nominal}            # the same 50 starts with the nominal follower, for comparison

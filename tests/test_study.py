@@ -46,3 +46,19 @@ def test_perturbed_cost_scales_each_weight_in_range():
                   c.q_align / base.q_align, c.r[0] / base.r[0]]
         assert all(0.7 <= r <= 1.3 for r in ratios)
         assert c.q_leader[0] / base.q_leader[0] == c.q_leader[1] / base.q_leader[1]
+
+
+def test_noisy_observations_stay_in_the_free_space_and_are_unbiased_away_from_obstacles(world):
+    """Next to an obstacle every draw is valid (the planner's barrier needs it); far from one
+    the noise is the plain Gaussian (mean ~ the truth, std ~ as configured)."""
+    from stackguide.campaign import noisy_observation
+
+    rng = np.random.default_rng(0)
+    near = np.array([1.905, 2.5, 1.0, 0.0])  # on the margin of the rectangle (left face x = 2)
+    draws = np.array([noisy_observation(near, world, 0.05, rng) for _ in range(300)])
+    assert world.is_valid(draws[:, :2]).all()
+    np.testing.assert_array_equal(draws[:, 2:], np.tile(near[2:], (300, 1)))
+    free = np.array([5.0, 5.0, 0.0, 1.0])
+    draws = np.array([noisy_observation(free, world, 0.05, rng) for _ in range(2000)])
+    assert np.abs(draws[:, :2].mean(0) - free[:2]).max() < 0.005
+    assert np.allclose(draws[:, :2].std(0), 0.05, rtol=0.1)

@@ -9,6 +9,7 @@ same planner and model share one built planner; they are split over ``workers`` 
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 from collections import defaultdict
@@ -23,7 +24,7 @@ from stackguide.follower import FollowerCost
 from stackguide.guidance import TrueFollower, guide, summarize
 from stackguide.planners.config import GuidanceConfig, LeaderConfig, PlannerConfig
 from stackguide.study import perturbed_cost, sample_start_pairs, without_leader
-from stackguide.world import heading_state
+from stackguide.world import World, heading_state
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +55,9 @@ class ConditionConfig:
 
     ``weight_range`` [lo, hi]: each of Q1, Q2, Q3 and R scaled by a factor drawn uniformly in
     it per run (empty: nominal weights); ``noise``: std of Gaussian noise on the position the
-    leader observes (workspace units); ``alone``: the follower without the leader's terms in
+    leader observes (workspace units), drawn conditioned on a valid position (she knows he
+    cannot be inside an obstacle: draws are repeated, up to 100 times, until valid);
+    ``alone``: the follower without the leader's terms in
     his cost and a leader standing still (no guidance).
     """
 
@@ -211,12 +214,8 @@ def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job], part):
     for job in chunk:
         observe = None
         if job.noise > 0:
-            rng = np.random.default_rng(job.noise_seed)
-            scale = np.array([job.noise, job.noise, 0.0, 0.0])
-
-            def observe(x, rng=rng, scale=scale):
-                return x + scale * rng.standard_normal(4)
-
+            observe = functools.partial(noisy_observation, world=world, std=job.noise,
+                                        rng=np.random.default_rng(job.noise_seed))
         run = guide(planner, world, heading_state(*job.leader0), heading_state(*job.follower0),
                     TrueFollower(job.cost, world), observe=observe,
                     max_steps=cfg.guidance.max_steps, reach_radius=cfg.guidance.reach_radius)
@@ -227,6 +226,18 @@ def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job], part):
                    build_seconds=build, xl=run.xl, xf=run.xf)
         rows.append(row)
     return part, rows
+
+
+def noisy_observation(x: np.ndarray, world: World, std: float, rng: np.random.Generator,
+                      tries: int = 100) -> np.ndarray:
+    """The follower's state (4,) with N(0, std^2) noise on its position, conditioned on a valid
+    position (rejection sampling; the true state if no draw in ``tries`` is valid)."""
+    for _ in range(tries):
+        seen = x.copy()
+        seen[:2] = x[:2] + std * rng.standard_normal(2)
+        if world.is_valid(seen[:2]):
+            return seen
+    return x
 
 
 def summarize_runs(rows: list[dict]) -> list[dict]:

@@ -117,6 +117,11 @@ class ModelBasedPlanner(HorizonPlanner):
         super().__init__(world, leader, solver, nlp)
 
     def parameters(self, xl, xf, q_target):
+        # the follower's barrier is undefined outside the free space: FATROP never returns
+        # from such a problem (found with noisy observations near an obstacle)
+        if not self.world.is_valid(np.asarray(xf[:2])):
+            raise ValueError(f"model-based planner: the follower position {list(xf[:2])} is "
+                             "not valid (inside an obstacle's margin or outside the box)")
         return np.concatenate([xl, xf, q_target])
 
     def initial_guess(self, xl, xf):
