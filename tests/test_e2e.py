@@ -45,9 +45,15 @@ def test_a_second_repro_runs_nothing(quick):
     clone, rerun = quick
     assert "Running stage" not in rerun, rerun
     assert "up to date" in sh("dvc status quick/dvc.yaml", clone)
+    tracked = set(subprocess.run(["git", "ls-files"], cwd=clone, capture_output=True, text=True,
+                                 check=True).stdout.split())
     outside = [f for top in ("data", "models", "metrics", "runs", "reports")
-               for f in (clone / top).rglob("*") if f.is_file() and f.name != ".gitignore"]
+               for f in (clone / top).rglob("*")
+               if f.is_file() and str(f.relative_to(clone)) not in tracked]
     assert not outside, f"the quick profile wrote outside quick/: {outside[:5]}"
+    changed = subprocess.run(["git", "diff", "--name-only"], cwd=clone, capture_output=True,
+                             text=True, check=True).stdout.split()
+    assert all(f.startswith("quick/") for f in changed), changed
 
 
 @pytest.mark.slow
