@@ -6,7 +6,7 @@ defaults:
   - common
   - world: paper
   - follower: paper        # the TRUE follower; the model-based leader also assumes this cost
-  - leader: paper
+  - leader: paper          # paper | geodesic | lead (ours: conf/leader/lead.yaml)
   - planner: koopman
   - start: A
   - _self_
@@ -16,4 +16,4 @@ model:
 guidance:
   max_steps: 150
   reach_radius: 0.5        # success: the follower within this distance of the destination
-out: runs/guide/${planner.name}/${start.name}
+out: runs/guide/${leader.name}/${planner.name}/${start.name}   # as the pipeline's paths

@@ -1,6 +1,6 @@
 """Stage `guide`: receding-horizon guidance of the true follower with one planner, one start.
 
-    python stages/guide.py planner=koopman start=A [model.path=...] [out=...]
+    python stages/guide.py planner=koopman start=A [leader=lead] [model.path=...] [out=...]
     python stages/guide.py planner=model_based start.name=mine start.leader=[1,8,1] \
         start.follower=[0.1,8.5,0.1]
 
@@ -39,14 +39,17 @@ def run(cfg: GuideConfig) -> None:
     del record["out"]
     if not learned:
         del record["model"]
-    tags = {"planner": cfg.planner.name, "start": cfg.start.name, "out": cfg.out}
+    if cfg.leader.problem != "lead":
+        del record["leader"]["lead"]
+    tags = {"planner": cfg.planner.name, "start": cfg.start.name, "leader": cfg.leader.name,
+            "out": cfg.out}
     model = None
     if learned:
         model = models.load(cfg.model.path)
         tags |= {"learner": model.learner, "model_path": cfg.model.path,
                  "model_md5": md5(f"{cfg.model.path}/model.safetensors")}
     with tracked_run("guide", cell=f"guide:{cfg.out}",
-                     run_name=f"{cfg.planner.name}/{cfg.start.name}", tags=tags,
+                     run_name=f"{cfg.leader.name}/{cfg.planner.name}/{cfg.start.name}", tags=tags,
                      params=flatten(record)) as active:
         start = time.perf_counter()
         planner = make_planner(cfg.planner, world, leader, follower, model)
@@ -56,10 +59,11 @@ def run(cfg: GuideConfig) -> None:
                        max_steps=cfg.guidance.max_steps, reach_radius=cfg.guidance.reach_radius,
                        progress=True)
         summary = summarize(result, world, leader) | {
-            "planner": cfg.planner.name, "start": cfg.start.name, "solver": cfg.planner.solver.name,
+            "planner": cfg.planner.name, "start": cfg.start.name, "leader": cfg.leader.name,
+            "solver": "lead" if leader.lead else cfg.planner.solver.name,
             "build_seconds": build_seconds, "mlflow_run_id": active.info.run_id}
-        title = (f"{cfg.planner.name}, start {cfg.start.name}: {result.reason} after "
-                 f"{result.steps} steps")
+        title = (f"{cfg.planner.name} ({cfg.leader.name}), start {cfg.start.name}: "
+                 f"{result.reason} after {result.steps} steps")
         figure = guidance_figure(world, result.xl, result.xf, title)
         with atomic_dir(cfg.out) as tmp:
             save_npz(tmp / "trajectory.npz", {

@@ -4,5 +4,6 @@
 defaults:
   - paper
   - _self_
+name: geodesic
 target_cost: geodesic
 field_spacing: 0.1     # m, the grid of the distance field behind the B-spline

@@ -1,5 +1,6 @@
-"""Leader planners: the learned-model planner (eq. 10), the model-based baseline (eq. 5), and a
-fixed-control leader; all answer ``plan(xl, xf) -> Plan`` (see ``planners.ocp``).
+"""Leader planners: the learned-model planner (eq. 10), the model-based baseline (eq. 5), our
+lead planner (``planners.lead``, with either follower model) and a fixed-control leader; all
+answer ``plan(xl, xf) -> Plan`` (see ``planners.ocp``).
 
     planner = make_planner(cfg.planner, world, leader_spec, follower_cost, model)
     plan = planner.plan(xl, xf)      # xl, xf: (4,) states [px, py, cos th, sin th]
@@ -13,6 +14,7 @@ import numpy as np
 
 from stackguide.follower import FollowerCost
 from stackguide.models.base import FollowerModel
+from stackguide.planners.lead import LeadPlanner, LeadSpec, make_lead_planner
 from stackguide.planners.learned import LearnedPlanner, condense
 from stackguide.planners.model_based import BarrierSpec, ModelBasedPlanner
 from stackguide.planners.ocp import SOLVERS, LeaderSpec, Plan, SolverSpec, rollout
@@ -52,17 +54,23 @@ class FixedControls:
 
 
 def make_planner(cfg, world: World, leader: LeaderSpec, follower: FollowerCost,
-                 model: FollowerModel | None) -> LearnedPlanner | ModelBasedPlanner:
-    """The planner described by a validated ``PlannerConfig``; ``follower`` is the cost the
-    model-based leader believes the follower has, ``model`` the learned model (learned kind)."""
+                 model: FollowerModel | None) -> LearnedPlanner | ModelBasedPlanner | LeadPlanner:
+    """The planner described by a validated ``PlannerConfig`` for the leader problem
+    ``leader`` (the horizon NLP, or our lead planner when ``leader.lead`` is set);
+    ``follower`` is the cost the model-based leader believes the follower has, ``model`` the
+    learned model (learned kind)."""
+    if cfg.kind == "learned" and model is None:
+        raise ValueError("a learned planner needs a model")
+    if leader.lead is not None:
+        return make_lead_planner(world, leader.lead, follower,
+                                 model if cfg.kind == "learned" else None)
     solver = cfg.solver.build("planner.solver")
     if cfg.kind == "model_based":
         return ModelBasedPlanner(world, leader, solver, follower,
                                  cfg.barrier.build("planner.barrier"))
-    if model is None:
-        raise ValueError("a learned planner needs a model")
     return LearnedPlanner(model, world, leader, solver)
 
 
-__all__ = ["SOLVERS", "BarrierSpec", "FixedControls", "LeaderSpec", "LearnedPlanner",
+__all__ = ["SOLVERS", "BarrierSpec", "FixedControls", "LeadPlanner", "LeadSpec", "LeaderSpec",
+           "LearnedPlanner",
            "ModelBasedPlanner", "Plan", "Planner", "SolverSpec", "condense", "make_planner"]

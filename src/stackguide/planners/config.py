@@ -21,11 +21,79 @@ from stackguide.config import (
     require,
 )
 from stackguide.io import output_dir_problem
+from stackguide.planners.lead import LeadSpec
 from stackguide.planners.model_based import BarrierSpec
 from stackguide.planners.ocp import SOLVERS, TARGET_COSTS, LeaderSpec, SolverSpec
 from stackguide.world import World, heading_state
 
 PLANNER_KINDS = ("learned", "model_based")
+LEADER_PROBLEMS = ("horizon", "lead")
+
+
+def _finite(key: str, value, lo: float, hi: float, what: str) -> float:
+    """value as a float in [lo, hi], else a ConfigError naming key."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and lo <= value <= hi
+    require(ok, key, value, what)
+    return float(value)
+
+
+@dataclass
+class LeadConfig:
+    """The lead planner's knobs (ours; see ``planners.lead``): the candidate family (gaps in m
+    x heading offsets in rad), rollout horizon, policy gains, score weights, the obstacle clamp
+    of learned predictions, the distance field and the cross-entropy refinement."""
+
+    gaps: list[float] = field(default_factory=lambda: [1.0, 1.5, 2.2, 3.0])
+    offsets: list[float] = field(default_factory=lambda: [-0.8, -0.4, 0.0, 0.4, 0.8])
+    horizon: int = 10
+    substeps: int = 10
+    blend: float = 0.5
+    heading_bias: float = 0.5
+    speed_gain: float = 1.5
+    slide_clearance: float = 0.3
+    slide_push: float = 0.1
+    path_weight: float = 0.05
+    terminal_weight: float = 1.0
+    clamp: bool = True
+    field_spacing: float = 0.1
+    field_clearance: float = 0.2
+    refine_iterations: int = 0
+    refine_samples: int = 20
+    refine_elite: int = 5
+    seed: int = 0
+
+    def build(self, key: str = "leader.lead") -> LeadSpec:
+        require(1 <= len(self.gaps) <= 50, f"{key}.gaps", list(self.gaps), "1 to 50 gaps")
+        gaps = tuple(_finite(f"{key}.gaps", g, 0.05, 10.0, "gaps in [0.05, 10] m")
+                     for g in self.gaps)
+        require(1 <= len(self.offsets) <= 50, f"{key}.offsets", list(self.offsets),
+                "1 to 50 offsets")
+        offsets = tuple(_finite(f"{key}.offsets", o, -np.pi, np.pi, "offsets in [-pi, pi] rad")
+                        for o in self.offsets)
+        require(1 <= self.horizon <= 100, f"{key}.horizon", self.horizon, "an integer in 1..100")
+        require(1 <= self.substeps <= 100, f"{key}.substeps", self.substeps,
+                "an integer in 1..100")
+        reals = {name: _finite(f"{key}.{name}", getattr(self, name), lo, hi, f"a number in "
+                               f"[{lo}, {hi}]")
+                 for name, lo, hi in (("blend", 0.01, 10.0), ("heading_bias", 0.0, 10.0),
+                                      ("speed_gain", 0.01, 100.0),
+                                      ("slide_clearance", 0.0, 5.0), ("slide_push", 0.0, 10.0),
+                                      ("path_weight", 0.0, 100.0),
+                                      ("terminal_weight", 0.0, 100.0),
+                                      ("field_spacing", 0.02, 0.5),
+                                      ("field_clearance", 0.0, 1.0))}
+        require(reals["path_weight"] + reals["terminal_weight"] > 0, f"{key}.terminal_weight",
+                self.terminal_weight, "a positive number when path_weight is 0")
+        require(0 <= self.refine_iterations <= 20, f"{key}.refine_iterations",
+                self.refine_iterations, "an integer in 0..20")
+        require(1 <= self.refine_samples <= 10000, f"{key}.refine_samples", self.refine_samples,
+                "an integer in 1..10000")
+        require(1 <= self.refine_elite <= len(gaps) * len(offsets), f"{key}.refine_elite",
+                self.refine_elite, f"an integer in 1..{len(gaps) * len(offsets)} (the family)")
+        return LeadSpec(gaps, offsets, int(self.horizon), int(self.substeps),
+                        clamp=bool(self.clamp), refine_iterations=int(self.refine_iterations),
+                        refine_samples=int(self.refine_samples),
+                        refine_elite=int(self.refine_elite), seed=int(self.seed), **reals)
 
 
 def _diag(key: str, value, nonnegative: bool = True) -> tuple[float, float]:
@@ -39,10 +107,15 @@ def _diag(key: str, value, nonnegative: bool = True) -> tuple[float, float]:
 
 @dataclass
 class LeaderConfig:
-    """The leader's horizon problem (paper: T = 5, Q1 = diag(2,2), R = diag(2,1), Q2 switched
-    at lambda = 1 between diag(1,1) near the follower and diag(0.1,0.1) away from him).
-    ``target_cost`` is the paper's "euclidean" or our "geodesic" (see planners.ocp)."""
+    """The leader's problem. ``problem: horizon`` is the paper's horizon NLP (T = 5,
+    Q1 = diag(2,2), R = diag(2,1), Q2 switched at lambda = 1 between diag(1,1) near the
+    follower and diag(0.1,0.1) away from him), with ``target_cost`` the paper's "euclidean" or
+    our "geodesic" (see planners.ocp); ``problem: lead`` is our lead planner (``lead``, see
+    planners.lead), which keeps only R, for the control cost of a run. ``name`` labels the
+    runs (conf/leader/<name>.yaml)."""
 
+    name: str = "paper"
+    problem: str = "horizon"
     horizon: int = 5
     q_follower: list[float] = field(default_factory=lambda: [2.0, 2.0])
     r: list[float] = field(default_factory=lambda: [2.0, 1.0])
@@ -53,8 +126,14 @@ class LeaderConfig:
     safety_margin: float = 1e-3
     target_cost: str = "euclidean"
     field_spacing: float = 0.1
+    lead: LeadConfig = field(default_factory=LeadConfig)
 
     def build(self, key: str = "leader") -> LeaderSpec:
+        require(bool(self.name) and self.name.replace("_", "").replace("-", "").isalnum(),
+                f"{key}.name", self.name, "a label of letters, digits, '_' or '-'")
+        require(self.problem in LEADER_PROBLEMS, f"{key}.problem", self.problem,
+                f"one of {', '.join(LEADER_PROBLEMS)}")
+        lead = self.lead.build(f"{key}.lead") if self.problem == "lead" else None
         require(1 <= self.horizon <= 50, f"{key}.horizon", self.horizon, "an integer in 1..50")
         r = _diag(f"{key}.r", self.r)
         require(min(r) > 0, f"{key}.r", list(self.r), "positive numbers")
@@ -73,7 +152,7 @@ class LeaderConfig:
                           _diag(f"{key}.q_target_far", self.q_target_far),
                           float(self.switch_distance), int(self.stand_in_order),
                           float(self.safety_margin), self.target_cost,
-                          float(self.field_spacing))
+                          float(self.field_spacing), lead)
 
 
 @dataclass

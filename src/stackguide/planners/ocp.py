@@ -36,12 +36,16 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from stackguide.planners.shapes import smooth_clearance_sym
 from stackguide.world import World
+
+if TYPE_CHECKING:  # planners.lead imports Plan from here
+    from stackguide.planners.lead import LeadSpec
 
 log = logging.getLogger(__name__)
 
@@ -72,6 +76,7 @@ class LeaderSpec:
     safety_margin: float = 1e-3
     target_cost: str = "euclidean"  # one of TARGET_COSTS
     field_spacing: float = 0.1  # grid of the geodesic distance field (m)
+    lead: LeadSpec | None = None  # set: our lead planner replaces the horizon NLP (planners.lead)
 
     def q_target(self, xl: np.ndarray, xf: np.ndarray) -> np.ndarray:
         """Q2 diagonal (2,) for the current leader and follower states (4,) each."""

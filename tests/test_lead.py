@@ -1,0 +1,195 @@
+"""The lead planner (ours): batched rollouts equal one-candidate rollouts, exact rollouts are the
+follower's best responses, clamped predictions and the leader stay valid, and closed loops from
+the paper's starts reach the destination."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from omegaconf import OmegaConf
+from planning_helpers import dmd_model
+
+from stackguide.config import ConfigError
+from stackguide.follower import FollowerCost, best_response
+from stackguide.guidance import TrueFollower, guide
+from stackguide.models.dmd import DMD
+from stackguide.planners import LeaderSpec, make_planner
+from stackguide.planners.config import LeaderConfig, PlannerConfig
+from stackguide.planners.lead import LeadSpec, make_lead_planner
+from stackguide.world import World, heading_state
+
+W = World()
+STARTS = {  # conf/start/{A,B,C}.yaml
+    name: tuple(heading_state(*OmegaConf.load(f"conf/start/{name}.yaml")[robot])
+                for robot in ("leader", "follower"))
+    for name in "ABC"}
+
+
+def exact_planner(**knobs):
+    return make_lead_planner(W, LeadSpec(**knobs), FollowerCost(), None)
+
+
+def dmd_planner(**knobs):
+    return make_lead_planner(W, LeadSpec(**knobs), None, dmd_model())
+
+
+def valid_state(rng: np.random.Generator) -> np.ndarray:
+    while True:
+        p = rng.uniform(W.lower, W.upper, 2)
+        if W.is_valid(p):
+            return heading_state(p[0], p[1], rng.uniform(-np.pi, np.pi))
+
+
+@pytest.mark.parametrize("make", [exact_planner, dmd_planner], ids=["exact", "dmd"])
+def test_batched_rollout_equals_one_candidate_at_a_time(make):
+    planner = make(refine_iterations=0)
+    rng = np.random.default_rng(1)
+    xl, xf = valid_state(rng), valid_state(rng)
+    batch = planner.evaluate(xl, xf, planner.family)
+    for i, cand in enumerate(planner.family):
+        single = planner.evaluate(xl, xf, cand[None])
+        for a, b in zip(batch, single, strict=True):
+            np.testing.assert_allclose(a[i], b[0], rtol=0, atol=1e-12)
+
+
+def test_exact_rollout_is_the_best_response():
+    planner = exact_planner()
+    for xl, xf in STARTS.values():
+        plan = planner.plan(xl, xf)
+        pred_l, pred_f = plan.xl, plan.xf
+        assert pred_l.shape == pred_f.shape == (planner.horizon + 1, 4)
+        for t in range(planner.horizon):
+            np.testing.assert_allclose(pred_l[t + 1], W.step(pred_l[t], plan.ul[t]), atol=1e-12)
+            u, ok = best_response(pred_f[t][None], pred_l[t + 1][None], FollowerCost(), W)
+            assert ok[0]
+            np.testing.assert_allclose(pred_f[t + 1], W.step(pred_f[t], u[0]), atol=1e-12)
+
+
+class Drift(DMD):
+    """A deliberately wrong linear model: the follower drifts by a fixed step every step,
+    straight through whatever is in the way."""
+
+    def __init__(self, drift):
+        super().__init__({})
+        theta = np.zeros((4, 10))
+        theta[:, :4] = np.eye(4)
+        self.theta = theta
+        self.drift = np.asarray(drift, dtype=float)
+
+    def step(self, z, xl, ul):
+        out = super().step(z, xl, ul)
+        out[:, :2] += self.drift
+        return out
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31), angle=st.floats(-np.pi, np.pi), speed=st.floats(0.05, 0.6))
+def test_clamp_keeps_every_predicted_follower_position_valid(seed, angle, speed):
+    rng = np.random.default_rng(seed)
+    model = Drift(speed * np.array([np.cos(angle), np.sin(angle)]))
+    planner = make_lead_planner(W, LeadSpec(clamp=True), None, model)
+    xl, xf = valid_state(rng), valid_state(rng)
+    _, _, xls, xfs = planner.evaluate(xl, xf, planner.family)
+    assert W.is_valid(xfs[..., :2]).all()
+    assert W.is_valid(xls[..., :2]).all()  # and she, capped by her free run, never collides
+    # without the clamp the same model walks him into obstacles or out of the box somewhere
+    free = make_lead_planner(W, LeadSpec(clamp=False), None, model)
+    unclamped = free.evaluate(xl, xf, free.family)[3]
+    moved = np.hypot(*(unclamped[:, -1, :2] - xf[:2]).T)
+    np.testing.assert_allclose(moved, planner.horizon * speed, rtol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31))
+def test_sliding_leader_stays_valid_near_obstacles(seed):
+    """Leaders put on an obstacle's margin, facing anywhere, with the follower anywhere near:
+    every policy's move keeps her valid, and a slid aim never points into the obstacle."""
+    rng = np.random.default_rng(seed)
+    planner = exact_planner()
+    ob = W.obstacles[rng.integers(len(W.obstacles))]
+    xl = None
+    for _ in range(1000):  # a valid point within 0.3 of this obstacle
+        p = np.asarray(ob.centre) + rng.uniform(-3, 3, 2)
+        if W.is_valid(p) and W.min_clearance(p) < 0.3:
+            xl = heading_state(p[0], p[1], rng.uniform(-np.pi, np.pi))
+            break
+    assert xl is not None
+    xf = heading_state(*(xl[:2] + rng.uniform(-1.5, 1.5, 2)), 0.0)
+    if not W.is_valid(xf[:2]):
+        xf = valid_state(rng)
+    _, ul, xls, _ = planner.evaluate(xl, xf, planner.family)
+    assert W.is_valid(xls[..., :2]).all()
+    assert (np.abs(ul[..., 1]) <= W.w_max).all() and (ul[..., 0] >= 0).all()
+    assert (ul[..., 0] <= W.v_max).all()
+
+
+@pytest.mark.parametrize("start", "ABC")
+def test_first_plan_moves_him_toward_the_destination(start):
+    """The chosen plan's predicted follower ends closer (geodesically) than where he starts, and
+    closer than if she stood still for the horizon."""
+    xl, xf = STARTS[start]
+    planner = exact_planner()
+    plan = planner.plan(xl, xf)
+    assert plan.success and plan.ul.shape == (planner.horizon, 2)
+    field = planner.field
+    still = xf[None].copy()
+    for _ in range(planner.horizon):
+        u, _ = best_response(still, xl[None], FollowerCost(), W)
+        still = W.step(still, u)
+    start_d, end_d = field.distance(xf[None, :2])[0], field.distance(plan.xf[-1:, :2])[0]
+    assert end_d < start_d - 0.3
+    assert end_d < field.distance(still[:, :2])[0] - 0.3
+
+
+@pytest.mark.parametrize("start", "ABC")
+@pytest.mark.parametrize("make", [exact_planner, dmd_planner], ids=["exact", "dmd"])
+def test_closed_loop_from_the_paper_starts_reaches(make, start):
+    run = guide(make(), W, *STARTS[start], TrueFollower(FollowerCost(), W), max_steps=150)
+    assert run.reason == "reached", (run.reason, run.steps)
+    assert W.is_valid(run.xl[:, :2]).all() and W.is_valid(run.xf[:, :2]).all()
+    assert (run.status == "ok").all()
+
+
+def test_refinement_is_reproducible_and_never_worse():
+    xl, xf = STARTS["B"]
+    base, refined = exact_planner(), exact_planner(refine_iterations=2)
+    a, b = refined.plan(xl, xf), refined.plan(xl, xf)
+    refined.reset()
+    c = refined.plan(xl, xf)
+    assert a.iterations == len(base.family) + 2 * 20
+    np.testing.assert_array_equal(a.ul, c.ul)  # reset restarts the random stream
+    del b
+    score = base.evaluate(xl, xf, base.family)[0].min()
+    field = base.field
+    predicted = field.distance(a.xf[1:, :2])
+    refined_score = 0.05 * predicted.sum() + predicted[-1]
+    assert refined_score <= score + 1e-12
+
+
+def test_make_planner_dispatches_on_the_leader_problem():
+    lead = LeaderConfig(problem="lead", name="lead").build()
+    assert lead.lead == LeadSpec()
+    planner = make_planner(PlannerConfig(name="model_based", kind="model_based", learner=""),
+                           W, lead, FollowerCost(), None)
+    assert planner.label == "lead" and planner.rollout.clamp is False
+    learned = make_planner(PlannerConfig(name="dmd", learner="dmd"), W, lead, FollowerCost(),
+                           dmd_model())
+    assert learned.rollout.model is dmd_model()
+    assert LeaderSpec().lead is None  # the paper's problem stays the default
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("gaps", [1.0, -1.0], "leader.lead.gaps=-1.0: expected gaps in [0.05, 10] m"),
+    ("gaps", [], "leader.lead.gaps=[]: expected 1 to 50 gaps"),
+    ("offsets", [4.0], "leader.lead.offsets=4.0: expected offsets in [-pi, pi] rad"),
+    ("horizon", 0, "leader.lead.horizon=0: expected an integer in 1..100"),
+    ("speed_gain", float("inf"), "leader.lead.speed_gain=inf: expected a number in"),
+    ("blend", float("nan"), "leader.lead.blend=nan: expected a number in"),
+    ("refine_elite", 21, "leader.lead.refine_elite=21: expected an integer in 1..20"),
+])
+def test_bad_lead_knobs_name_their_key(key, value, message):
+    cfg = LeaderConfig(problem="lead")
+    setattr(cfg.lead, key, value)
+    with pytest.raises(ConfigError) as err:
+        cfg.build()
+    assert str(err.value).startswith(message), str(err.value)
