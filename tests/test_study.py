@@ -62,3 +62,35 @@ def test_noisy_observations_stay_in_the_free_space_and_are_unbiased_away_from_ob
     draws = np.array([noisy_observation(free, world, 0.05, rng) for _ in range(2000)])
     assert np.abs(draws[:, :2].mean(0) - free[:2]).max() < 0.005
     assert np.allclose(draws[:, :2].std(0), 0.05, rtol=0.1)
+
+
+# Golden draws of the hard start set, computed from the sampler as it was before the paper-like
+# set was added (results/ and runs/ depend on them): the first pairs to 1e-12 and a hash of the
+# whole 100-pair draw of the studies' default (seed 0, radius 2, goal distance 2).
+GOLDEN_LEADER = [[0.8131388111730843, 1.5742985311672448, -2.064766875064535],
+                 [4.387806760934348, 2.2141336368000717, 3.1166549718884005],
+                 [5.700057228364557, 1.3053324149690788, 0.25997531093373594],
+                 [2.904021775772528, 6.256935223641225, 2.388814597946574]]
+GOLDEN_FOLLOWER = [[1.392650380732137, 3.2859389318336047, -2.2787816653581427],
+                   [3.204394694453698, 2.3422246486310794, -0.17666057097299825],
+                   [5.642851889295236, 1.2241533091239032, -0.8311294286532589],
+                   [3.742705392539992, 7.770537954202138, -2.964201807008938]]
+GOLDEN_SHA256 = "bef18c4761b5b370416fece794586a0f529008f0433c569cba375cfbf9301aca"
+
+
+def test_hard_start_set_is_byte_identical_to_the_original_sampler(world):
+    import hashlib
+
+    leader, follower = sample_start_pairs(world, 4, seed=0)
+    np.testing.assert_allclose(leader, GOLDEN_LEADER, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(follower, GOLDEN_FOLLOWER, rtol=0, atol=1e-12)
+    leader, follower = sample_start_pairs(world, 100, seed=0, leader_radius=2.0,
+                                          min_goal_distance=2.0)
+    assert hashlib.sha256(leader.tobytes() + follower.tobytes()).hexdigest() == GOLDEN_SHA256
+    # other radii and distances keep their draws too
+    leader, follower = sample_start_pairs(world, 50, seed=7, leader_radius=1.5,
+                                          min_goal_distance=3.0)
+    np.testing.assert_allclose(leader[-1], [6.140991898526625, 5.135823497108303,
+                                            -0.1425827178378336], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(follower[-1], [7.116677882090354, 4.699883373733138,
+                                              1.6273842322484162], rtol=0, atol=1e-12)
