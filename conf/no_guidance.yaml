@@ -9,7 +9,7 @@ defaults:
   - leader: paper
   - _self_
 name: no_guidance
-starts: {count: 100, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
+starts: {kind: hard, count: 100, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
 conditions:
   - {name: alone, alone: true}
 guidance: {max_steps: 150, reach_radius: 0.5}

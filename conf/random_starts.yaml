@@ -1,6 +1,9 @@
 # Stage `random_starts`: every planner from the same random start pairs (leader within 2 of the
 # follower, follower at least 2 from the destination); the learned planners also with the models
 # of other seeds on the first starts, to show the spread over training seeds.
+# starts.kind=paper_like: the paper-like start set instead (the leader 0.6 to 1.1 from him, her
+# heading within 65 degrees of the bearing to the destination; keys leader_distance,
+# heading_offset_deg); the hard set (kind: hard) keeps the draws of every earlier result.
 defaults:
   - random_starts_schema
   - common
@@ -14,7 +17,7 @@ defaults:
   - planner@planners.model_based: model_based
   - _self_
 name: random_starts
-starts: {count: 100, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
+starts: {kind: hard, count: 100, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
 spread: {seeds: [1, 2], starts: 30}
 conditions:
   - {name: nominal}

@@ -10,7 +10,7 @@ defaults:
   - planner@planners.model_based: model_based
   - _self_
 name: random_starts_geodesic
-starts: {count: 100, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
+starts: {kind: hard, count: 100, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
 conditions:
   - {name: nominal}
 models: {dir: models, n: 10000, seed: 0}

@@ -17,7 +17,7 @@ name: robustness
 planners:
   model_based:
     solver: {name: ipopt, fallback: ""}
-starts: {count: 50, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
+starts: {kind: hard, count: 50, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
 conditions:
   - {name: nominal}            # the same 50 starts with the nominal follower, for comparison
   - {name: weights, weight_range: [0.7, 1.3]}

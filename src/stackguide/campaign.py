@@ -5,11 +5,18 @@ A study is a list of :class:`Job` s, each one closed-loop run of ``guidance.guid
 same planner and model share one built planner; they are split over ``workers`` processes
 (joblib), each building its planners once. Every run gives one row of numbers
 (``guidance.summarize`` plus the job's labels) and its trajectories for the figures.
+
+Studies can be compared: every planner runs from the same start pairs (``starts.kind``: the
+``hard`` set or the ``paper_like`` one, ``stackguide.study``) and, per (condition, start), faces
+the same follower: his perturbed weights and the seed of the observation noise are drawn from a
+generator of (seed, condition name, start) alone (:func:`condition_rng`), so adding or removing
+a planner changes no other planner's draws.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import logging
 import time
 from collections import defaultdict
@@ -23,22 +30,69 @@ from stackguide.config import ConfigError, FollowerConfig, WorldConfig, check_ou
 from stackguide.follower import FollowerCost
 from stackguide.guidance import TrueFollower, guide, summarize
 from stackguide.planners.config import GuidanceConfig, LeaderConfig, PlannerConfig
-from stackguide.study import perturbed_cost, sample_start_pairs, without_leader
+from stackguide.study import (
+    perturbed_cost,
+    sample_paper_like_pairs,
+    sample_start_pairs,
+    without_leader,
+)
 from stackguide.world import World, heading_state
 
 log = logging.getLogger(__name__)
 
 NO_LEADER = "none"  # the planner name of runs without guidance: the leader stands still
+START_KINDS = ("hard", "paper_like")
 
 
 @dataclass
 class StartsConfig:
-    """Random start pairs (``stackguide.study.sample_start_pairs``)."""
+    """Random start pairs (``stackguide.study``), ``count`` of them from ``seed``.
 
+    ``kind: hard`` (``sample_start_pairs``): the leader uniform over the valid part of the disc
+    of radius ``leader_radius`` around the follower, both headings uniform. ``kind: paper_like``
+    (``sample_paper_like_pairs``): the leader at a distance ~ U[``leader_distance``] from him,
+    her heading the bearing to the destination within +-``heading_offset_deg`` degrees, his
+    uniform. Both: the follower uniform over valid positions at least ``min_goal_distance``
+    from the destination (workspace units).
+    """
+
+    kind: str = "hard"
     count: int = 100
     seed: int = 0
     leader_radius: float = 2.0
     min_goal_distance: float = 2.0
+    leader_distance: list[float] = field(default_factory=lambda: [0.6, 1.1])
+    heading_offset_deg: float = 65.0
+
+    def validate(self, world: World, key: str = "starts") -> None:
+        require(self.kind in START_KINDS, f"{key}.kind", self.kind,
+                f"one of {', '.join(START_KINDS)}")
+        require(self.count >= 1, f"{key}.count", self.count, "at least 1")
+        require(self.leader_radius > 0, f"{key}.leader_radius", self.leader_radius,
+                "a positive distance")
+        corners = np.array([[a, b] for a in (world.lower, world.upper)
+                            for b in (world.lower, world.upper)])
+        far = float(world.distance_to_target(corners).max())
+        require(0 <= self.min_goal_distance < far, f"{key}.min_goal_distance",
+                self.min_goal_distance,
+                f"a distance in [0, {far:.3g}) (the farthest point of the box from the "
+                "destination)")
+        d = list(self.leader_distance)
+        require(len(d) == 2 and all(np.isfinite(d)) and 0 < d[0] <= d[1],
+                f"{key}.leader_distance", d, "[lo, hi] with 0 < lo <= hi")
+        require(0 <= self.heading_offset_deg <= 180, f"{key}.heading_offset_deg",
+                self.heading_offset_deg, "an angle in [0, 180] degrees")
+
+    def sample(self, world: World, key: str = "starts") -> tuple[np.ndarray, np.ndarray]:
+        """The start pairs: (leader (count, 3), follower (count, 3)) as [x, y, theta]; a
+        ConfigError naming the key when the request cannot be met (bounded sampling)."""
+        if self.kind == "paper_like":
+            return sample_paper_like_pairs(world, self.count, self.seed,
+                                           tuple(self.leader_distance), self.heading_offset_deg,
+                                           self.min_goal_distance, key=key)
+        require(self.kind == "hard", f"{key}.kind", self.kind, f"one of {', '.join(START_KINDS)}")
+        return sample_start_pairs(world, self.count, self.seed, self.leader_radius,
+                                  self.min_goal_distance, key=key)
 
 
 @dataclass
@@ -88,22 +142,22 @@ class StudyConfig:
     conditions: list[ConditionConfig] = field(default_factory=lambda: [ConditionConfig()])
     models: ModelsConfig = field(default_factory=ModelsConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
-    seed: int = 0  # of the per-run weight perturbations and observation noise
+    seed: int = 0  # of the weight perturbations and observation noise per (condition, start)
     workers: int = 2
     out: str = "runs/study"
 
     def validate(self) -> None:
-        self.world.build()
+        world = self.world.build()
         self.follower.build()
         self.leader.build()
         self.guidance.validate()
-        require(self.starts.count >= 1, "starts.count", self.starts.count, "at least 1")
-        require(self.starts.leader_radius > 0, "starts.leader_radius", self.starts.leader_radius,
-                "a positive distance")
+        self.starts.validate(world)
         require(self.spread.starts <= self.starts.count, "spread.starts", self.spread.starts,
                 f"at most starts.count={self.starts.count}")
         require(self.workers >= 1, "workers", self.workers, "at least 1")
         require(bool(self.conditions), "conditions", self.conditions, "at least one condition")
+        names = [c.name for c in self.conditions]
+        require(len(set(names)) == len(names), "conditions", names, "distinct condition names")
         alone = any(c.alone for c in self.conditions)
         require(bool(self.planners) or alone, "planners", dict(self.planners),
                 "at least one planner (or a condition with alone: true)")
@@ -145,16 +199,32 @@ class Job:
     noise_seed: int
 
 
+def condition_rng(seed: int, condition: str, start: int) -> np.random.Generator:
+    """The generator of one (condition, start)'s draws (perturbed weights, then noise seed):
+    seeded by the study's seed, a stable hash of the condition's name (sha256, not Python's
+    salted ``hash``) and the start's index, so it does not depend on the planners, the order
+    of the conditions or the other starts."""
+    tag = int.from_bytes(hashlib.sha256(condition.encode()).digest()[:8], "little")
+    return np.random.default_rng([seed, 5, tag, start])
+
+
 def make_jobs(cfg: StudyConfig) -> list[Job]:
-    """Every run of the study, in a fixed order (so results do not depend on the workers)."""
+    """Every run of the study, in a fixed order (so results do not depend on the workers).
+
+    Paired: every job of one (condition, start), whatever its planner or model seed, has the
+    same start pair, follower cost and noise seed (``condition_rng``).
+    """
     world = cfg.world.build()
     nominal = cfg.follower.build()
-    leaders, followers = sample_start_pairs(world, cfg.starts.count, cfg.starts.seed,
-                                            cfg.starts.leader_radius,
-                                            cfg.starts.min_goal_distance)
-    rng = np.random.default_rng([cfg.seed, 5])
+    leaders, followers = cfg.starts.sample(world)
     jobs = []
     for c in cfg.conditions:
+        base = without_leader(nominal) if c.alone else nominal
+        draws = []
+        for i in range(cfg.starts.count):
+            rng = condition_rng(cfg.seed, c.name, i)
+            cost = perturbed_cost(base, rng, *c.weight_range) if c.weight_range else base
+            draws.append((cost, int(rng.integers(2**31))))
         runs = [(NO_LEADER, None, i) for i in range(cfg.starts.count)] if c.alone else []
         for name, planner in ([] if c.alone else cfg.planners.items()):
             learned = planner.kind == "learned"
@@ -163,11 +233,9 @@ def make_jobs(cfg: StudyConfig) -> list[Job]:
             if learned and c.name == cfg.conditions[0].name:
                 runs += [(name, s, i) for s in cfg.spread.seeds for i in range(cfg.spread.starts)]
         for name, seed, i in runs:
-            cost = without_leader(nominal) if c.alone else nominal
-            if c.weight_range:
-                cost = perturbed_cost(cost, rng, *c.weight_range)
+            cost, noise_seed = draws[i]
             jobs.append(Job(name, seed, i, tuple(leaders[i]), tuple(followers[i]), c.name, cost,
-                            float(c.noise), int(rng.integers(2**31))))
+                            float(c.noise), noise_seed))
     return jobs
 
 
