@@ -18,6 +18,9 @@ The loop is reusable: the true follower (his cost and the world he believes in) 
 observation of his state are parameters, so random starts, perturbed follower weights, noisy
 observations or a follower alone (a ``FixedControls`` leader standing still, his cost without
 the leader term) run through the same code.
+
+``summarize`` gives a run's numbers, ``classify_run`` how it failed (``FAILURES``, by a fixed
+rule on its trajectory) and whether it came within 0.5 / 1.0 of the destination.
 """
 
 from __future__ import annotations
@@ -164,3 +167,65 @@ def summarize(run: GuidanceRun, world: World, leader: LeaderSpec) -> dict:
         "failed_solves": int(np.sum(run.status != "ok")),
         "fallback_solves": int(np.sum(run.fallback)),
     }
+
+
+# ---------------------------------------------------------------------------- failure kinds
+FAILURES = ("", "collision", "standstill", "pinned", "near_miss", "wandering", "error")
+WINDOW = 20  # steps: the end of a run that standstill and pinned look at
+STANDSTILL_COST = 1e-3  # mean leader u^T R u per step over the window below which she stands
+PINNED_CLEARANCE = 0.02  # follower clearance (margin included) at the end below which he is on it
+PINNED_MOTION = 0.05  # farthest distance from his final position over the window (units)
+NEAR_MISS_DISTANCE = 1.0  # smallest follower distance to the destination of a near miss
+SUCCESS_RADII = (0.5, 1.0)  # the radii of the success_r<radius> columns
+
+
+def classify_run(run: GuidanceRun, world: World, leader: LeaderSpec,
+                 guided: bool = True) -> dict:
+    """How a run ended, from its trajectory: ``failure`` (one of ``FAILURES``), ``min_distance``
+    and ``success_r0.5`` / ``success_r1.0``.
+
+    ``min_distance``: the smallest distance (workspace units) of the follower to the
+    destination over the run's finite states x^F_0..x^F_K. ``success_r<r>``: the follower was
+    within r of the destination at some state before any collision (a run ending in a
+    collision counts x^F_0..x^F_{K-1} only, not the colliding state).
+
+    ``failure``: the first rule that holds, in this order (deterministic; the window is the
+    last w = min(WINDOW, K) steps):
+
+    1. ``""`` the run ``reached`` the destination;
+    2. ``collision``: it ended ``collision_leader`` or ``collision_follower``;
+    3. ``standstill``: the leader's mean control cost u^T R u (her R) over the window's w
+       controls is below ``STANDSTILL_COST`` (she stopped, e.g. a planner stuck at
+       ``fail_stop`` or in a local minimum); skipped when ``guided`` is False (a follower
+       alone, whose leader stands still by design);
+    4. ``pinned``: the follower's last finite position has clearance (margin included) below
+       ``PINNED_CLEARANCE`` to an obstacle and his last w + 1 finite positions all lie within
+       ``PINNED_MOTION`` of it (he is held on an obstacle's margin);
+    5. ``near_miss``: ``min_distance`` <= ``NEAR_MISS_DISTANCE``;
+    6. ``wandering``: anything else (``max_steps`` or ``follower_infeasible`` far from the
+       destination while both still move).
+
+    ``error`` (the run raised, no trajectory) is set by the caller (``stackguide.campaign``).
+    """
+    finite = np.isfinite(run.xf).all(axis=1)
+    d = np.where(finite, world.distance_to_target(np.nan_to_num(run.xf[:, :2])), np.inf)
+    collided = run.reason in ("collision_leader", "collision_follower")
+    before = d[:-1] if collided else d
+    out = {"min_distance": float(d.min())}
+    out |= {f"success_r{r}": bool((before <= r).any()) for r in SUCCESS_RADII}
+    w = min(WINDOW, run.steps)
+    pf = run.xf[finite, :2][-(w + 1):]
+    if run.reason == "reached":
+        failure = ""
+    elif collided:
+        failure = "collision"
+    elif guided and w > 0 and float(leader.control_cost(run.ul[-w:]).mean()) < STANDSTILL_COST:
+        failure = "standstill"
+    elif (float(world.min_clearance(pf[-1])) < PINNED_CLEARANCE
+          and float(np.linalg.norm(pf - pf[-1], axis=1).max()) < PINNED_MOTION):
+        failure = "pinned"
+    elif out["min_distance"] <= NEAR_MISS_DISTANCE:
+        failure = "near_miss"
+    else:
+        failure = "wandering"
+    return {"failure": failure, **out}
