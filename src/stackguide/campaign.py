@@ -4,13 +4,16 @@ guidance, robustness to a perturbed or noisily observed follower).
 A study is a list of :class:`Job` s, each one closed-loop run of ``guidance.guide``. Jobs of the
 same planner and model share one built planner; they are split over ``workers`` processes
 (joblib), each building its planners once. Every run gives one row of numbers
-(``guidance.summarize`` plus the job's labels) and its trajectories for the figures.
+(``guidance.summarize``, ``guidance.classify_run`` and the job's labels) and its trajectories
+for the figures.
 
 Studies can be compared: every planner runs from the same start pairs (``starts.kind``: the
 ``hard`` set or the ``paper_like`` one, ``stackguide.study``) and, per (condition, start), faces
 the same follower: his perturbed weights and the seed of the observation noise are drawn from a
 generator of (seed, condition name, start) alone (:func:`condition_rng`), so adding or removing
-a planner changes no other planner's draws.
+a planner changes no other planner's draws. A run that raises (or whose planner cannot be
+built) becomes a row with reason and failure ``error`` and its ``error_message``; the study
+goes on.
 """
 
 from __future__ import annotations
@@ -28,8 +31,17 @@ from tqdm.auto import tqdm
 
 from stackguide.config import ConfigError, FollowerConfig, WorldConfig, check_output, require
 from stackguide.follower import FollowerCost
-from stackguide.guidance import TrueFollower, guide, summarize
+from stackguide.guidance import (
+    FAILURES,
+    SUCCESS_RADII,
+    TrueFollower,
+    classify_run,
+    guide,
+    summarize,
+)
+from stackguide.planners import Planner
 from stackguide.planners.config import GuidanceConfig, LeaderConfig, PlannerConfig
+from stackguide.planners.ocp import LeaderSpec
 from stackguide.study import (
     perturbed_cost,
     sample_paper_like_pairs,
@@ -42,6 +54,7 @@ log = logging.getLogger(__name__)
 
 NO_LEADER = "none"  # the planner name of runs without guidance: the leader stands still
 START_KINDS = ("hard", "paper_like")
+ERROR = "error"  # reason and failure of a run that raised
 
 
 @dataclass
@@ -241,7 +254,8 @@ def make_jobs(cfg: StudyConfig) -> list[Job]:
 
 def run_jobs(cfg: StudyConfig, jobs: list[Job], progress: bool = True) -> list[dict]:
     """Run the jobs on cfg.workers processes; one result dict per job, in the jobs' order,
-    with the summary numbers, the labels, and the trajectories ``xl``, ``xf`` (K+1, 4)."""
+    with the summary numbers, the labels, and the trajectories ``xl``, ``xf`` (K+1, 4). A job
+    that raised is an error row (``error_row``), logged here as a warning."""
     from joblib import Parallel, delayed
 
     groups: dict[tuple, list[int]] = defaultdict(list)
@@ -258,42 +272,92 @@ def run_jobs(cfg: StudyConfig, jobs: list[Job], progress: bool = True) -> list[d
                                for key, chunk, part in chunks):
         for k, row in zip(part, rows, strict=True):
             results[k] = row
+            if row["failure"] == ERROR:
+                log.warning("%s: run %s, model seed %s, start %d, condition %s failed: %s",
+                            cfg.name, row["planner"], row["model_seed"], row["start"],
+                            row["condition"], row["error_message"])
         bar.update(len(rows))
     bar.close()
     return results
 
 
 def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job], part):
-    """Build the chunk's planner once and run its jobs (in a worker process)."""
-    from stackguide import models
-    from stackguide.planners import FixedControls, make_planner
-
+    """Build the chunk's planner once and run its jobs (in a worker process); a job that
+    raises, or every job when the planner cannot be built, gives an error row."""
     world, leader = cfg.world.build(), cfg.leader.build()
     name, seed = key
     start = time.perf_counter()
-    if name == NO_LEADER:
-        planner = FixedControls(world, (0.0, 0.0), leader.horizon)
-    else:
-        pcfg = cfg.planners[name]
-        model = models.load(model_path(cfg, pcfg, seed)) if pcfg.kind == "learned" else None
-        planner = make_planner(pcfg, world, leader, cfg.follower.build(), model)
+    try:
+        planner, problem = _build_planner(cfg, name, seed, world, leader), None
+    except Exception as err:  # not KeyboardInterrupt, SystemExit or Terminated
+        planner, problem = None, f"building planner {name}: {one_line(err)}"
     build = time.perf_counter() - start
     rows = []
     for job in chunk:
-        observe = None
-        if job.noise > 0:
-            observe = functools.partial(noisy_observation, world=world, std=job.noise,
-                                        rng=np.random.default_rng(job.noise_seed))
-        run = guide(planner, world, heading_state(*job.leader0), heading_state(*job.follower0),
-                    TrueFollower(job.cost, world), observe=observe,
-                    max_steps=cfg.guidance.max_steps, reach_radius=cfg.guidance.reach_radius)
-        row = summarize(run, world, leader)
-        row.update(planner=job.planner, model_seed=-1 if job.model_seed is None else
-                   job.model_seed, start=job.start, condition=job.condition,
-                   collision=row["reason"] in ("collision_leader", "collision_follower"),
-                   build_seconds=build, xl=run.xl, xf=run.xf)
+        if planner is None:
+            row = error_row(job, problem, build)
+        else:
+            try:
+                row = _run_job(job, planner, world, leader, cfg.guidance, build)
+            except Exception as err:
+                row = error_row(job, one_line(err), build)
         rows.append(row)
     return part, rows
+
+
+def _build_planner(cfg: StudyConfig, name: str, seed: int | None, world: World,
+                   leader: LeaderSpec) -> Planner:
+    from stackguide import models
+    from stackguide.planners import FixedControls, make_planner
+
+    if name == NO_LEADER:
+        return FixedControls(world, (0.0, 0.0), leader.horizon)
+    pcfg = cfg.planners[name]
+    model = models.load(model_path(cfg, pcfg, seed)) if pcfg.kind == "learned" else None
+    return make_planner(pcfg, world, leader, cfg.follower.build(), model)
+
+
+def _run_job(job: Job, planner: Planner, world: World, leader: LeaderSpec,
+             guidance: GuidanceConfig, build: float) -> dict:
+    """One closed-loop run: its numbers, labels, failure kind and trajectories."""
+    observe = None
+    if job.noise > 0:
+        observe = functools.partial(noisy_observation, world=world, std=job.noise,
+                                    rng=np.random.default_rng(job.noise_seed))
+    run = guide(planner, world, heading_state(*job.leader0), heading_state(*job.follower0),
+                TrueFollower(job.cost, world), observe=observe,
+                max_steps=guidance.max_steps, reach_radius=guidance.reach_radius)
+    row = summarize(run, world, leader) | _labels(job)
+    row.update(collision=row["reason"] in ("collision_leader", "collision_follower"),
+               build_seconds=build)
+    row |= classify_run(run, world, leader, guided=job.planner != NO_LEADER)
+    row.update(error_message="", xl=run.xl, xf=run.xf)
+    return row
+
+
+def _labels(job: Job) -> dict:
+    return {"planner": job.planner,
+            "model_seed": -1 if job.model_seed is None else job.model_seed,
+            "start": job.start, "condition": job.condition}
+
+
+def error_row(job: Job, message: str, build: float = float("nan")) -> dict:
+    """The row of a run that raised: reason and failure ``error``, the one-line message, no
+    success, NaN for every number (pandas fills the missing ones), the start states as its
+    trajectories (1, 4) each."""
+    row = {"success": False, "reason": ERROR, "steps": float("nan"), **_labels(job),
+           "collision": False, "build_seconds": build, "failure": ERROR,
+           "min_distance": float("nan")}
+    row |= {f"success_r{r}": False for r in SUCCESS_RADII}
+    row.update(error_message=message, xl=heading_state(*job.leader0)[None],
+               xf=heading_state(*job.follower0)[None])
+    return row
+
+
+def one_line(err: BaseException, limit: int = 500) -> str:
+    """'Type: message' on one line (whitespace runs collapsed), at most ``limit`` characters."""
+    text = " ".join(f"{type(err).__name__}: {err}".split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def noisy_observation(x: np.ndarray, world: World, std: float, rng: np.random.Generator,
@@ -308,9 +372,17 @@ def noisy_observation(x: np.ndarray, world: World, std: float, rng: np.random.Ge
     return x
 
 
+def _median(values: list[float]) -> float:
+    return float(np.median(values)) if len(values) else float("nan")
+
+
 def summarize_runs(rows: list[dict]) -> list[dict]:
     """Per (condition, planner, model seed): runs, successes, success rate with its Wilson 95%
-    interval, collisions of each robot, other failures, and medians of the successful runs."""
+    interval, collisions of each robot, other reasons, medians of the successful runs; the
+    count of each failure kind of ``guidance.classify_run`` (``failure_<kind>``, errors
+    included), the success rate within 0.5 and 1.0 (``success_rate_r<r>`` with its interval
+    ``success_r<r>_lo/hi``) and the median ``min_distance``. Error rows count as runs that did
+    not succeed; the medians and solver counts are over the other runs (NaN when none)."""
     from stackguide.study import wilson_interval
 
     cells: dict[tuple, list[dict]] = defaultdict(list)
@@ -319,9 +391,11 @@ def summarize_runs(rows: list[dict]) -> list[dict]:
     out = []
     for (condition, planner, seed), rs in cells.items():
         reasons = [r["reason"] for r in rs]
+        failures = [r["failure"] for r in rs]
+        ran = [r for r in rs if r["failure"] != ERROR]
         wins = [r for r in rs if r["success"]]
         lo, hi = wilson_interval(len(wins), len(rs))
-        out.append({
+        cell = {
             "condition": condition, "planner": planner, "model_seed": seed, "runs": len(rs),
             "successes": len(wins), "success_rate": len(wins) / len(rs),
             "success_lo": lo, "success_hi": hi,
@@ -329,20 +403,32 @@ def summarize_runs(rows: list[dict]) -> list[dict]:
             "collision_follower": reasons.count("collision_follower"),
             "follower_infeasible": reasons.count("follower_infeasible"),
             "max_steps": reasons.count("max_steps"),
-            "median_steps_success": float(np.median([r["steps"] for r in wins])) if wins
-            else float("nan"),
-            "median_control_cost_success": float(np.median([r["control_cost"] for r in wins]))
-            if wins else float("nan"),
-            "planning_ms_median": float(np.median([r["planning_ms_median"] for r in rs])),
-            "failed_solves": int(sum(r["failed_solves"] for r in rs)),
-        })
+            "median_steps_success": _median([r["steps"] for r in wins]),
+            "median_control_cost_success": _median([r["control_cost"] for r in wins]),
+            "planning_ms_median": _median([r["planning_ms_median"] for r in ran]),
+            "failed_solves": int(sum(r["failed_solves"] for r in ran)),
+        }
+        cell |= {f"failure_{kind}": failures.count(kind) for kind in FAILURES if kind}
+        for radius in SUCCESS_RADII:
+            k = sum(bool(r[f"success_r{radius}"]) for r in rs)
+            lo, hi = wilson_interval(k, len(rs))
+            cell |= {f"successes_r{radius}": k, f"success_rate_r{radius}": k / len(rs),
+                     f"success_r{radius}_lo": lo, f"success_r{radius}_hi": hi}
+        cell["median_min_distance"] = _median([r["min_distance"] for r in ran])
+        out.append(cell)
     return out
 
 
 def run_stage(cfg: StudyConfig) -> None:
     """The body of the study stages: run every job, write ``<out>/`` as a whole (results.csv
     one row per run, summary.csv / summary.json per cell, trajectories.npz padded with NaN),
-    track one MLflow run (experiment ``study``) with each cell's success rate."""
+    track one MLflow run (experiment ``study``) with each cell's success rate.
+
+    results.csv: ``summarize``'s numbers, ``classify_run``'s ``failure``, ``min_distance``,
+    ``success_r0.5``, ``success_r1.0``, the labels, ``collision``, ``build_seconds`` and
+    ``error_message`` ("" unless the run raised; then reason and failure are ``error`` and the
+    numbers NaN, steps too in trajectories.npz). A study with errors is still written whole.
+    """
     import json
     from dataclasses import asdict, is_dataclass
 
@@ -368,6 +454,9 @@ def run_stage(cfg: StudyConfig) -> None:
         summary = summarize_runs(rows)
         table = pd.DataFrame([{k: v for k, v in r.items() if k not in ("xl", "xf")}
                               for r in rows])
+        ran = next((r for r in rows if r["failure"] != ERROR), None)
+        if ran is not None:  # the columns in a run row's order, whichever rows are errors
+            table = table[[k for k in ran if k not in ("xl", "xf")]]
         steps = max(len(r["xl"]) for r in rows)
         xl = np.full((len(rows), steps, 4), np.nan)
         xf = np.full((len(rows), steps, 4), np.nan)
@@ -379,7 +468,8 @@ def run_stage(cfg: StudyConfig) -> None:
             (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
             save_npz(tmp / "trajectories.npz", {"xl": xl, "xf": xf,
                                                 "steps": table["steps"].to_numpy()})
-        mlflow.log_metrics({"study_seconds": seconds, "runs": len(rows)} | {
+        errors = sum(r["failure"] == ERROR for r in rows)
+        mlflow.log_metrics({"study_seconds": seconds, "runs": len(rows), "errors": errors} | {
             f"success_rate.{s['condition']}.{s['planner']}.s{s['model_seed']}": s["success_rate"]
             for s in summary})
         mlflow.log_artifacts(str(out), artifact_path=cfg.name)
@@ -387,4 +477,7 @@ def run_stage(cfg: StudyConfig) -> None:
         log.info("%s %s seed %s: %d/%d reached [%.2f, %.2f], collisions %d/%d", s["condition"],
                  s["planner"], s["model_seed"], s["successes"], s["runs"], s["success_lo"],
                  s["success_hi"], s["collision_leader"], s["collision_follower"])
+    if errors:
+        log.warning("%s: %d of %d runs failed with an error (failure 'error' in %s)",
+                    cfg.name, errors, len(rows), out / "results.csv")
     log.info("%s: %d runs in %.0f s -> %s", cfg.name, len(rows), seconds, out)
