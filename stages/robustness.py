@@ -3,8 +3,8 @@
     python stages/robustness.py [starts.count=...] [models.dir=...] [workers=...] [out=...]
 
 Writes <out>/results.csv (one row per run), summary.csv and summary.json (per condition,
-planner and model seed: success rate with its Wilson 95% interval, collisions, failures) and
-trajectories.npz; see stackguide.campaign.
+planner and model seed: success rate with its Wilson 95% interval, collisions, the count of each
+failure kind, success within 0.5 and 1.0) and trajectories.npz; see stackguide.campaign.
 """
 
 from stackguide.campaign import StudyConfig, run_stage
