@@ -1,6 +1,7 @@
 # Stage `robustness`: Koopman and the model-based baseline when the true follower is not the
 # one the leader modelled: his weights Q1, Q2, Q3, R each scaled by a factor ~ U[0.7, 1.3] per
-# run, or his position observed with Gaussian noise; the leader keeps the nominal models.
+# start, or his position observed with Gaussian noise; the leader keeps the nominal models. The
+# draws are paired: every planner meets the same follower and noise seed on the same start.
 defaults:
   - robustness_schema
   - common

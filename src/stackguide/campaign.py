@@ -121,11 +121,12 @@ class ConditionConfig:
     """How the true follower differs from the nominal one in a run.
 
     ``weight_range`` [lo, hi]: each of Q1, Q2, Q3 and R scaled by a factor drawn uniformly in
-    it per run (empty: nominal weights); ``noise``: std of Gaussian noise on the position the
-    leader observes (workspace units), drawn conditioned on a valid position (she knows he
-    cannot be inside an obstacle: draws are repeated, up to 100 times, until valid);
-    ``alone``: the follower without the leader's terms in
-    his cost and a leader standing still (no guidance).
+    it per start, the same for every planner (empty: nominal weights); ``noise``: std of
+    Gaussian noise on the position the leader observes (workspace units), drawn conditioned on
+    a valid position (she knows he cannot be inside an obstacle: draws are repeated, up to 100
+    times, until valid), from a seed per start shared by every planner; ``alone``: the
+    follower without the leader's terms in his cost and a leader standing still (no guidance).
+    ``name`` must be unique in the study (it keys the draws and the summary cells).
     """
 
     name: str = "nominal"
