@@ -118,8 +118,9 @@ stages:
       - ${profile.out}/reports/tables/spectrum.csv:
           cache: false
 
-  # Guidance of the true follower: one cell per planner, start and leader problem (`paper`, or
-  # `geodesic`: ours, the target term measured along the shortest free path). The learned
+  # Guidance of the true follower: one cell per planner, start and leader problem (`paper`;
+  # `geodesic`: ours, the target term measured along the shortest free path; `lead`: ours, the
+  # search over lead policies scored by the follower's progress). The learned
   # planners and the model-based baseline are two matrix stages only because their
   # dependencies differ (the learned ones depend on their trained models; DVC cannot vary a
   # dependency list by item).
@@ -329,6 +330,77 @@ stages:
           cache: false
       - ${profile.out}/runs/random_starts_geodesic/trajectories.npz
 
+  # Our lead planner (conf/leader/lead.yaml) on the random-start study's hard starts (every
+  # planner, the model-seed spread), and on starts drawn like the paper's.
+  random_starts_lead:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/random_starts.py --config-name random_starts_lead
+      starts.count=${study.starts} spread.seeds=[${study.spread_seeds}]
+      spread.starts=${study.spread_starts} models.dir=${profile.out}/models models.n=${guide.n}
+      models.seed=${guide.seed} out=${profile.out}/runs/random_starts_lead
+    deps: &lead_study_deps
+      - stages/random_starts.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
+      - src/stackguide/campaign.py
+      - src/stackguide/study.py
+      - src/stackguide/guidance.py
+      - src/stackguide/world.py
+      - src/stackguide/follower.py
+      - src/stackguide/leader.py
+      - src/stackguide/config.py
+      - src/stackguide/io.py
+      - src/stackguide/planners
+      - src/stackguide/models
+      - conf/random_starts.yaml
+      - conf/random_starts_lead.yaml
+      - conf/random_starts_lead_paper_like.yaml
+      - conf/world
+      - conf/follower
+      - conf/leader
+      - conf/planner
+      - ${profile.out}/models/koopman/n${guide.n}
+      - ${profile.out}/models/nn/n${guide.n}
+      - ${profile.out}/models/dmd/n${guide.n}
+      - ${profile.out}/models/edmdc/n${guide.n}
+    params:
+      - ${profile.params}:
+          - study
+          - guide.n
+          - guide.seed
+    metrics:
+      - ${profile.out}/runs/random_starts_lead/summary.json:
+          cache: false
+    outs:
+      - ${profile.out}/runs/random_starts_lead/results.csv:
+          cache: false
+      - ${profile.out}/runs/random_starts_lead/summary.csv:
+          cache: false
+      - ${profile.out}/runs/random_starts_lead/trajectories.npz
+
+  random_starts_lead_paper_like:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/random_starts.py --config-name random_starts_lead_paper_like
+      starts.count=${study.starts} models.dir=${profile.out}/models models.n=${guide.n}
+      models.seed=${guide.seed} out=${profile.out}/runs/random_starts_lead_paper_like
+    deps: *lead_study_deps
+    params:
+      - ${profile.params}:
+          - study.starts
+          - guide.n
+          - guide.seed
+    metrics:
+      - ${profile.out}/runs/random_starts_lead_paper_like/summary.json:
+          cache: false
+    outs:
+      - ${profile.out}/runs/random_starts_lead_paper_like/results.csv:
+          cache: false
+      - ${profile.out}/runs/random_starts_lead_paper_like/summary.csv:
+          cache: false
+      - ${profile.out}/runs/random_starts_lead_paper_like/trajectories.npz
+
   no_guidance:
     wdir: ${profile.wdir}
     cmd: >-
@@ -398,6 +470,50 @@ stages:
           cache: false
       - ${profile.out}/runs/robustness/trajectories.npz
 
+  # Robustness with our lead planner: the same starts, conditions and paired draws.
+  robustness_lead:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/robustness.py --config-name robustness_lead
+      starts.count=${study.robustness_starts} models.dir=${profile.out}/models
+      models.n=${guide.n} models.seed=${guide.seed} out=${profile.out}/runs/robustness_lead
+    deps:
+      - stages/robustness.py
+      - src/stackguide/cli.py
+      - src/stackguide/tracking.py
+      - src/stackguide/campaign.py
+      - src/stackguide/study.py
+      - src/stackguide/guidance.py
+      - src/stackguide/world.py
+      - src/stackguide/follower.py
+      - src/stackguide/leader.py
+      - src/stackguide/config.py
+      - src/stackguide/io.py
+      - src/stackguide/planners
+      - src/stackguide/models
+      - conf/robustness.yaml
+      - conf/robustness_lead.yaml
+      - conf/world
+      - conf/follower
+      - conf/leader
+      - conf/planner/koopman.yaml
+      - conf/planner/model_based.yaml
+      - ${profile.out}/models/koopman/n${guide.n}
+    params:
+      - ${profile.params}:
+          - study.robustness_starts
+          - guide.n
+          - guide.seed
+    metrics:
+      - ${profile.out}/runs/robustness_lead/summary.json:
+          cache: false
+    outs:
+      - ${profile.out}/runs/robustness_lead/results.csv:
+          cache: false
+      - ${profile.out}/runs/robustness_lead/summary.csv:
+          cache: false
+      - ${profile.out}/runs/robustness_lead/trajectories.npz
+
   # The report: reproduces Table 1 and Figs. 3-5 and the studies, from the outputs above only.
   report:
     wdir: ${profile.wdir}
@@ -430,6 +546,12 @@ stages:
       - ${profile.out}/runs/no_guidance/results.csv
       - ${profile.out}/runs/robustness/summary.csv
       - ${profile.out}/runs/robustness/results.csv
+      - ${profile.out}/runs/random_starts_lead/summary.csv
+      - ${profile.out}/runs/random_starts_lead/results.csv
+      - ${profile.out}/runs/random_starts_lead_paper_like/summary.csv
+      - ${profile.out}/runs/random_starts_lead_paper_like/results.csv
+      - ${profile.out}/runs/robustness_lead/summary.csv
+      - ${profile.out}/runs/robustness_lead/results.csv
     metrics:
       - ${profile.out}/reports/numbers.json:
           cache: false

@@ -19,7 +19,7 @@ train:
 guide:
   learned: [koopman, nn, dmd, edmdc]   # planners with a learned model: models/<learner>/n<n>/s<seed>
   starts: [A, B, C]                   # conf/start/<name>.yaml
-  leaders: [paper, geodesic]          # conf/leader/<name>.yaml: the paper's problem, and ours
+  leaders: [paper, geodesic, lead]    # conf/leader/<name>.yaml: the paper's problem, and two of ours
   n: 10000
   seed: 0
 study:

@@ -1,0 +1,9 @@
+# Stage `random_starts_lead`: the random-start study (conf/random_starts.yaml: the same 100 hard
+# start pairs, all five planners, the model-seed spread) with our lead planner
+# (conf/leader/lead.yaml) in place of the paper's leader problem.
+defaults:
+  - random_starts
+  - override leader: lead
+  - _self_
+name: random_starts_lead
+out: runs/random_starts_lead
