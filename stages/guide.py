@@ -61,7 +61,7 @@ def run(cfg: GuideConfig) -> None:
         title = (f"{cfg.planner.name}, start {cfg.start.name}: {result.reason} after "
                  f"{result.steps} steps")
         figure = guidance_figure(world, result.xl, result.xf, title)
-        with atomic_dir(cfg.out) as tmp:
+        with atomic_dir(cfg.out, stage="guide") as tmp:
             save_npz(tmp / "trajectory.npz", {
                 "xl": result.xl, "xf": result.xf, "ul": result.ul, "uf": result.uf,
                 "solve_time": result.solve_time, "iterations": result.iterations,

@@ -25,7 +25,7 @@ from stackguide import data as datamod
 from stackguide.config import ConfigError, GenerateConfig, LeaderDataConfig
 from stackguide.evaluation import EvaluateConfig
 from stackguide.follower import FollowerCost
-from stackguide.io import save_npz
+from stackguide.io import atomic_dir, save_npz
 from stackguide.models.base import ModelFileError
 from stackguide.planners.config import GuideConfig
 from stackguide.world import World
@@ -292,8 +292,8 @@ def assert_one_line(res, stage_name, message):
 def test_guide_on_a_truncated_model_fails_on_one_line_and_keeps_the_old_run(tmp_path,
                                                                              model_dir):
     out = tmp_path / "runs" / "dmd" / "B"
-    out.mkdir(parents=True)
-    (out / "summary.json").write_text('{"from": "an earlier good run"}\n')
+    with atomic_dir(out, stage="guide") as tmp:  # an earlier run, as the stage writes it
+        (tmp / "summary.json").write_text('{"from": "an earlier good run"}\n')
     before = snapshot(tmp_path / "runs")
     weights = model_dir / "model.safetensors"
     weights.write_bytes(weights.read_bytes()[:40])

@@ -89,7 +89,7 @@ def test_exception_inside_an_atomic_block_leaves_no_trace(tmp_path):
         tmp.write_text("half")
         raise RuntimeError("boom")
     assert list(tmp_path.iterdir()) == []
-    with pytest.raises(KeyboardInterrupt), sio.atomic_dir(tmp_path / "model") as tmp:
+    with pytest.raises(KeyboardInterrupt), sio.atomic_dir(tmp_path / "model", stage="train") as tmp:
         (tmp / "w").write_text("half")
         raise KeyboardInterrupt
     assert list(tmp_path.iterdir()) == []
@@ -178,10 +178,11 @@ def train_args(data_file, epochs, sweep=True):
 
 @pytest.fixture()
 def good_model(tmp_path):
-    """An earlier good model at the cell's seed-0 folder (a stand-in: only its bytes count)."""
+    """An earlier good model at the cell's seed-0 folder (a stand-in: only its bytes count),
+    written as the train stage writes its model folders."""
     folder = tmp_path / "models" / "koopman_paper" / "n50" / "s0"
-    folder.mkdir(parents=True)
-    (folder / "model.json").write_text('{"from": "an earlier good run"}\n')
+    with sio.atomic_dir(folder, stage="train") as tmp:
+        (tmp / "model.json").write_text('{"from": "an earlier good run"}\n')
     return folder
 
 
@@ -250,9 +251,10 @@ def guide_runs():
 
 @pytest.fixture()
 def old_guide_run(tmp_path):
+    """An earlier output of the guide stage (a stand-in, written as the stage writes)."""
     out = tmp_path / "runs" / "model_based" / "C"
-    out.mkdir(parents=True)
-    (out / "summary.json").write_text('{"from": "an earlier good run"}\n')
+    with sio.atomic_dir(out, stage="guide") as tmp:
+        (tmp / "summary.json").write_text('{"from": "an earlier good run"}\n')
     return out
 
 
@@ -306,7 +308,7 @@ def test_a_folder_that_cannot_be_created_fails_the_write_cleanly(tmp_path, targe
     target = target.format(tmp=tmp_path)
     reason = ("it exists and is not a folder" if target == "/dev/full"
               else f"{tmp_path}/plain.txt is not a folder")
-    with pytest.raises(sio.OutputError) as err, sio.atomic_dir(target) as tmp:
+    with pytest.raises(sio.OutputError) as err, sio.atomic_dir(target, stage="guide") as tmp:
         (tmp / "x").write_text("never")
     assert str(err.value) == f"cannot write {target}: {reason}"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plain.txt"]

@@ -57,8 +57,9 @@ def test_a_run_writes_its_outputs_and_its_mlflow_run(tmp_path, model_dir):
     res = run_guide("planner=dmd", "start=B", f"model.path={model_dir}", f"out={out}",
                     "guidance.max_steps=6", "planner.solver.jit=false", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trajectory.npz",
-                                                    "trajectory.png"]
+    assert sorted(p.name for p in out.iterdir()) == [".stackguide-output.json", "summary.json",
+                                                    "trajectory.npz", "trajectory.png"]
+    assert json.loads((out / ".stackguide-output.json").read_text()) == {"stage": "guide"}
     with np.load(out / "trajectory.npz", allow_pickle=False) as npz:
         t = {k: npz[k] for k in npz.files}
     k = len(t["ul"])

@@ -99,7 +99,8 @@ def test_a_run_saves_the_model_with_its_run_and_tracks_it(tmp_path, data_file):
     curve = client.get_metric_history(run.info.run_id, "train_loss")
     assert [m.step for m in curve] == [0, 1, 2]
     assert {a.path for a in client.list_artifacts(run.info.run_id, "model")} == {
-        "model/model.json", "model/model.safetensors"}
+        "model/.stackguide-output.json", "model/model.json", "model/model.safetensors"}
+    assert json.loads((folder / ".stackguide-output.json").read_text()) == {"stage": "train"}
     assert "err_pos_10" in json.loads((folder / "model.json").read_text())["meta"]["metrics"]
 
 

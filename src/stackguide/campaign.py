@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from stackguide.config import ConfigError, FollowerConfig, WorldConfig, check_output, require
+from stackguide.config import ConfigError, FollowerConfig, WorldConfig, check_output_dir, require
 from stackguide.follower import FollowerCost
 from stackguide.guidance import TrueFollower, guide, summarize
 from stackguide.planners.config import GuidanceConfig, LeaderConfig, PlannerConfig
@@ -90,7 +90,7 @@ class StudyConfig:
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     seed: int = 0  # of the per-run weight perturbations and observation noise
     workers: int = 2
-    out: str = "runs/study"
+    out: str = "runs/study"  # a folder written as a whole; its marker names the study's name
 
     def validate(self) -> None:
         self.world.build()
@@ -121,7 +121,8 @@ class StudyConfig:
             if c.weight_range:
                 require(len(c.weight_range) == 2 and 0 < c.weight_range[0] <= c.weight_range[1],
                         f"{key}.weight_range", list(c.weight_range), "[lo, hi] with 0 < lo <= hi")
-        check_output(str(Path(self.out) / "results.csv"), "out")
+        require(bool(self.name), "name", self.name, "the study's name (its outputs carry it)")
+        check_output_dir(self.out, "out", self.name)
 
 
 def model_path(cfg: StudyConfig, planner: PlannerConfig, seed: int) -> Path:
@@ -305,7 +306,7 @@ def run_stage(cfg: StudyConfig) -> None:
         xf = np.full((len(rows), steps, 4), np.nan)
         for k, r in enumerate(rows):
             xl[k, :len(r["xl"])], xf[k, :len(r["xf"])] = r["xl"], r["xf"]
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, stage=cfg.name) as tmp:
             table.to_csv(tmp / "results.csv", index=False, float_format="%.6g")
             pd.DataFrame(summary).to_csv(tmp / "summary.csv", index=False, float_format="%.6g")
             (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

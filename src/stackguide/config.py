@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from stackguide.follower import FollowerCost
-from stackguide.io import output_problem
+from stackguide.io import output_dir_problem, output_problem
 from stackguide.world import Obstacle, World
 
 
@@ -82,6 +82,14 @@ def check_output(path: str, key: str) -> None:
     require(bool(path), key, path, "an output path")
     problem = output_problem(path)
     require(problem is None, key, path, f"a writable output path ({problem})")
+
+
+def check_output_dir(path: str, key: str, stage: str, what: str = "output folder") -> None:
+    """ConfigError naming ``key`` unless ``path`` can be written as an output folder of
+    ``stage`` (``io.output_dir_problem``: new, empty, or an earlier output of that stage)."""
+    require(bool(path), key, path, f"the path of the {what}")
+    problem = output_dir_problem(path, stage)
+    require(problem is None, key, path, f"a writable {what} ({problem})")
 
 
 def check_valid_position(world: World, p, key: str) -> None:

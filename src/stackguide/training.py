@@ -27,8 +27,8 @@ from hydra.core.config_store import ConfigStore
 from hydra.experimental.callback import Callback
 from omegaconf import MISSING
 
-from stackguide.config import ConfigError, require
-from stackguide.io import output_dir_problem
+from stackguide.config import ConfigError, check_output_dir, require
+from stackguide.models.base import STAGE
 from stackguide.models.config import DMDConfig, EDMDcConfig, KoopmanConfig, NNConfig, to_dict
 
 log = logging.getLogger(__name__)
@@ -68,9 +68,7 @@ class TrainConfig:
         self.learner.validate("learner")
         require(self.seed >= 0, "seed", self.seed, "a seed >= 0")
         require(self.train.threads >= 1, "train.threads", self.train.threads, "at least 1")
-        require(bool(self.out), "out", self.out, "a model folder")
-        problem = output_dir_problem(self.out)
-        require(problem is None, "out", self.out, f"a writable model folder ({problem})")
+        check_output_dir(self.out, "out", STAGE, "model folder")
         total = count_trajectories(self.data.path)
         require(1 <= self.train.n <= total, "train.n", self.train.n,
                 f"1..{total}, the trajectories in {self.data.path}")

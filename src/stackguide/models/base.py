@@ -27,6 +27,7 @@ from stackguide.data import Interactions
 from stackguide.io import atomic_dir
 
 SCHEMA_VERSION = 1
+STAGE = "train"  # model folders are outputs of the train stage (their marker names it)
 WEIGHTS_FILE = "model.safetensors"
 META_FILE = "model.json"
 
@@ -129,13 +130,14 @@ class FollowerModel(ABC):
         """Set the parameters from tensors already checked against ``expected_shapes``."""
 
     def save(self, folder: str | Path, meta: dict[str, Any] | None = None) -> None:
-        """Write model.safetensors + model.json into folder, atomically as a whole."""
+        """Write model.safetensors + model.json into folder, atomically as a whole (an existing
+        folder only if it is an earlier model folder or empty, see ``io.atomic_dir``)."""
         from safetensors.numpy import save_file
 
         tensors = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in self.tensors().items()}
         record = {"schema_version": SCHEMA_VERSION, "learner": self.learner,
                   "config": self.config, "meta": meta or {}}
-        with atomic_dir(folder) as tmp:
+        with atomic_dir(folder, stage=STAGE) as tmp:
             save_file(tensors, str(tmp / WEIGHTS_FILE))
             (tmp / META_FILE).write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
 

@@ -17,10 +17,10 @@ from stackguide.config import (
     ConfigError,
     FollowerConfig,
     WorldConfig,
+    check_output_dir,
     check_valid_position,
     require,
 )
-from stackguide.io import output_dir_problem
 from stackguide.planners.model_based import BarrierSpec
 from stackguide.planners.ocp import SOLVERS, TARGET_COSTS, LeaderSpec, SolverSpec
 from stackguide.world import World, heading_state
@@ -201,9 +201,7 @@ class GuideConfig:
         self.planner.validate()
         self.start.validate(world, presets=presets)
         self.guidance.validate()
-        require(bool(self.out), "out", self.out, "an output folder")
-        problem = output_dir_problem(self.out)
-        require(problem is None, "out", self.out, f"a writable output folder ({problem})")
+        check_output_dir(self.out, "out", "guide")
         if self.planner.kind == "learned":
             path = Path(self.model.path)
             if not (path / "model.json").is_file():
