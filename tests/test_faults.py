@@ -55,19 +55,21 @@ def test_interrupted_generate_writes_nothing_and_ends_its_run_killed(tmp_path, s
 
 
 @pytest.mark.slow
-def test_sigkill_leaves_no_output_and_the_next_run_marks_the_stale_run_killed(tmp_path):
+def test_sigkill_leaves_no_output_and_the_next_run_marks_the_stale_run_killed(tmp_path,
+                                                                             data_file):
     out = tmp_path / "d.npz"
-    out.write_bytes(b"previous good output")
+    out.write_bytes(data_file.read_bytes())  # a previous good output (generate replaces only those)
+    previous = out.read_bytes()
     proc = start_generate(tmp_path, out, 300_000)
     wait_for(proc, "generate:")
     proc.kill()
     proc.wait(timeout=30)
-    assert out.read_bytes() == b"previous good output"
+    assert out.read_bytes() == previous
     assert list(runs(tmp_path)["status"]) == ["RUNNING"]
     again = start_generate(tmp_path, out, 30)
     assert again.wait(timeout=120) == 0, again.stderr.read()
     assert list(runs(tmp_path)["status"]) == ["KILLED", "FINISHED"]
-    assert out.read_bytes() != b"previous good output"
+    assert out.read_bytes() != previous
 
 
 def test_atomic_write_failure_keeps_the_old_file(tmp_path, monkeypatch):

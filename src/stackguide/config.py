@@ -8,6 +8,7 @@ failure raises :class:`ConfigError` naming the full key, the value and what was 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -161,6 +162,13 @@ class DataConfig:
         require(self.follower_start_half_width > 0, f"{key}.follower_start_half_width",
                 self.follower_start_half_width, "a positive number")
         check_output(self.out, f"{key}.out")
+        if Path(self.out).is_file():  # replace an earlier data file only, never another file
+            from stackguide.data import data_file_problem
+
+            problem = data_file_problem(self.out)
+            require(problem is None, f"{key}.out", self.out,
+                    f"a new path or an earlier data file of this project ({problem}); remove it "
+                    f"yourself or choose another {key}.out")
         self.leader.validate(f"{key}.leader")
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -123,6 +124,29 @@ def _simulate(world, cost, n, length, rng, leader: LeaderGenerator, goal_fractio
 def save(path: str | Path, data: Interactions) -> None:
     """Write the data file atomically; identical data gives identical bytes."""
     save_npz(path, {**data.arrays(), "meta": np.array(json.dumps(data.meta, sort_keys=True))})
+
+
+def data_file_problem(path: str | Path) -> str | None:
+    """Why the existing file ``path`` is not a data file of this project, or None if it is.
+
+    Reads the small ``meta`` entry only (its ``schema_version``), not the arrays: for deciding
+    whether an output path may be replaced, not for validating the data (that is ``load``).
+    """
+    try:
+        with zipfile.ZipFile(path) as zf:
+            info = zf.getinfo("meta.npy")
+            if info.file_size > 1 << 20:
+                return "its meta entry is larger than a data file's"
+            with zf.open(info) as f:
+                meta = json.loads(str(np.lib.format.read_array(f, allow_pickle=False)))
+    except KeyError:
+        return "it has no meta entry"
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+        return f"it is not a readable .npz file: {err}"
+    version = meta.get("schema_version") if isinstance(meta, dict) else None
+    if version != SCHEMA_VERSION:
+        return f"its meta has schema_version {version!r}, not {SCHEMA_VERSION}"
+    return None
 
 
 def load(path: str | Path, world: World | None = None) -> Interactions:
