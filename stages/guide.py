@@ -65,7 +65,7 @@ def run(cfg: GuideConfig) -> None:
         title = (f"{cfg.planner.name} ({cfg.leader.name}), start {cfg.start.name}: "
                  f"{result.reason} after {result.steps} steps")
         figure = guidance_figure(world, result.xl, result.xf, title)
-        with atomic_dir(cfg.out) as tmp:
+        with atomic_dir(cfg.out, stage="guide") as tmp:
             save_npz(tmp / "trajectory.npz", {
                 "xl": result.xl, "xf": result.xf, "ul": result.ul, "uf": result.uf,
                 "solve_time": result.solve_time, "iterations": result.iterations,

@@ -8,12 +8,13 @@ failure raises :class:`ConfigError` naming the full key, the value and what was 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from stackguide.follower import FollowerCost
-from stackguide.io import output_problem
+from stackguide.io import output_dir_problem, output_problem
 from stackguide.world import Obstacle, World
 
 
@@ -82,6 +83,14 @@ def check_output(path: str, key: str) -> None:
     require(bool(path), key, path, "an output path")
     problem = output_problem(path)
     require(problem is None, key, path, f"a writable output path ({problem})")
+
+
+def check_output_dir(path: str, key: str, stage: str, what: str = "output folder") -> None:
+    """ConfigError naming ``key`` unless ``path`` can be written as an output folder of
+    ``stage`` (``io.output_dir_problem``: new, empty, or an earlier output of that stage)."""
+    require(bool(path), key, path, f"the path of the {what}")
+    problem = output_dir_problem(path, stage)
+    require(problem is None, key, path, f"a writable {what} ({problem})")
 
 
 def check_valid_position(world: World, p, key: str) -> None:
@@ -153,6 +162,13 @@ class DataConfig:
         require(self.follower_start_half_width > 0, f"{key}.follower_start_half_width",
                 self.follower_start_half_width, "a positive number")
         check_output(self.out, f"{key}.out")
+        if Path(self.out).is_file():  # replace an earlier data file only, never another file
+            from stackguide.data import data_file_problem
+
+            problem = data_file_problem(self.out)
+            require(problem is None, f"{key}.out", self.out,
+                    f"a new path or an earlier data file of this project ({problem}); remove it "
+                    f"yourself or choose another {key}.out")
         self.leader.validate(f"{key}.leader")
 
 
