@@ -92,3 +92,20 @@ def test_the_model_based_stage_runs(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["planner"] == "model_based" and summary["solver"] == "fatrop"
     assert summary["steps"] == 4 and summary["failed_solves"] == 0
+
+
+@pytest.mark.parametrize("planner", ["dmd", "model_based"])
+def test_the_lead_problem_guides_home_and_is_recorded(tmp_path, model_dir, planner):
+    """leader=lead through the stage: the run reaches from the paper's start C, its summary and
+    MLflow run name the leader problem, and its knobs are logged as parameters."""
+    res = run_guide(f"planner={planner}", "leader=lead", "start=C", f"model.path={model_dir}",
+                    cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    out = tmp_path / "runs" / "guide" / "lead" / planner / "C"  # the default out names it
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["reason"] == "reached" and summary["leader"] == "lead"
+    assert summary["solver"] == "lead" and summary["failed_solves"] == 0
+    run = mlflow.search_runs(experiment_names=["guide"]).iloc[0]
+    assert run["tags.leader"] == "lead" and run["tags.mlflow.runName"] == f"lead/{planner}/C"
+    assert run["params.leader.lead.gaps"] == "[1.0, 1.5, 2.2, 3.0]"
+    assert run["params.leader.problem"] == "lead"

@@ -25,8 +25,9 @@ The paper's leader problem pulls the *leader* toward the destination and never a
 * **Score** J = path_weight sum_{t=1..H} D(p^F_t) + terminal_weight D(p^F_H); a candidate with an
   invalid leader state scores +inf.
 * **The last plan** (``keep_previous``): the previous step's best controls, shifted by one step,
-  compete as one more candidate (as in predictive sampling), so the leader does not flip
-  between two ways round an obstacle from one step to the next.
+  compete as one more candidate (as in predictive sampling), and another candidate replaces it
+  only when its score is lower by ``switch_margin`` (m), so the leader does not flip between
+  two ways of turning or round an obstacle from one step to the next.
 * **Refinement** (``refine_iterations`` > 0): a few cross-entropy iterations over (g, o), the
   policy parameters held for the whole horizon, sampled around the best candidates.
 
@@ -70,6 +71,7 @@ class LeadSpec:
     terminal_weight: float = 1.0
     clamp: bool = True
     keep_previous: bool = True
+    switch_margin: float = 0.0
     field_spacing: float = 0.1
     field_clearance: float = 0.2
     refine_iterations: int = 0
@@ -272,6 +274,9 @@ class LeadPlanner:
             params = np.concatenate([params, samples])
             result = tuple(np.concatenate(pair) for pair in zip(result, trial, strict=True))
         score, ul, xls, xfs = result
+        if fixed is not None:  # the last plan is kept unless another is better by the margin
+            score = score.copy()
+            score[len(self.family)] -= spec.switch_margin
         k = int(np.argmin(score))
         ok = bool(np.isfinite(score[k]))
         self._previous = (params[k], ul[k]) if ok else None
