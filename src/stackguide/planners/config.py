@@ -46,7 +46,6 @@ class LeadConfig:
     gaps: list[float] = field(default_factory=lambda: [1.0, 1.5, 2.2, 3.0])
     offsets: list[float] = field(default_factory=lambda: [-0.8, -0.4, 0.0, 0.4, 0.8])
     horizon: int = 10
-    substeps: int = 10
     blend: float = 0.5
     heading_bias: float = 0.5
     speed_gain: float = 1.5
@@ -55,6 +54,8 @@ class LeadConfig:
     path_weight: float = 0.05
     terminal_weight: float = 1.0
     clamp: bool = True
+    keep_previous: bool = True
+    switch_margin: float = 0.05
     field_spacing: float = 0.1
     field_clearance: float = 0.2
     refine_iterations: int = 0
@@ -71,8 +72,6 @@ class LeadConfig:
         offsets = tuple(_finite(f"{key}.offsets", o, -np.pi, np.pi, "offsets in [-pi, pi] rad")
                         for o in self.offsets)
         require(1 <= self.horizon <= 100, f"{key}.horizon", self.horizon, "an integer in 1..100")
-        require(1 <= self.substeps <= 100, f"{key}.substeps", self.substeps,
-                "an integer in 1..100")
         reals = {name: _finite(f"{key}.{name}", getattr(self, name), lo, hi, f"a number in "
                                f"[{lo}, {hi}]")
                  for name, lo, hi in (("blend", 0.01, 10.0), ("heading_bias", 0.0, 10.0),
@@ -80,6 +79,7 @@ class LeadConfig:
                                       ("slide_clearance", 0.0, 5.0), ("slide_push", 0.0, 10.0),
                                       ("path_weight", 0.0, 100.0),
                                       ("terminal_weight", 0.0, 100.0),
+                                      ("switch_margin", 0.0, 100.0),
                                       ("field_spacing", 0.02, 0.5),
                                       ("field_clearance", 0.0, 1.0))}
         require(reals["path_weight"] + reals["terminal_weight"] > 0, f"{key}.terminal_weight",
@@ -90,8 +90,9 @@ class LeadConfig:
                 "an integer in 1..10000")
         require(1 <= self.refine_elite <= len(gaps) * len(offsets), f"{key}.refine_elite",
                 self.refine_elite, f"an integer in 1..{len(gaps) * len(offsets)} (the family)")
-        return LeadSpec(gaps, offsets, int(self.horizon), int(self.substeps),
-                        clamp=bool(self.clamp), refine_iterations=int(self.refine_iterations),
+        return LeadSpec(gaps, offsets, int(self.horizon),
+                        clamp=bool(self.clamp), keep_previous=bool(self.keep_previous),
+                        refine_iterations=int(self.refine_iterations),
                         refine_samples=int(self.refine_samples),
                         refine_elite=int(self.refine_elite), seed=int(self.seed), **reals)
 

@@ -8,7 +8,7 @@ The paper's leader problem pulls the *leader* toward the destination and never a
 
 * **Policy** pi_{g, o}(x^L, x^F), a gap g (m) and a heading offset o (rad):
   - lead point q: the follower's position advanced a path length g down the geodesic distance
-    field D (``substeps`` steps of g / substeps along delta = -grad D / |grad D|);
+    field D (steps of 0.1 m along delta = -grad D / |grad D|, from the grid node nearest him);
   - heading target h = rot(o) delta(p^F), the descent direction at the *follower*;
   - aim = s d/|d| + (1 - s) h + bias s h, with d = q - p^L and s = clip(|d| / blend, 0, 1);
   - sliding: within ``slide_clearance`` of an obstacle, an aim into it (aim . n < 0, n the
@@ -50,6 +50,8 @@ from stackguide.planners.ocp import Plan
 from stackguide.world import World
 
 _EPS = 1e-12
+# offsets (m) of the central differences of the exact clearance: p, p +- h x, p +- h y
+_PROBES = 1e-6 * np.array([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 _MAX_REFINED_GAP = 5.0  # m: the longest gap the refinement may sample
 _REFINE_MIN_STD = np.array([0.1, 0.1])  # m, rad: the refinement never samples a single point
 
@@ -61,7 +63,6 @@ class LeadSpec:
     gaps: tuple[float, ...] = (1.0, 1.5, 2.2, 3.0)
     offsets: tuple[float, ...] = (-0.8, -0.4, 0.0, 0.4, 0.8)
     horizon: int = 10
-    substeps: int = 10
     blend: float = 0.5
     heading_bias: float = 0.5
     speed_gain: float = 1.5
@@ -71,7 +72,7 @@ class LeadSpec:
     terminal_weight: float = 1.0
     clamp: bool = True
     keep_previous: bool = True
-    switch_margin: float = 0.0
+    switch_margin: float = 0.05
     field_spacing: float = 0.1
     field_clearance: float = 0.2
     refine_iterations: int = 0
@@ -110,8 +111,6 @@ class LeadField:
     """What the lead policies read off the map, precomputed once per world.
 
     * ``distance(p)``: the geodesic distance D to the destination (bilinear, m);
-    * ``clearance(p)``: [value, d/dx, d/dy] of ``World.min_clearance`` (bilinear; for the
-      sliding rule only, feasibility is always judged exactly);
     * ``lead(p, k)``: from the grid node nearest to p, the point k walk steps (of ``walk_step``
       m, along the normalised descent direction, shortened to end at the destination) down the
       field, and the unit descent direction delta at that node: (B, 2) each. Nearest-node
@@ -126,11 +125,8 @@ class LeadField:
         n = dist.shape[0]
         nodes = (np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), axis=-1)
                  * spacing).reshape(-1, 2)
-        clear = world.min_clearance(nodes).reshape(n, n)
-        clear = np.where(np.isfinite(clear), clear, 1e3)
         self.n, self.spacing = n, float(spacing)
         self._distance = GridLookup(_with_gradient(dist, spacing), spacing)
-        self.clearance = GridLookup(_with_gradient(clear, spacing), spacing)
         self.walk_step = max(self.spacing, max_gap / 100.0)
         self.max_steps = int(np.ceil(max_gap / self.walk_step - 1e-9))
         walk = np.empty((self.max_steps + 1, n * n, 2))
@@ -331,6 +327,18 @@ class LeadPlanner:
         valid = world.is_valid(xls[:, 1:, :2].reshape(-1, 2)).reshape(c, h).all(axis=1)
         return np.where(valid, score, np.inf), uls, xls, xfs
 
+    def clearance_normal(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact clearance (B,) at positions p (B, 2) and the unit normal (nx, ny) of its central
+        difference, in one batched clearance call. Near a face it is the face's normal; at a
+        vertex of a convex obstacle it averages the faces', a supporting direction, so sliding
+        along its tangent never aims into the obstacle (an interpolated grid gradient mixes
+        faces near a vertex, and a slide along its tangent can stall her against the face)."""
+        c = self.world.min_clearance((p[None] + _PROBES[:, None]).reshape(-1, 2))
+        c = c.reshape(len(_PROBES), len(p))
+        gx, gy = c[1] - c[2], c[3] - c[4]
+        norm = np.maximum(np.hypot(gx, gy), _EPS)
+        return c[0], gx / norm, gy / norm
+
     def policy(self, xl: np.ndarray, xf: np.ndarray, steps: np.ndarray, cos_o: np.ndarray,
                sin_o: np.ndarray) -> np.ndarray:
         """Controls u^L (B, 2) of the policies (walk steps to the lead point, cos and sin of the
@@ -347,11 +355,9 @@ class LeadPlanner:
         toward = s / np.maximum(dist, _EPS)
         along = 1.0 - s + spec.heading_bias * s
         ax, ay = toward * d[:, 0] + along * hx, toward * d[:, 1] + along * hy
-        cl = self.field.clearance(pl)
-        gnorm = np.maximum(np.hypot(cl[:, 1], cl[:, 2]), _EPS)
-        nx, ny = cl[:, 1] / gnorm, cl[:, 2] / gnorm
+        clear, nx, ny = self.clearance_normal(pl)
         inward = ax * nx + ay * ny
-        slide = (cl[:, 0] < spec.slide_clearance) & (inward < 0.0)
+        slide = (clear < spec.slide_clearance) & (inward < 0.0)
         corr = np.where(slide, spec.slide_push - inward, 0.0)
         ax, ay = ax + corr * nx, ay + corr * ny
         err = np.arctan2(ay, ax) - np.arctan2(xl[:, 3], xl[:, 2])
