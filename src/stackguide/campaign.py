@@ -34,6 +34,7 @@ from stackguide.follower import FollowerCost
 from stackguide.guidance import (
     FAILURES,
     SUCCESS_RADII,
+    GuidanceRun,
     TrueFollower,
     classify_run,
     guide,
@@ -328,6 +329,14 @@ def _run_job(job: Job, planner: Planner, world: World, leader: LeaderSpec,
     run = guide(planner, world, heading_state(*job.leader0), heading_state(*job.follower0),
                 TrueFollower(job.cost, world), observe=observe,
                 max_steps=guidance.max_steps, reach_radius=guidance.reach_radius)
+    return result_row(job, run, world, leader, build)
+
+
+def result_row(job: Job, run: GuidanceRun, world: World, leader: LeaderSpec,
+               build: float) -> dict:
+    """The row of a finished run (one line of results.csv, plus its trajectories ``xl``,
+    ``xf`` (K+1, 4)): ``summarize``'s numbers, the job's labels, ``collision``,
+    ``build_seconds`` [s], ``classify_run``'s failure kind and radii, ``error_message`` ""."""
     row = summarize(run, world, leader) | _labels(job)
     row.update(collision=row["reason"] in ("collision_leader", "collision_follower"),
                build_seconds=build)
@@ -420,23 +429,55 @@ def summarize_runs(rows: list[dict]) -> list[dict]:
     return out
 
 
-def run_stage(cfg: StudyConfig) -> None:
-    """The body of the study stages: run every job, write ``<out>/`` as a whole (results.csv
-    one row per run, summary.csv / summary.json per cell, trajectories.npz padded with NaN),
-    track one MLflow run (experiment ``study``) with each cell's success rate.
+def write_study(out: str | Path, rows: list[dict], settings: dict) -> list[dict]:
+    """Write ``<out>/`` as a whole from the study's rows (``result_row`` / ``error_row``) and
+    return its summary cells (``summarize_runs``).
 
-    results.csv: ``summarize``'s numbers, ``classify_run``'s ``failure``, ``min_distance``,
-    ``success_r0.5``, ``success_r1.0``, the labels, ``collision``, ``build_seconds`` and
-    ``error_message`` ("" unless the run raised; then reason and failure are ``error`` and the
-    numbers NaN, steps too in trajectories.npz). A study with errors is still written whole.
+    Files: results.csv (one row per run: ``summarize``'s numbers, ``classify_run``'s
+    ``failure``, ``min_distance``, ``success_r0.5``, ``success_r1.0``, the labels,
+    ``collision``, ``build_seconds`` and ``error_message``, "" unless the run raised; then
+    reason and failure are ``error`` and the numbers NaN), summary.csv / summary.json (per
+    cell), trajectories.npz (xl, xf (runs, K_max+1, 4) padded with NaN; steps (runs,)) and
+    config.json (``settings``: the study's resolved settings, ``stackguide.settings``).
     """
     import json
-    from dataclasses import asdict, is_dataclass
 
-    import mlflow
     import pandas as pd
 
     from stackguide.io import atomic_dir, save_npz
+    from stackguide.settings import SETTINGS_FILE, settings_text
+
+    summary = summarize_runs(rows)
+    table = pd.DataFrame([{k: v for k, v in r.items() if k not in ("xl", "xf")} for r in rows])
+    ran = next((r for r in rows if r["failure"] != ERROR), None)
+    if ran is not None:  # the columns in a run row's order, whichever rows are errors
+        table = table[[k for k in ran if k not in ("xl", "xf")]]
+    steps = max(len(r["xl"]) for r in rows)
+    xl = np.full((len(rows), steps, 4), np.nan)
+    xf = np.full((len(rows), steps, 4), np.nan)
+    for k, r in enumerate(rows):
+        xl[k, :len(r["xl"])], xf[k, :len(r["xf"])] = r["xl"], r["xf"]
+    with atomic_dir(out) as tmp:
+        table.to_csv(tmp / "results.csv", index=False, float_format="%.6g")
+        pd.DataFrame(summary).to_csv(tmp / "summary.csv", index=False, float_format="%.6g")
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        save_npz(tmp / "trajectories.npz", {"xl": xl, "xf": xf,
+                                            "steps": table["steps"].to_numpy()})
+        (tmp / SETTINGS_FILE).write_text(settings_text(settings))
+    return summary
+
+
+def run_stage(cfg: StudyConfig) -> None:
+    """The body of the study stages: run every job, write ``<out>/`` as a whole
+    (``write_study``: results.csv, summary.csv / summary.json, trajectories.npz and the
+    resolved settings in config.json), track one MLflow run (experiment ``study``) with each
+    cell's success rate. A study with errors is still written whole.
+    """
+    from dataclasses import asdict, is_dataclass
+
+    import mlflow
+
+    from stackguide.settings import study_settings
     from stackguide.tracking import flatten, tracked_run
 
     jobs = make_jobs(cfg)
@@ -452,23 +493,7 @@ def run_stage(cfg: StudyConfig) -> None:
         start = time.perf_counter()
         rows = run_jobs(cfg, jobs)
         seconds = time.perf_counter() - start
-        summary = summarize_runs(rows)
-        table = pd.DataFrame([{k: v for k, v in r.items() if k not in ("xl", "xf")}
-                              for r in rows])
-        ran = next((r for r in rows if r["failure"] != ERROR), None)
-        if ran is not None:  # the columns in a run row's order, whichever rows are errors
-            table = table[[k for k in ran if k not in ("xl", "xf")]]
-        steps = max(len(r["xl"]) for r in rows)
-        xl = np.full((len(rows), steps, 4), np.nan)
-        xf = np.full((len(rows), steps, 4), np.nan)
-        for k, r in enumerate(rows):
-            xl[k, :len(r["xl"])], xf[k, :len(r["xf"])] = r["xl"], r["xf"]
-        with atomic_dir(out) as tmp:
-            table.to_csv(tmp / "results.csv", index=False, float_format="%.6g")
-            pd.DataFrame(summary).to_csv(tmp / "summary.csv", index=False, float_format="%.6g")
-            (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-            save_npz(tmp / "trajectories.npz", {"xl": xl, "xf": xf,
-                                                "steps": table["steps"].to_numpy()})
+        summary = write_study(out, rows, study_settings(cfg))
         errors = sum(r["failure"] == ERROR for r in rows)
         mlflow.log_metrics({"study_seconds": seconds, "runs": len(rows), "errors": errors} | {
             f"success_rate.{s['condition']}.{s['planner']}.s{s['model_seed']}": s["success_rate"]

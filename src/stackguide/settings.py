@@ -1,0 +1,52 @@
+"""The resolved settings an output carries: ``<out>/config.json`` beside the files of a guide
+run or a study, so the report takes every setting it prints (steps, radii, start sets, seeds,
+conditions, horizons) from the outputs it reports on, never from ``conf/`` or typed-in numbers.
+
+The file is the stage's validated config as JSON (``dataclasses.asdict``), without the keys that
+do not change what the stage computes (``out``, ``workers``), the model of a planner that has
+none, and the lead planner's knobs for a leader problem that does not use them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+SETTINGS_FILE = "config.json"
+
+
+def _drop_unused_lead(leader: dict) -> None:
+    if leader.get("problem") != "lead":
+        leader.pop("lead", None)
+
+
+def guide_settings(cfg: Any) -> dict:
+    """The settings of one `guide` run (a ``GuideConfig``) as a JSON-ready dict."""
+    record = dataclasses.asdict(cfg)
+    record.pop("out", None)
+    if cfg.planner.kind != "learned":
+        record.pop("model", None)
+    _drop_unused_lead(record["leader"])
+    return record
+
+
+def study_settings(cfg: Any) -> dict:
+    """The settings of one study (a ``campaign.StudyConfig``) as a JSON-ready dict: name,
+    world, follower, leader, planners, starts, spread, conditions, models, guidance, seed."""
+    record = dataclasses.asdict(cfg)
+    for key in ("out", "workers"):
+        record.pop(key, None)
+    _drop_unused_lead(record["leader"])
+    return record
+
+
+def settings_text(settings: dict) -> str:
+    """The JSON text of ``settings`` (key-sorted, indented, newline-terminated)."""
+    return json.dumps(settings, indent=2, sort_keys=True) + "\n"
+
+
+def load_settings(folder: str | Path) -> dict:
+    """The settings written beside an output folder's files (FileNotFoundError if none)."""
+    return json.loads((Path(folder) / SETTINGS_FILE).read_text())
