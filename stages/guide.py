@@ -5,12 +5,12 @@
         start.follower=[0.1,8.5,0.1]
 
 Writes ``<out>/trajectory.npz`` (xl, xf (K+1, 4); ul, uf (K, 2); solve_time (K,) seconds;
-iterations (K,); status (K,) strings; fallback (K,) bools), ``<out>/summary.json`` and
+iterations (K,); status (K,) strings; fallback (K,) bools), ``<out>/summary.json``,
+``<out>/config.json`` (the run's resolved settings, ``stackguide.settings``) and
 ``<out>/trajectory.png``, and one MLflow run (experiment ``guide``) with the summary, per-step
 planning time and cumulative control cost, and the plot.
 """
 
-import dataclasses
 import json
 import logging
 import time
@@ -26,6 +26,7 @@ from stackguide.io import atomic_dir, md5, save_npz
 from stackguide.planners import make_planner
 from stackguide.planners.config import GuideConfig
 from stackguide.plots import guidance_figure
+from stackguide.settings import SETTINGS_FILE, guide_settings, settings_text
 from stackguide.tracking import flatten, install_signal_handlers, tracked_run
 
 log = logging.getLogger("stackguide.guide")
@@ -35,12 +36,7 @@ def run(cfg: GuideConfig) -> None:
     install_signal_handlers()
     world, follower, leader = cfg.world.build(), cfg.follower.build(), cfg.leader.build()
     learned = cfg.planner.kind == "learned"
-    record = dataclasses.asdict(cfg)
-    del record["out"]
-    if not learned:
-        del record["model"]
-    if cfg.leader.problem != "lead":
-        del record["leader"]["lead"]
+    record = guide_settings(cfg)
     tags = {"planner": cfg.planner.name, "start": cfg.start.name, "leader": cfg.leader.name,
             "out": cfg.out}
     model = None
@@ -71,6 +67,7 @@ def run(cfg: GuideConfig) -> None:
                 "solve_time": result.solve_time, "iterations": result.iterations,
                 "status": result.status, "fallback": result.fallback})
             (tmp / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+            (tmp / SETTINGS_FILE).write_text(settings_text(record))
             figure.savefig(tmp / "trajectory.png", dpi=120)
         log_run(active.info.run_id, summary, result.solve_time,
                 np.cumsum(leader.control_cost(result.ul)))

@@ -32,6 +32,7 @@ from stackguide.config import ConfigError, ObstacleConfig, WorldConfig
 from stackguide.guidance import FAILURES, GuidanceRun, classify_run, guide
 from stackguide.planners import FixedControls, LeaderSpec
 from stackguide.planners.config import GuidanceConfig, PlannerConfig
+from stackguide.settings import study_settings
 from stackguide.study import sample_paper_like_pairs, sample_start_pairs
 from stackguide.world import World, heading_state
 
@@ -344,6 +345,13 @@ def test_a_failing_run_and_an_unbuildable_planner_become_error_rows(tmp_path, mo
     for r in ("0.5", "1.0"):
         assert {f"success_rate_r{r}", f"success_r{r}_lo", f"success_r{r}_hi"} <= set(summary)
     assert json.loads((out / "summary.json").read_text())[0].keys() == set(summary.columns)
+    # the resolved settings beside the results, as the report reads them
+    settings = json.loads((out / "config.json").read_text())
+    assert settings == json.loads(json.dumps(study_settings(cfg)))
+    assert settings["guidance"]["max_steps"] == 5 and settings["starts"]["count"] == 3
+    assert [c["name"] for c in settings["conditions"]] == ["nominal", "weights"]
+    assert "out" not in settings and "workers" not in settings
+    assert "lead" not in settings["leader"]  # the paper's problem has no lead knobs
     with np.load(out / "trajectories.npz") as z:
         xf, steps = z["xf"], z["steps"]
     assert xf.shape == (12, 6, 4)

@@ -57,8 +57,14 @@ def test_a_run_writes_its_outputs_and_its_mlflow_run(tmp_path, model_dir):
     res = run_guide("planner=dmd", "start=B", f"model.path={model_dir}", f"out={out}",
                     "guidance.max_steps=6", "planner.solver.jit=false", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trajectory.npz",
-                                                    "trajectory.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["config.json", "summary.json",
+                                                    "trajectory.npz", "trajectory.png"]
+    # the run's resolved settings, as the report reads them
+    settings = json.loads((out / "config.json").read_text())
+    assert settings["guidance"] == {"max_steps": 6, "reach_radius": 0.5}
+    assert settings["start"]["name"] == "B" and settings["model"]["path"] == str(model_dir)
+    assert settings["leader"]["name"] == "paper" and "lead" not in settings["leader"]
+    assert "out" not in settings
     with np.load(out / "trajectory.npz", allow_pickle=False) as npz:
         t = {k: npz[k] for k in npz.files}
     k = len(t["ul"])
