@@ -136,6 +136,7 @@ stages:
       out=${profile.out}/runs/guide/${item.leader}/${item.planner}/${item.start}
     deps:
       - stages/guide.py
+      - src/stackguide/settings.py
       - src/stackguide/cli.py
       - src/stackguide/tracking.py
       - src/stackguide/world.py
@@ -170,6 +171,7 @@ stages:
       out=${profile.out}/runs/guide/${item.leader}/model_based/${item.start}
     deps:
       - stages/guide.py
+      - src/stackguide/settings.py
       - src/stackguide/cli.py
       - src/stackguide/tracking.py
       - src/stackguide/world.py
@@ -259,6 +261,7 @@ stages:
       - src/stackguide/cli.py
       - src/stackguide/tracking.py
       - src/stackguide/campaign.py
+      - src/stackguide/settings.py
       - src/stackguide/guidance.py
       - src/stackguide/world.py
       - src/stackguide/follower.py
@@ -288,6 +291,8 @@ stages:
           cache: false
       - ${profile.out}/runs/random_starts/summary.csv:
           cache: false
+      - ${profile.out}/runs/random_starts/config.json:   # its resolved settings, for the report
+          cache: false
       - ${profile.out}/runs/random_starts/trajectories.npz
 
   # The same starts with the geodesic target cost (conf/random_starts_geodesic.yaml).
@@ -302,6 +307,7 @@ stages:
       - src/stackguide/cli.py
       - src/stackguide/tracking.py
       - src/stackguide/campaign.py
+      - src/stackguide/settings.py
       - src/stackguide/guidance.py
       - src/stackguide/world.py
       - src/stackguide/follower.py
@@ -328,6 +334,8 @@ stages:
           cache: false
       - ${profile.out}/runs/random_starts_geodesic/summary.csv:
           cache: false
+      - ${profile.out}/runs/random_starts_geodesic/config.json:   # its resolved settings, for the report
+          cache: false
       - ${profile.out}/runs/random_starts_geodesic/trajectories.npz
 
   # Our lead planner (conf/leader/lead.yaml) on the random-start study's hard starts (every
@@ -344,6 +352,7 @@ stages:
       - src/stackguide/cli.py
       - src/stackguide/tracking.py
       - src/stackguide/campaign.py
+      - src/stackguide/settings.py
       - src/stackguide/study.py
       - src/stackguide/guidance.py
       - src/stackguide/world.py
@@ -377,6 +386,8 @@ stages:
           cache: false
       - ${profile.out}/runs/random_starts_lead/summary.csv:
           cache: false
+      - ${profile.out}/runs/random_starts_lead/config.json:   # its resolved settings, for the report
+          cache: false
       - ${profile.out}/runs/random_starts_lead/trajectories.npz
 
   random_starts_lead_paper_like:
@@ -399,6 +410,8 @@ stages:
           cache: false
       - ${profile.out}/runs/random_starts_lead_paper_like/summary.csv:
           cache: false
+      - ${profile.out}/runs/random_starts_lead_paper_like/config.json:   # its resolved settings, for the report
+          cache: false
       - ${profile.out}/runs/random_starts_lead_paper_like/trajectories.npz
 
   no_guidance:
@@ -411,6 +424,7 @@ stages:
       - src/stackguide/cli.py
       - src/stackguide/tracking.py
       - src/stackguide/campaign.py
+      - src/stackguide/settings.py
       - src/stackguide/guidance.py
       - src/stackguide/world.py
       - src/stackguide/follower.py
@@ -429,6 +443,8 @@ stages:
           cache: false
       - ${profile.out}/runs/no_guidance/summary.csv:
           cache: false
+      - ${profile.out}/runs/no_guidance/config.json:   # its resolved settings, for the report
+          cache: false
       - ${profile.out}/runs/no_guidance/trajectories.npz
 
   robustness:
@@ -442,6 +458,7 @@ stages:
       - src/stackguide/cli.py
       - src/stackguide/tracking.py
       - src/stackguide/campaign.py
+      - src/stackguide/settings.py
       - src/stackguide/guidance.py
       - src/stackguide/world.py
       - src/stackguide/follower.py
@@ -468,6 +485,8 @@ stages:
           cache: false
       - ${profile.out}/runs/robustness/summary.csv:
           cache: false
+      - ${profile.out}/runs/robustness/config.json:   # its resolved settings, for the report
+          cache: false
       - ${profile.out}/runs/robustness/trajectories.npz
 
   # Robustness with our lead planner: the same starts, conditions and paired draws.
@@ -482,6 +501,7 @@ stages:
       - src/stackguide/cli.py
       - src/stackguide/tracking.py
       - src/stackguide/campaign.py
+      - src/stackguide/settings.py
       - src/stackguide/study.py
       - src/stackguide/guidance.py
       - src/stackguide/world.py
@@ -512,6 +532,8 @@ stages:
           cache: false
       - ${profile.out}/runs/robustness_lead/summary.csv:
           cache: false
+      - ${profile.out}/runs/robustness_lead/config.json:   # its resolved settings, for the report
+          cache: false
       - ${profile.out}/runs/robustness_lead/trajectories.npz
 
   # The report: reproduces Table 1 and Figs. 3-5 and the studies, from the outputs above only.
@@ -526,6 +548,7 @@ stages:
       - src/stackguide/tracking.py
       - src/stackguide/report_study.py
       - src/stackguide/report.py
+      - src/stackguide/settings.py
       - src/stackguide/plots.py
       - src/stackguide/evaluation.py
       - conf/report.yaml
@@ -552,6 +575,18 @@ stages:
       - ${profile.out}/runs/random_starts_lead_paper_like/results.csv
       - ${profile.out}/runs/robustness_lead/summary.csv
       - ${profile.out}/runs/robustness_lead/results.csv
+      # the studies' resolved settings (the guide runs' are in runs/guide, above), and the
+      # trajectories the report measures (start geometry, the follower alone never turning)
+      - ${profile.out}/runs/random_starts/config.json
+      - ${profile.out}/runs/random_starts_geodesic/config.json
+      - ${profile.out}/runs/random_starts_lead/config.json
+      - ${profile.out}/runs/random_starts_lead_paper_like/config.json
+      - ${profile.out}/runs/no_guidance/config.json
+      - ${profile.out}/runs/robustness/config.json
+      - ${profile.out}/runs/robustness_lead/config.json
+      - ${profile.out}/runs/no_guidance/trajectories.npz
+      - ${profile.out}/runs/random_starts_lead/trajectories.npz
+      - ${profile.out}/runs/random_starts_lead_paper_like/trajectories.npz
     metrics:
       - ${profile.out}/reports/numbers.json:
           cache: false
