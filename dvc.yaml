@@ -547,6 +547,7 @@ stages:
       - src/stackguide/cli.py
       - src/stackguide/tracking.py
       - src/stackguide/report_study.py
+      - src/stackguide/claims.py
       - src/stackguide/report.py
       - src/stackguide/settings.py
       - src/stackguide/plots.py
