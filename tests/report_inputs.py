@@ -1,0 +1,303 @@
+"""Synthetic stage outputs for the report tests, shaped exactly like the real ones.
+
+Studies: the jobs of a real ``StudyConfig`` (``campaign.make_jobs``), one synthetic closed-loop
+run per job (a ``GuidanceRun`` whose trajectory makes ``classify_run`` give a chosen kind), the
+rows built by ``campaign.result_row`` / ``error_row`` and written by ``campaign.write_study``
+(results.csv, summary.csv/json, trajectories.npz, config.json). Guide runs: the files
+``stages/guide.py`` writes (summary.json from ``guidance.summarize``, trajectory.npz,
+config.json from ``settings.guide_settings``). Tables and metrics: the columns their stages
+write, with made-up values.
+
+Every setting differs from the shipped configs (77 steps, reach radius 0.45, a 6-step leader
+horizon, model seeds 2 / 3 / 4, ...), so a test can tell a setting read from the outputs from one
+typed into the report.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from stackguide.campaign import (
+    ConditionConfig,
+    ModelsConfig,
+    SpreadConfig,
+    StartsConfig,
+    StudyConfig,
+    error_row,
+    make_jobs,
+    result_row,
+    write_study,
+)
+from stackguide.config import ObstacleConfig, WorldConfig
+from stackguide.guidance import GuidanceRun, summarize
+from stackguide.io import save_npz
+from stackguide.planners.config import (
+    GuidanceConfig,
+    GuideConfig,
+    LeadConfig,
+    LeaderConfig,
+    ModelConfig,
+    PlannerConfig,
+    StartConfig,
+)
+from stackguide.settings import guide_settings, settings_text, study_settings
+from stackguide.world import World, heading_state
+
+W = World()
+PAPER_WORLD = WorldConfig(obstacles=[ObstacleConfig(list(o.centre), o.radius, o.norm,
+                                                    list(o.scale)) for o in W.obstacles])
+PLANNERS = ("koopman", "nn", "dmd", "edmdc", "model_based")
+STARTS = {"A": ([1.0, 8.0, 1.0], [0.1, 8.5, 0.1]), "B": ([1.0, 2.5, 1.5], [0.5, 3.0, 0.5]),
+          "C": ([6.0, 0.5, 2.36], [5.5, 0.1, 3.0])}
+MAX_STEPS = 77
+REACH = 0.45
+HORIZON = 6
+N_MODELS, SEED, SPREAD = 800, 2, [3, 4]
+COUNT, SPREAD_STARTS, ROBUST_COUNT = 40, 10, 12
+PIN = (7.0, 3.11)  # 0.01 from the circle at (7, 2) with its margin: a pinned follower's spot
+GUIDANCE = GuidanceConfig(max_steps=MAX_STEPS, reach_radius=REACH)
+PAPER_LEADER = LeaderConfig(horizon=HORIZON)
+GEODESIC_LEADER = LeaderConfig(name="geodesic", horizon=HORIZON, target_cost="geodesic")
+LEAD_LEADER = LeaderConfig(name="lead", problem="lead", horizon=HORIZON,
+                           lead=LeadConfig(gaps=[1.0, 2.0, 3.0], offsets=[-0.5, 0.0, 0.5],
+                                           horizon=8))
+HARD = StartsConfig(kind="hard", count=COUNT, seed=0, leader_radius=2.5, min_goal_distance=2.5)
+PAPER_LIKE = StartsConfig(kind="paper_like", count=COUNT, seed=0, min_goal_distance=2.5,
+                          leader_distance=[0.5, 1.2], heading_offset_deg=55.0)
+ROBUST_STARTS = StartsConfig(kind="hard", count=ROBUST_COUNT, seed=0, leader_radius=2.5,
+                             min_goal_distance=2.5)
+CONDITIONS = [ConditionConfig("nominal"), ConditionConfig("weights", [0.6, 1.4]),
+              ConditionConfig("noise_0.03", noise=0.03),
+              ConditionConfig("noise_0.07", noise=0.07)]
+KINDS = ("reached", "standstill", "pinned", "near_miss", "wandering", "collision", "error")
+# outcome probabilities (in KINDS order) of each study's runs
+ODDS = {"random_starts": (0.2, 0.35, 0.15, 0.1, 0.12, 0.05, 0.03),
+        "random_starts_geodesic": (0.25, 0.3, 0.15, 0.1, 0.2, 0.0, 0.0),
+        "random_starts_lead": (0.8, 0.03, 0.06, 0.04, 0.03, 0.02, 0.02),
+        "random_starts_lead_paper_like": (0.9, 0.0, 0.04, 0.03, 0.03, 0.0, 0.0),
+        "robustness": (0.15, 0.4, 0.15, 0.1, 0.2, 0.0, 0.0),
+        "robustness_lead": (0.8, 0.0, 0.1, 0.05, 0.05, 0.0, 0.0),
+        "no_guidance": (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0)}
+# the paper's starts: the outcome of each (leader problem, planner, start)
+GUIDE = {"paper": {"koopman": "reached standstill near_miss", "nn": "wandering standstill "
+                   "reached", "dmd": "reached standstill near_miss",
+                   "edmdc": "reached standstill near_miss",
+                   "model_based": "reached standstill reached"},
+         "geodesic": {p: "reached reached reached" for p in PLANNERS},
+         "lead": {p: "reached reached reached" for p in PLANNERS} | {"dmd": "reached reached "
+                                                                      "pinned"}}
+
+
+def planner_configs(names) -> dict:
+    return {p: PlannerConfig(p, "model_based" if p == "model_based" else "learned",
+                             "" if p == "model_based" else p) for p in names}
+
+
+def study_configs(root: Path) -> dict[str, StudyConfig]:
+    """The seven studies, shaped like conf/<study>.yaml with non-default settings."""
+    models = ModelsConfig(dir=str(root / "models"), n=N_MODELS, seed=SEED)
+    spread = SpreadConfig(seeds=list(SPREAD), starts=SPREAD_STARTS)
+
+    def study(name, leader, planners, starts=HARD, conditions=None, spread_=None):
+        return StudyConfig(name=name, world=PAPER_WORLD, leader=leader,
+                           planners=planner_configs(planners), starts=starts,
+                           spread=spread_ or SpreadConfig(),
+                           conditions=conditions or [ConditionConfig("nominal")], models=models,
+                           guidance=GUIDANCE, out=str(root / "runs" / name))
+
+    return {
+        "random_starts": study("random_starts", PAPER_LEADER, PLANNERS, spread_=spread),
+        "random_starts_geodesic": study("random_starts_geodesic", GEODESIC_LEADER,
+                                        ("koopman", "model_based")),
+        "random_starts_lead": study("random_starts_lead", LEAD_LEADER, PLANNERS, spread_=spread),
+        "random_starts_lead_paper_like": study("random_starts_lead_paper_like", LEAD_LEADER,
+                                               PLANNERS, starts=PAPER_LIKE),
+        "no_guidance": study("no_guidance", PAPER_LEADER, (),
+                             conditions=[ConditionConfig("alone", alone=True)]),
+        "robustness": study("robustness", PAPER_LEADER, ("koopman", "model_based"),
+                            starts=ROBUST_STARTS, conditions=CONDITIONS),
+        "robustness_lead": study("robustness_lead", LEAD_LEADER, ("koopman", "model_based"),
+                                 starts=ROBUST_STARTS, conditions=CONDITIONS),
+    }
+
+
+# ---------------------------------------------------------------------------- synthetic runs
+def _states(pos: np.ndarray, theta0: float, fixed: bool = False) -> np.ndarray:
+    """States (K+1, 4) along positions (K+1, 2): heading along the motion (kept while
+    standing), or theta0 throughout."""
+    th = np.full(len(pos), theta0)
+    if not fixed:
+        for k in range(1, len(pos)):
+            d = pos[k] - pos[k - 1]
+            th[k] = np.arctan2(d[1], d[0]) if np.hypot(*d) > 1e-9 else th[k - 1]
+    return heading_state(pos[:, 0], pos[:, 1], th)
+
+
+def _line(p0, p1, k: int) -> np.ndarray:
+    return np.asarray(p0) + np.linspace(0, 1, k + 1)[:, None] * (np.asarray(p1) - p0)
+
+
+def synthetic_run(kind: str, leader0, follower0, rng: np.random.Generator, study: str,
+                  planner: str) -> GuidanceRun:
+    """A run of ``MAX_STEPS`` steps at most whose trajectory ``classify_run`` calls ``kind``
+    (reached, standstill, pinned, near_miss, wandering, collision)."""
+    target = np.asarray(W.target)
+    p0 = np.asarray(follower0[:2], dtype=float)
+    away = (p0 - target) / np.linalg.norm(p0 - target)
+    k = MAX_STEPS
+    wiggle = 0.1 * np.stack([np.sin(np.arange(k + 1)), np.cos(np.arange(k + 1))], axis=1)
+    if kind == "reached":
+        k = int(rng.integers(20, MAX_STEPS))
+        pos = _line(p0, target + 0.4 * away, k)
+    elif kind == "standstill":
+        half = k // 2
+        pos = np.concatenate([_line(p0, p0 - 0.5 * away, half), np.repeat(
+            (p0 - 0.5 * away)[None], k - half, axis=0)])
+    elif kind == "pinned":
+        half = k // 2
+        pos = np.concatenate([_line(p0, PIN, half), np.repeat(np.asarray(PIN)[None], k - half,
+                                                             axis=0)])
+    elif kind == "near_miss":
+        pos = _line(p0, target + 0.8 * away, k) + np.linspace(0, 1, k + 1)[:, None] * wiggle
+    elif kind == "wandering":
+        pos = _line(p0, p0 + 1.0 * away, k) + wiggle
+    elif kind == "collision":
+        k = int(rng.integers(5, MAX_STEPS))
+        pos = _line(p0, p0 - 0.3 * away, k)
+    else:
+        raise ValueError(kind)
+    alone = planner == "none"
+    xf = _states(pos, float(follower0[2]), fixed=alone)
+    xl = xf.copy()
+    xl[:, :2] += np.asarray(leader0[:2]) - p0
+    lead = "lead" in study
+    v = rng.uniform(0.8, 1.6, k) if lead else rng.uniform(0.4, 1.2, k)
+    ul = np.stack([v, rng.uniform(-0.5, 0.5, k)], axis=1)
+    if kind == "standstill" or alone:
+        ul[k // 2:] = 0.0
+    scale = {"nn": 15.0, "model_based": 3.0}.get(planner, 1.0) * (5.0 if lead else 1.0)
+    reason = {"reached": "reached", "collision": "collision_follower"}.get(kind, "max_steps")
+    return GuidanceRun(xl, xf, ul, np.zeros((k, 2)),
+                       1e-3 * scale * rng.lognormal(0.0, 0.3, k), np.ones(k, dtype=int),
+                       np.full(k, "ok"), np.zeros(k, dtype=bool), reason)
+
+
+def write_study_outputs(cfg: StudyConfig, index: int) -> None:
+    """One study folder, as ``campaign.run_stage`` writes it, from synthetic runs."""
+    world, leader = cfg.world.build(), cfg.leader.build()
+    planners = sorted({*cfg.planners, "none"})
+    conditions = [c.name for c in cfg.conditions]
+    rows = []
+    for job in make_jobs(cfg):
+        rng = np.random.default_rng([index, planners.index(job.planner), job.start,
+                                     job.model_seed + 1 if job.model_seed is not None else 0,
+                                     conditions.index(job.condition)])
+        kind = KINDS[rng.choice(len(KINDS), p=ODDS[cfg.name])]
+        if kind == "error":
+            rows.append(error_row(job, "RuntimeError: synthetic failure", 0.1))
+        else:
+            run = synthetic_run(kind, job.leader0, job.follower0, rng, cfg.name, job.planner)
+            rows.append(result_row(job, run, world, leader, 0.1))
+    write_study(cfg.out, rows, study_settings(cfg))
+
+
+def write_guide_outputs(root: Path) -> None:
+    """runs/guide/<leader>/<planner>/<start>/, as stages/guide.py writes them."""
+    world = PAPER_WORLD.build()
+    leaders = {"paper": PAPER_LEADER, "geodesic": GEODESIC_LEADER, "lead": LEAD_LEADER}
+    for li, (name, leader_cfg) in enumerate(leaders.items()):
+        leader = leader_cfg.build()
+        for pi, planner in enumerate(PLANNERS):
+            pcfg = planner_configs([planner])[planner]
+            for si, (start, (xl0, xf0)) in enumerate(STARTS.items()):
+                kind = GUIDE[name][planner].split()[si]
+                rng = np.random.default_rng([li, pi, si])
+                run = synthetic_run(kind, xl0, xf0, rng, name, planner)
+                cfg = GuideConfig(world=PAPER_WORLD, leader=leader_cfg, planner=pcfg,
+                                  start=StartConfig(start, list(xl0), list(xf0)),
+                                  model=ModelConfig(f"models/{planner}/n{N_MODELS}/s{SEED}"),
+                                  guidance=GUIDANCE, out="unused")
+                summary = summarize(run, world, leader) | {
+                    "planner": planner, "start": start, "leader": name,
+                    "solver": "lead" if leader.lead else pcfg.solver.name,
+                    "build_seconds": 0.1, "mlflow_run_id": f"run-{li}{pi}{si}"}
+                out = root / "runs" / "guide" / name / planner / start
+                out.mkdir(parents=True)
+                save_npz(out / "trajectory.npz", {
+                    "xl": run.xl, "xf": run.xf, "ul": run.ul, "uf": run.uf,
+                    "solve_time": run.solve_time, "iterations": run.iterations,
+                    "status": run.status, "fallback": run.fallback})
+                (out / "summary.json").write_text(json.dumps(summary, indent=2,
+                                                             sort_keys=True) + "\n")
+                (out / "config.json").write_text(settings_text(guide_settings(cfg)))
+
+
+# ---------------------------------------------------------------------------- tables, metrics
+LEARNERS = ("koopman", "nn", "dmd", "edmdc")
+SIZES = (200, 400, N_MODELS)
+LOSSES = {"koopman": "state-space rollout loss", "nn": "one-step squared error",
+          "dmd": "lifted loss, nz = 4", "edmdc": "lifted loss, fixed features",
+          "koopman_paper": "lifted loss (paper)"}
+
+
+def write_tables_and_metrics(root: Path, rng: np.random.Generator) -> None:
+    """reports/tables/{table1,spectrum}.csv and metrics/prediction_*.csv, ablation.csv."""
+    tables, metrics = root / "reports" / "tables", root / "metrics"
+    tables.mkdir(parents=True)
+    metrics.mkdir(parents=True)
+    stats = ["train_loss", "test_loss", "lifted_train", "lifted_test", "err_pos_10",
+             "err_head_10", "train_seconds", "h_scale", "h_nonaffine", "spectral_radius"]
+    rows = []
+    for learner in (*LEARNERS, "koopman_paper"):
+        for n in (SIZES if learner != "koopman_paper" else (N_MODELS,)):
+            row = {"learner": learner, "n": n, "seeds": 3, "loss": LOSSES[learner]}
+            for s in stats:
+                row[f"{s}_mean"], row[f"{s}_std"] = rng.uniform(0.02, 0.03), rng.uniform(0, 1e-3)
+            rows.append(row)
+    pd.DataFrame(rows).to_csv(tables / "table1.csv", index=False)
+    pd.DataFrame([{"learner": "koopman", "n": N_MODELS, "seed": s, "index": i,
+                   "real": m, "imag": 0.0, "modulus": m}
+                  for s in range(3) for i, m in enumerate(np.linspace(1.0, 0.5, 8))]
+                 ).to_csv(tables / "spectrum.csv", index=False)
+    growth = {"koopman": 0.05, "nn": 0.03, "dmd": 0.06, "edmdc": 0.055}
+    steps, models, single = [], [], []
+    for learner, n in ((lr, n) for lr in LEARNERS for n in SIZES):
+        for k in range(1, 31):
+            m = growth[learner] * k
+            steps.append({"learner": learner, "n": n, "k": k, "seeds": 3, "pos_mean": m,
+                          "pos_std": 0.01, "pos_lo": 0.95 * m, "pos_hi": 1.05 * m,
+                          "head_mean": m, "head_std": 0.01, "head_lo": 0.9 * m,
+                          "head_hi": 1.1 * m})
+        for seed in range(3):
+            row = {"learner": learner, "n": n, "seed": seed,
+                   "folder": f"models/{learner}/n{n}/s{seed}"}
+            row |= {f"pos_{k}": growth[learner] * k for k in range(1, 31)}
+            row |= {f"head_{k}": growth[learner] * k for k in range(1, 31)}
+            row |= {"paper_state": 10 * growth[learner] + rng.uniform(0, 0.01),
+                    "paper_pos": 0.4, "paper_head": 0.1}
+            models.append(row)
+            single += [{"learner": learner, "n": n, "seed": seed, "k": k, "position": 0.1 * k,
+                        "heading": 0.05 * k, "state": 0.12 * k} for k in range(1, 11)]
+    pd.DataFrame(steps).to_csv(metrics / "prediction_steps.csv", index=False)
+    pd.DataFrame(models).to_csv(metrics / "prediction_models.csv", index=False)
+    pd.DataFrame(single).to_csv(metrics / "prediction_single.csv", index=False)
+    ab = [{"learner": lr, "n": N_MODELS, "seeds": 3} | {
+        f"{s}_{m}": rng.uniform(0, 1) for s in ("err_pos_1", "err_pos_10", "err_pos_30",
+                                                "err_head_10", "lifted_test", "train_seconds",
+                                                "spectral_radius", "h_scale")
+        for m in ("mean", "std")} for lr in ("koopman", "koopman_paper")]
+    pd.DataFrame(ab).to_csv(metrics / "ablation.csv", index=False)
+
+
+def write_all(root: Path) -> dict[str, StudyConfig]:
+    """Every input of the report under ``root``; returns the studies' configs."""
+    write_tables_and_metrics(root, np.random.default_rng(0))
+    write_guide_outputs(root)
+    configs = study_configs(root)
+    for i, cfg in enumerate(configs.values()):
+        write_study_outputs(cfg, i)
+    return configs

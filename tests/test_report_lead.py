@@ -1,0 +1,311 @@
+"""The study report on synthetic stage outputs (tests/report_inputs.py): the lead section's
+numbers against values recomputed here from the synthetic CSVs and trajectories, the mechanism
+paragraph, the settings read from the outputs (never typed in), and each claim function both
+ways."""
+
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import report_inputs as ri
+
+from stackguide import claims as cl
+
+ROOT = Path(__file__).resolve().parents[1]
+RATE_STUDIES = ("random_starts_lead", "random_starts_lead_paper_like", "random_starts",
+                "random_starts_geodesic")
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval, written out again here."""
+    p = k / n
+    c = (p + z**2 / (2 * n)) / (1 + z**2 / n)
+    h = z * np.sqrt(p * (1 - p) / n + z**2 / (4 * n**2)) / (1 + z**2 / n)
+    return (0.0 if k == 0 else c - h), (1.0 if k == n else c + h)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    """The synthetic outputs and the report the real stage builds from them."""
+    root = tmp_path_factory.mktemp("study")
+    configs = ri.write_all(root)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(ROOT / "src"), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    res = subprocess.run(
+        [sys.executable, str(ROOT / "stages" / "report.py"), "profile=synthetic",
+         f"tables={root / 'reports' / 'tables'}", f"metrics={root / 'metrics'}",
+         f"runs={root / 'runs'}", f"out={root / 'reports'}"],
+        capture_output=True, text=True, cwd=root, env=env)
+    assert res.returncode == 0, res.stderr
+    return {"root": root, "configs": configs,
+            "md": (root / "reports" / "study.md").read_text(),
+            "html": (root / "reports" / "study.html").read_text(),
+            "numbers": json.loads((root / "reports" / "numbers.json").read_text())}
+
+
+def results(study, name):
+    return pd.read_csv(study["root"] / "runs" / name / "results.csv")
+
+
+def main(df, condition="nominal"):
+    return df[(df.condition == condition) & df.model_seed.isin([ri.SEED, -1])]
+
+
+def trajectory(study, leader, planner, start):
+    with np.load(study["root"] / "runs" / "guide" / leader / planner / start /
+                 "trajectory.npz") as z:
+        return {k: z[k] for k in z.files}
+
+
+# ---------------------------------------------------------------------------- the lead section
+def test_the_lead_section_is_the_headline_and_comes_first(study):
+    md = study["md"]
+    head = md.index("## Headline (ours): a leader problem that guides")
+    assert head < md.index("## Why the paper's leader problem fails") < md.index(
+        "## The paper's claims") < md.index("## Table 1")
+    intro = md[:head]
+    assert "The headline is ours, and it comes first" in intro
+    assert (study["root"] / "reports" / "figures" / "guidance_lead.png").stat().st_size > 1000
+    assert "data:image/png;base64," in study["html"]
+
+
+def test_the_lead_outcomes_are_the_guide_runs(study):
+    lead = study["numbers"]["lead"]["guide"]
+    for p in ri.PLANNERS:
+        for s in ri.STARTS:
+            summary = json.loads((study["root"] / "runs" / "guide" / "lead" / p / s /
+                                  "summary.json").read_text())
+            assert lead[p][s] == summary["reason"]
+            assert f"{summary['reason']}, {summary['steps']} steps" in study["md"]
+    assert lead["dmd"]["C"] == "max_steps"  # the synthetic pinned run
+
+
+def test_random_start_rates_and_intervals_are_recounted_from_the_results(study):
+    got = study["numbers"]["lead"]["random_starts"]
+    assert set(got) == set(RATE_STUDIES)
+    for name in RATE_STUDIES:
+        res = main(results(study, name))
+        assert set(got[name]) == set(res.planner)
+        for p, rows in res.groupby("planner"):
+            k, n = int(rows.success.sum()), len(rows)
+            cell = got[name][p]
+            assert (cell["successes"], cell["runs"]) == (k, n), (name, p)
+            lo, hi = wilson(k, n)
+            assert cell["lo"] == pytest.approx(lo, abs=1e-5)
+            assert cell["hi"] == pytest.approx(hi, abs=1e-5)
+            assert f"{k}/{n} ({100 * k / n:.0f}%) [{100 * lo:.0f}%, {100 * hi:.0f}%]" in study["md"]
+    # the seed spread of the lead study is shown too
+    spread = results(study, "random_starts_lead")
+    assert sorted(set(spread.model_seed)) == [-1, ri.SEED, *ri.SPREAD]
+    assert (f"the models of seeds {ri.SPREAD[0]} and {ri.SPREAD[1]} on the first "
+            f"{ri.SPREAD_STARTS} hard starts") in study["md"]
+
+
+def test_failure_kinds_and_success_radii_are_recounted(study):
+    failures = study["numbers"]["lead"]["failures"]
+    radii = study["numbers"]["lead"]["success_radii"]
+    for name in RATE_STUDIES:
+        res = main(results(study, name))
+        for p, rows in res.groupby("planner"):
+            counts = rows.failure.fillna("").value_counts()
+            for kind, n in failures[name][p].items():
+                assert n == int(counts.get(kind, 0)), (name, p, kind)
+            assert sum(failures[name][p].values()) + int(rows.success.sum()) == len(rows)
+            for r in ("0.5", "1.0"):
+                assert radii[name][p][r] == pytest.approx(rows[f"success_r{r}"].mean(),
+                                                          abs=1e-6)
+    kinds = set(failures["random_starts"]["koopman"])
+    assert {"standstill", "pinned", "near_miss", "wandering", "error"} <= kinds
+
+
+def test_planning_times_per_step_lead_against_paper(study):
+    got = study["numbers"]["lead"]["planning_ms"]
+    for p in ri.PLANNERS:
+        for leader in ("lead", "paper"):
+            ms = 1e3 * np.concatenate([trajectory(study, leader, p, s)["solve_time"]
+                                       for s in ri.STARTS])
+            assert got[p][leader]["median"] == pytest.approx(np.median(ms), rel=1e-12)
+            assert got[p][leader]["p95"] == pytest.approx(np.percentile(ms, 95), rel=1e-12)
+        for key, name in (("lead_random", "random_starts_lead"), ("paper_random",
+                                                                 "random_starts")):
+            rows = main(results(study, name))
+            rows = rows[(rows.planner == p) & (rows.failure != "error")]
+            assert got[p][key]["median"] == pytest.approx(rows.planning_ms_median.median())
+            assert got[p][key]["p95"] == pytest.approx(rows.planning_ms_p95.median())
+    # the synthetic lead planner is slower: the table says so per planner
+    assert got["koopman"]["lead"]["median"] > got["koopman"]["paper"]["median"]
+
+
+def test_control_cost_is_paired_by_planner_start_and_model_seed(study):
+    paper = results(study, "random_starts")
+    lead = results(study, "random_starts_lead")
+    cost = {}
+    for frame, which in ((paper, "paper"), (lead, "lead")):
+        for r in frame[frame.success].itertuples():
+            cost.setdefault((r.planner, r.start, r.model_seed), {})[which] = r.control_cost
+    both = {k: v for k, v in cost.items() if len(v) == 2}
+    got = study["numbers"]["lead"]["control_cost"]
+    assert sum(c["pairs"] for c in got.values()) == len(both) > 0
+    for p in ri.PLANNERS:
+        mine = [v for k, v in both.items() if k[0] == p]
+        assert got[p]["pairs"] == len(mine)
+        if mine:
+            assert got[p]["lead_median"] == pytest.approx(np.median([v["lead"] for v in mine]))
+            assert got[p]["paper_median"] == pytest.approx(
+                np.median([v["paper"] for v in mine]))
+            assert got[p]["ratio_median"] == pytest.approx(
+                np.median([v["lead"] / v["paper"] for v in mine]))
+            assert got[p]["lead_lower"] == sum(v["lead"] < v["paper"] for v in mine)
+
+
+def test_robustness_lead_against_the_paper_problem(study):
+    got = study["numbers"]["lead"]["robustness"]
+    assert set(got) == {c.name for c in ri.CONDITIONS}  # numbers.json sorts its keys
+    for name, key in (("robustness", "paper"), ("robustness_lead", "lead")):
+        res = results(study, name)
+        for c in ri.CONDITIONS:
+            rows = main(res, c.name)
+            for p, g in rows.groupby("planner"):
+                cell = got[c.name][p][key]
+                assert (cell["successes"], cell["runs"]) == (int(g.success.sum()), len(g))
+                assert cell["runs"] == ri.ROBUST_COUNT
+
+
+# ---------------------------------------------------------------------------- the mechanism
+def test_the_mechanism_paragraph_numbers_come_from_the_outputs(study):
+    got = study["numbers"]["mechanism"]
+    res = main(results(study, "random_starts"))
+    failed = res[~res.success]
+    assert got["paper_failures"] == len(failed)
+    stuck = int(failed.failure.isin(["standstill", "pinned"]).sum())
+    assert got["paper_failures_stuck"] == stuck
+    assert got["paper_failures_stuck_share"] == pytest.approx(stuck / len(failed))
+    # start geometry, from the study's trajectories and the guide runs
+    with np.load(study["root"] / "runs" / "random_starts" / "trajectories.npz") as z:
+        xl, xf = z["xl"][:, 0], z["xf"][:, 0]
+    all_rows = results(study, "random_starts")
+    first = [all_rows.index[all_rows.start == s][0] for s in range(ri.COUNT)]
+    d = np.hypot(*(xl[first, :2] - xf[first, :2]).T)
+    assert got["random_start_distance_median"] == pytest.approx(np.median(d))
+    assert got["random_start_far_share"] == pytest.approx(np.mean(d > 1.0))  # lambda
+    bearing = np.arctan2(9 - xl[first, 1], 9 - xl[first, 0])
+    off = np.abs((np.arctan2(xl[first, 3], xl[first, 2]) - bearing + np.pi) % (2 * np.pi)
+                 - np.pi)
+    assert got["random_start_facing_away_share"] == pytest.approx(np.mean(off > np.pi / 2))
+    for s, (l0, f0) in ri.STARTS.items():
+        assert got["paper_start_distance"][s] == pytest.approx(np.hypot(l0[0] - f0[0],
+                                                                        l0[1] - f0[1]))
+    assert got["max_turn_rad"] == pytest.approx(ri.HORIZON * 0.2 * 2.0)
+    md = study["md"]
+    assert f"{stuck} ({100 * stuck / len(failed):.0f}%) end with the pair stuck" in md
+    assert f"Within her {ri.HORIZON}-step horizon she turns at most" in md
+    assert "nothing in it asks for his progress" in md
+
+
+# ---------------------------------------------------------------------------- settings
+def test_no_study_setting_is_typed_into_the_report(study):
+    md = study["md"]
+    # read from the outputs' config.json
+    for text in (f"at most {ri.MAX_STEPS} steps", f"within {ri.REACH:g} of the destination",
+                 f"the seed-{ri.SEED} models at N = {ri.N_MODELS}",
+                 f"models of seeds {ri.SPREAD[0]} and {ri.SPREAD[1]} on the first "
+                 f"{ri.SPREAD_STARTS} starts", "[0.6, 1.4]", "std 0.03", "std 0.07",
+                 "the leader within 2.5 of the follower", "at least 2.5 from the destination",
+                 "0.5 to 1.2 from the follower", "within 55 degrees",
+                 f"receding horizon is {ri.HORIZON} steps", f"{ri.HORIZON}-step receding horizon",
+                 "3 x 3 = 9 closed-loop lead policies", "for 8 steps",
+                 f"on {ri.ROBUST_COUNT} hard start pairs per condition", "R_w = 0.05"):
+        assert text in md, text
+    # and never the shipped configs' values
+    for text in ("150 steps", "seed-0", "seed-1 and seed-2", "[0.7, 1.3]", "std 0.02",
+                 "within 2 of", "within 0.5 of the destination", "5-step", "0.6 to 1.1",
+                 "65 degrees", "20 closed-loop", "first 30"):
+        assert text not in md, text
+    assert not re.search(r"(?<![\d.])150(?![\d.])", md)
+
+
+# ---------------------------------------------------------------------------- claims
+def test_every_claim_has_a_verdict_in_the_report(study):
+    verdicts = study["numbers"]["claims"]
+    assert len(verdicts) == 8 and set(verdicts.values()) <= set(cl.VERDICTS)
+    for claim in verdicts:
+        assert claim in study["md"]
+    fig3b = next(c for c in verdicts if "(Fig. 3b)" in c)
+    assert verdicts[fig3b] == cl.PARTLY  # synthetic: NN best at every step
+    premise = next(c for c in verdicts if "premise" in c)
+    assert "by construction" in premise and verdicts[premise] == cl.REPRODUCED
+    b = next(c for c in verdicts if "fails from B" in c)
+    assert f"{ri.HORIZON}-step receding horizon" in b
+    ratio = study["numbers"]["planning_ratio"]
+    ms = {p: np.median(trajectory(study, "paper", p, "C")["solve_time"])
+          for p in ("koopman", "model_based")}
+    assert ratio["C"] == pytest.approx(ms["koopman"] / ms["model_based"])
+    assert "start C alone (Fig. 5a's start)" in study["md"]
+
+
+def test_fig3a_claim_both_ways():
+    good = cl.koopman_best_over_10({"koopman": 0.1, "nn": 0.2, "dmd": 0.3, "edmdc": 0.1}, 800)
+    bad = cl.koopman_best_over_10({"koopman": 0.25, "nn": 0.2, "dmd": 0.3, "edmdc": 0.1}, 800)
+    assert (good.verdict, bad.verdict) == (cl.REPRODUCED, cl.NOT_REPRODUCED)
+    assert "N = 800" in good.ours
+
+
+def test_fig3b_claim_all_three_ways():
+    early_nn = {"koopman": 0.2, "nn": 0.1, "dmd": 0.2, "edmdc": 0.2}
+    assert cl.nn_best_early(early_nn, {"koopman": 0.3, "nn": 0.4}).verdict == cl.REPRODUCED
+    partly = cl.nn_best_early(early_nn, {"koopman": 0.5, "nn": 0.4})
+    assert partly.verdict == cl.PARTLY
+    assert "not worse than Koopman" in partly.rule
+    equal = cl.nn_best_early(early_nn, {"koopman": 0.4, "nn": 0.4})  # not worse: partly
+    assert equal.verdict == cl.PARTLY
+    early_k = {"koopman": 0.05, "nn": 0.1, "dmd": 0.2, "edmdc": 0.2}
+    assert cl.nn_best_early(early_k, {"koopman": 0.3, "nn": 0.4}).verdict == cl.NOT_REPRODUCED
+
+
+def test_table1_claim_both_ways():
+    assert cl.koopman_training_stable({100: 1.0, 200: 1.05}).verdict == cl.REPRODUCED
+    assert cl.koopman_training_stable({100: 1.0, 200: 1.2}).verdict == cl.NOT_REPRODUCED
+
+
+def test_fig4_claims_both_ways():
+    assert cl.koopman_reaches_all(["A", "B", "C"], ["A", "B", "C"], 0.45).verdict == \
+        cl.REPRODUCED
+    miss = cl.koopman_reaches_all(["A"], ["A", "B", "C"], 0.45)
+    assert miss.verdict == cl.NOT_REPRODUCED and "within 0.45" in miss.rule
+    paper = cl.nn_fails_b_dmd_twice({"nn": ["B"], "dmd": ["B", "C"], "model_based": ["B"]}, 5)
+    assert paper.verdict == cl.REPRODUCED
+    assert "5-step receding horizon" in paper.claim and "property of that 5-step" in paper.rule
+    assert "as here, where the baseline fails from B too" in paper.rule
+    ours = cl.nn_fails_b_dmd_twice({"nn": ["A", "B"], "dmd": ["B", "C"], "model_based": []}, 7)
+    assert ours.verdict == cl.NOT_REPRODUCED and "7-step" in ours.claim
+    assert "here it does not" in ours.rule
+
+
+def test_fig5_claims_both_ways():
+    fast = cl.koopman_half_time({"koopman": 1.0, "model_based": 4.0},
+                                {"koopman": 2.0, "model_based": 3.0}, ["A", "B", "C"], "C", 0.5)
+    assert fast.verdict == cl.REPRODUCED
+    assert "ratio 0.25" in fast.ours and "start C alone" in fast.ours and "ratio 0.67" in fast.ours
+    slow = cl.koopman_half_time({"koopman": 3.0, "model_based": 4.0},
+                                {"koopman": 1.0, "model_based": 4.0}, ["A", "B", "C"], "C", 0.5)
+    assert slow.verdict == cl.NOT_REPRODUCED  # judged on the pooled ratio
+    cost = {"koopman": 10.0, "model_based": 8.0, "nn": 7.0}
+    assert cl.baseline_lowest_cost(cost, ["koopman", "model_based"], "C").verdict == \
+        cl.REPRODUCED
+    assert cl.baseline_lowest_cost(cost, ["nn", "model_based"], "C").verdict == \
+        cl.NOT_REPRODUCED
+    assert cl.baseline_lowest_cost(cost, ["koopman"], "C").verdict == cl.NOT_REPRODUCED
+
+
+def test_premise_claim_both_ways():
+    held = cl.follower_alone_fails(0, 100, 0.0, 0.037, 0.0, 0.05)
+    assert held.verdict == cl.REPRODUCED
+    assert "by construction" in held.claim and "R_w w^2 only (R_w = 0.05)" in held.rule
+    assert "w = 0" in held.rule
+    assert cl.follower_alone_fails(5, 40, 0.05, 0.26, 0.0, 0.05).verdict == cl.NOT_REPRODUCED
