@@ -67,7 +67,7 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
     # Fig. 4: each outcome is the reason in that run's own summary; planning times are the
     # medians of the per-step solve times in the runs' trajectory files
     planners = ["koopman", "nn", "dmd", "edmdc", "model_based"]
-    for leader, suffix in (("paper", ""), ("geodesic", "_geodesic")):
+    for leader, suffix in (("paper", ""), ("geodesic", "_geodesic"), ("lead", "_lead")):
         for p in planners:
             times = []
             for s in "ABC":
@@ -98,11 +98,16 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
                                                   rel=1e-5), key
 
     # the studies: success counts recounted from one row per closed-loop run
-    for study in ("random_starts", "random_starts_geodesic", "no_guidance", "robustness"):
+    for study in ("random_starts", "random_starts_geodesic", "no_guidance", "robustness",
+                  "random_starts_lead", "random_starts_lead_paper_like", "robustness_lead"):
         results = pd.read_csv(q / "runs" / study / "results.csv")
         assert len(results) and set(results.reason) <= {
             "reached", "max_steps", "collision_leader", "collision_follower",
-            "follower_infeasible"}
+            "follower_infeasible", "error"}
+        # the settings the report prints are the ones the study ran with
+        settings = json.loads((q / "runs" / study / "config.json").read_text())
+        assert settings["name"] == study and settings["starts"]["count"] == len(
+            set(results.start))
         for key, rate in numbers[study].items():
             condition, planner, seed = key.split("/")
             rows = results[(results.condition == condition)
@@ -113,12 +118,14 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
             assert rate["successes"] == int((rows.reason == "reached").sum()), key
             assert rate["successes"] == int(rows.success.sum()), key
     assert len(pd.read_csv(q / "runs" / "random_starts" / "results.csv")) == 4 * 5 + 2 * 4
+    assert len(pd.read_csv(q / "runs" / "random_starts_lead" / "results.csv")) == 4 * 5 + 2 * 4
     assert len(pd.read_csv(q / "runs" / "random_starts_geodesic" / "results.csv")) == 4 * 2
+    assert f"at most {settings['guidance']['max_steps']} steps" in report
 
     # every claim has a verdict, and the report prints it
     assert len(numbers["claims"]) == 8
     for claim, verdict in numbers["claims"].items():
-        assert verdict in ("reproduced", "not reproduced")
+        assert verdict in ("reproduced", "partly reproduced", "not reproduced")
         assert claim in report
     for fig in ("fig3a_prediction_10.png", "fig3b_single.png", "fig4_guidance.png",
                 "fig5_planning.png"):
