@@ -27,9 +27,9 @@ def run(cfg: ReportConfig) -> None:
     write_text(out / "study.md", doc.to_markdown())
     write_text(out / "study.html", doc.to_html(out))
     write_text(out / "numbers.json", json.dumps(numbers, indent=2, sort_keys=True) + "\n")
-    verdicts = numbers["claims"].values()
-    log.info("report -> %s: %d claims, %d reproduced", out / "study.md", len(verdicts),
-             sum(v == "reproduced" for v in verdicts))
+    verdicts = list(numbers["claims"].values())
+    log.info("report -> %s: %d claims, %d reproduced, %d partly", out / "study.md",
+             len(verdicts), verdicts.count("reproduced"), verdicts.count("partly reproduced"))
 
 
 main = stage_main("report", ReportConfig, run)
