@@ -577,7 +577,8 @@ stages:
       - ${profile.out}/runs/robustness_lead/summary.csv
       - ${profile.out}/runs/robustness_lead/results.csv
       # the studies' resolved settings (the guide runs' are in runs/guide, above), and the
-      # trajectories the report measures (start geometry, the follower alone never turning)
+      # trajectories the report measures or draws (start geometry, the follower alone never
+      # turning, the lead study's starts by outcome)
       - ${profile.out}/runs/random_starts/config.json
       - ${profile.out}/runs/random_starts_geodesic/config.json
       - ${profile.out}/runs/random_starts_lead/config.json
@@ -587,7 +588,6 @@ stages:
       - ${profile.out}/runs/robustness_lead/config.json
       - ${profile.out}/runs/no_guidance/trajectories.npz
       - ${profile.out}/runs/random_starts_lead/trajectories.npz
-      - ${profile.out}/runs/random_starts_lead_paper_like/trajectories.npz
     metrics:
       - ${profile.out}/reports/numbers.json:
           cache: false

@@ -35,7 +35,7 @@ PAPER_RS, GEODESIC_RS = "random_starts", "random_starts_geodesic"
 LEAD_RS, LEAD_PAPER_LIKE = "random_starts_lead", "random_starts_lead_paper_like"
 NO_GUIDANCE, ROBUST, ROBUST_LEAD = "no_guidance", "robustness", "robustness_lead"
 STUDIES = (PAPER_RS, GEODESIC_RS, NO_GUIDANCE, ROBUST, LEAD_RS, LEAD_PAPER_LIKE, ROBUST_LEAD)
-TRAJECTORY_STUDIES = (PAPER_RS, NO_GUIDANCE, LEAD_RS, LEAD_PAPER_LIKE)
+TRAJECTORY_STUDIES = (PAPER_RS, NO_GUIDANCE, LEAD_RS)  # the ones it measures
 LEADERS = ("paper", "geodesic", "lead")
 # the random-start studies compared in the lead section, with their labels
 RATE_STUDIES = ((LEAD_RS, "ours, hard starts"), (LEAD_PAPER_LIKE, "ours, paper-like starts"),
