@@ -411,8 +411,9 @@ def fig_planning(guide: dict, planners: list[str], start: str, leader_r) -> Figu
 
 
 def fig_random_outcomes(world, results: pd.DataFrame, trajectories: dict, planner: str,
-                        seed: int) -> Figure:
-    """Follower start positions of a random-start study, coloured by the run's outcome."""
+                        seed: int, problem: str = "") -> Figure:
+    """Follower start positions of a random-start study, coloured by the run's outcome
+    (``planner`` with the models of ``seed``; ``problem`` names the leader problem)."""
     fig = Figure(figsize=(4.5, 4.5), layout="constrained")
     ax = fig.subplots()
     draw_world(ax, world, resolution=250)
@@ -423,7 +424,8 @@ def fig_random_outcomes(world, results: pd.DataFrame, trajectories: dict, planne
         ax.plot(xf[:, 0], xf[:, 1], "o", ms=4, linestyle="none", label=reason,
                 color=colours.get(reason, "tab:red"))
     ax.legend(fontsize=7, loc="lower right")
-    ax.set_title(f"{planner}: follower starts by outcome", fontsize=10)
+    ax.set_title(f"{planner}{f' ({problem})' if problem else ''}: follower starts by outcome",
+                 fontsize=10)
     return fig
 
 
@@ -529,7 +531,8 @@ def lead_section(inp: Inputs, cfg: ReportConfig, save, world) -> tuple[list, dic
                                     f"{spread['starts']} hard starts"))
     blocks.append(FigureBlock(save(fig_random_outcomes(world, hard["results"], hard["traj"],
                                                        "koopman",
-                                                       hard["settings"]["models"]["seed"]),
+                                                       hard["settings"]["models"]["seed"],
+                                                       "lead"),
                                    "random_starts_lead_koopman.png"),
                               "Our lead planner with the Koopman model: follower start "
                               "positions of the hard set by outcome", width_percent=45))
