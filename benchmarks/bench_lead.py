@@ -32,7 +32,7 @@ from stackguide.study import sample_start_pairs
 from stackguide.world import World, heading_state
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_planners import ROOT, planner_config, start_states  # noqa: E402
+from bench_planners import ROOT, planner_config, start_states
 
 PLANNERS = ("koopman", "dmd", "edmdc", "nn", "model_based")
 TARGETS = {"koopman": (3, 6), "dmd": (3, 6), "edmdc": (3, 6), "nn": (5, None),

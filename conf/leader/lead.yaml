@@ -12,7 +12,6 @@ lead:
   gaps: [1.0, 1.5, 2.2, 3.0]        # m: how far ahead of him along his shortest path she leads
   offsets: [-0.8, -0.4, 0.0, 0.4, 0.8]  # rad: heading target = his descent direction turned by this
   horizon: 10                       # rollout steps per candidate
-  substeps: 10                      # steps of the walk down the distance field to the lead point
   blend: 0.5                        # m: within this of the lead point her aim turns to his direction
   heading_bias: 0.5                 # weight of his direction in the aim while far from the lead point
   speed_gain: 1.5                   # 1/s: v = gain * distance to the lead point (capped, aligned)
@@ -21,6 +20,8 @@ lead:
   path_weight: 0.05                 # score: path_weight * sum_t D(pF_t) + terminal_weight * D(pF_H)
   terminal_weight: 1.0
   clamp: true                       # cut learned predictions at the first obstacle crossing
+  keep_previous: true               # the last plan, shifted by one step, is one more candidate
+  switch_margin: 0.05               # m: another candidate replaces it only if better by this
   field_spacing: 0.1                # m: grid of the distance field
   field_clearance: 0.2              # m: grid nodes this close to an obstacle are blocked
   refine_iterations: 0              # cross-entropy iterations over (gap, offset) after the family
