@@ -4,7 +4,7 @@ the paper's starts reach the destination."""
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from omegaconf import OmegaConf
 from planning_helpers import dmd_model
@@ -193,3 +193,29 @@ def test_bad_lead_knobs_name_their_key(key, value, message):
     with pytest.raises(ConfigError) as err:
         cfg.build()
     assert str(err.value).startswith(message), str(err.value)
+
+
+def test_a_leader_stalled_against_the_diamond_now_guides_home():
+    """From this random start (hard set, seed 3, pair 8) the leader came to rest on the
+    diamond's upper-left face for good: every candidate slid along the tangent of an
+    interpolated grid gradient, which near the vertex mixes the two faces and points a hair
+    into the face; her free run along it was 0. The exact normal's tangent is free."""
+    xl = heading_state(5.66893277, 9.01683487, -2.17296938)
+    xf = heading_state(6.65245002, 8.73335343, -1.02516937)
+    run = guide(exact_planner(), W, xl, xf, TrueFollower(FollowerCost(), W))
+    assert run.reason == "reached", (run.reason, run.steps)
+
+
+@settings(max_examples=50, deadline=None)
+@given(x=st.floats(0.5, 9.5), gap=st.floats(0.0, 0.25), wall=st.integers(0, 3))
+def test_the_sliding_normal_sees_the_box_walls(x, gap, wall):
+    """Near a wall of the box, away from the obstacles, the clearance the leader slides by is
+    her distance to the wall and its normal points into the box (a leader facing a wall with
+    only the obstacles in her clearance stalled there)."""
+    lo, hi = W.lower + gap, W.upper - gap
+    p = np.array([[x, hi], [x, lo], [hi, x], [lo, x]])[wall][None]
+    assume(W.min_clearance(p)[0] > 0.3)
+    clear, nx, ny = exact_planner().clearance_normal(p)
+    inward = np.array([(0, -1), (0, 1), (-1, 0), (1, 0)])[wall]
+    assert clear[0] == pytest.approx(gap, abs=1e-9)
+    np.testing.assert_allclose([nx[0], ny[0]], inward, atol=1e-6)

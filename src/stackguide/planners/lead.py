@@ -11,8 +11,9 @@ The paper's leader problem pulls the *leader* toward the destination and never a
     field D (steps of 0.1 m along delta = -grad D / |grad D|, from the grid node nearest him);
   - heading target h = rot(o) delta(p^F), the descent direction at the *follower*;
   - aim = s d/|d| + (1 - s) h + bias s h, with d = q - p^L and s = clip(|d| / blend, 0, 1);
-  - sliding: within ``slide_clearance`` of an obstacle, an aim into it (aim . n < 0, n the
-    unit clearance gradient at p^L) loses its inward part and gains ``slide_push`` n;
+  - sliding: within ``slide_clearance`` of an obstacle or a wall of the box, an aim into it
+    (aim . n < 0, n the unit clearance gradient at p^L) loses its inward part and gains
+    ``slide_push`` n;
   - w = clip(wrap(angle(aim) - theta^L) / dt, +-w_max);
     v = clip(gain |d|, 0, v_max) max(cos err, 0)^2, err the angle between her heading and the
     aim, capped by the largest collision-free step along her heading (``World.max_free_step``,
@@ -328,13 +329,16 @@ class LeadPlanner:
         return np.where(valid, score, np.inf), uls, xls, xfs
 
     def clearance_normal(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Exact clearance (B,) at positions p (B, 2) and the unit normal (nx, ny) of its central
-        difference, in one batched clearance call. Near a face it is the face's normal; at a
-        vertex of a convex obstacle it averages the faces', a supporting direction, so sliding
-        along its tangent never aims into the obstacle (an interpolated grid gradient mixes
-        faces near a vertex, and a slide along its tangent can stall her against the face)."""
-        c = self.world.min_clearance((p[None] + _PROBES[:, None]).reshape(-1, 2))
-        c = c.reshape(len(_PROBES), len(p))
+        """Exact clearance (B,) at positions p (B, 2) to the obstacles and the box walls, and the
+        unit normal (nx, ny) of its central difference, in one batched clearance call. Near a
+        face it is the face's normal; at a vertex of a convex obstacle it averages the faces',
+        a supporting direction, so sliding along its tangent never aims into the obstacle (an
+        interpolated grid gradient mixes faces near a vertex, and a slide along its tangent
+        stalled her against the face)."""
+        world = self.world
+        probe = (p[None] + _PROBES[:, None]).reshape(-1, 2)
+        walls = np.minimum(probe - world.lower, world.upper - probe).min(axis=-1)
+        c = np.minimum(world.min_clearance(probe), walls).reshape(len(_PROBES), len(p))
         gx, gy = c[1] - c[2], c[3] - c[4]
         norm = np.maximum(np.hypot(gx, gy), _EPS)
         return c[0], gx / norm, gy / norm
