@@ -21,7 +21,7 @@ lead:
   terminal_weight: 1.0
   clamp: true                       # cut learned predictions at the first obstacle crossing
   keep_previous: true               # the last plan, shifted by one step, is one more candidate
-  switch_margin: 0.05               # m: another candidate replaces it only if better by this
+  switch_margin: 0.5                # m: another candidate replaces it only if better by this
   field_spacing: 0.1                # m: grid of the distance field
   field_clearance: 0.2              # m: grid nodes this close to an obstacle are blocked
   refine_iterations: 0              # cross-entropy iterations over (gap, offset) after the family

@@ -55,7 +55,7 @@ class LeadConfig:
     terminal_weight: float = 1.0
     clamp: bool = True
     keep_previous: bool = True
-    switch_margin: float = 0.05
+    switch_margin: float = 0.5
     field_spacing: float = 0.1
     field_clearance: float = 0.2
     refine_iterations: int = 0
