@@ -4,6 +4,13 @@ import numpy as np
 import pytest
 from brute import brute_force
 from conftest import random_states
+from follower_reference import (
+    other_worlds,
+    random_cost,
+    reference_best_response,
+    same_bits,
+    varied_states,
+)
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -86,6 +93,37 @@ def test_best_response_is_global_optimum_for_any_weights(world, w, seed):
     cost = FollowerCost((w[0], w[1]), (w[2], w[3]), w[4], (w[5], w[6]))
     xf, xl = hard_states(world, 8, np.random.default_rng(seed))
     assert_global_optimum(world, cost, xf, xl)
+
+
+def assert_same_bits_as_reference(world, cost, xf, xl):
+    with np.errstate(all="ignore"):  # the NaN rows may warn in either
+        u_ref, ok_ref = reference_best_response(xf, xl, cost, world)
+        u, ok = best_response(xf, xl, cost, world)
+    assert same_bits(ok, ok_ref)
+    differ = np.flatnonzero((u.view(np.uint64) != u_ref.view(np.uint64)).any(axis=1))
+    assert not len(differ), f"{len(differ)} rows differ, first {differ[0]}: {u[differ[0]]} " \
+        f"vs {u_ref[differ[0]]}"
+
+
+def test_bits_match_the_frozen_reference(world):
+    # The data stage's bytes (their md5 is tracked by DVC) depend on every bit of u: the
+    # optimised solver must repeat the pre-speed-up arithmetic exactly, -0.0 and NaN included.
+    xf, xl = varied_states(world, 4000, np.random.default_rng(13))
+    assert len(xf) > 3500
+    assert_same_bits_as_reference(world, FollowerCost(), xf, xl)
+    assert_same_bits_as_reference(world, random_cost(np.random.default_rng(14)), xf, xl)
+    for other in other_worlds():
+        xf, xl = varied_states(other, 1000, np.random.default_rng(15))
+        assert_same_bits_as_reference(other, FollowerCost(), xf, xl)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(weights, st.integers(0, 2**32 - 1))
+def test_bits_match_the_frozen_reference_for_any_weights(world, w, seed):
+    cost = FollowerCost((w[0], w[1]), (w[2], w[3]), w[4], (w[5], w[6]))
+    xf, xl = varied_states(world, 300, np.random.default_rng(seed))
+    assert_same_bits_as_reference(world, cost, xf, xl)
+    assert_same_bits_as_reference(world, cost, xf[-1:], xl[-1:])  # B = 1
 
 
 def test_negative_weights_are_handled_exactly(world):

@@ -2,6 +2,15 @@
 
 import casadi as ca
 import numpy as np
+import pytest
+from follower_reference import (
+    other_worlds,
+    reference_clearance,
+    reference_is_valid_xy,
+    reference_ray_free_intervals,
+    same_bits,
+    varied_states,
+)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -113,3 +122,22 @@ def test_max_free_step_is_the_first_boundary(world):
 def test_the_papers_starts_are_valid_though_on_the_box_edge(world):
     starts = np.array([[1, 8], [0.1, 8.5], [1, 2.5], [0.5, 3], [6, 0.5], [5.5, 0.1]])
     assert world.is_valid(starts).all()
+
+
+@pytest.mark.parametrize("w", [World(), *other_worlds()], ids=["paper", "scaled", "empty"])
+def test_geometry_bits_match_the_frozen_reference(w):
+    # max_free_step (leaders) and best_response (followers) feed the data stage's bytes
+    rng = np.random.default_rng(5)
+    xf, _ = varied_states(w, 3000, rng)
+    p, e = xf[:, :2], w.dt * xf[:, 2:]
+    with np.errstate(all="ignore"):
+        got, ref = w.ray_free_intervals(p, e), reference_ray_free_intervals(w, p, e)
+    assert all(same_bits(g, r) for g, r in zip(got, ref, strict=True))
+    cand = rng.uniform(-0.5, 2.5, (len(p), 13))
+    cand[:, :3] = [0.0, -0.0, w.v_max]
+    px, py = p[:, :1] + cand * e[:, :1], p[:, 1:] + cand * e[:, 1:]
+    assert same_bits(w.is_valid_xy(px, py), reference_is_valid_xy(w, px, py))
+    clear = np.empty((len(p), len(w.obstacles)))
+    for j, ob in enumerate(w.obstacles):
+        clear[:, j] = reference_clearance(p[:, 0], p[:, 1], ob, w.margin)
+    assert same_bits(w.clearance(p), clear)
