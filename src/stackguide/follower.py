@@ -176,26 +176,43 @@ class _TurnCost:
         out = np.full(lo.shape, np.nan)
         f_lo, f_hi = self.df(lo, alpha, beta), self.df(hi, alpha, beta)
         change = (np.sign(f_lo) != np.sign(f_hi)) & (hi > lo)
-        if not change.any():
-            return out
-        a, b = alpha[change], beta[change]
-        neg = np.where(f_lo[change] < 0, lo[change], hi[change])  # f'(neg) <= 0 <= f'(pos)
-        pos = np.where(f_lo[change] < 0, hi[change], lo[change])
-        x = 0.5 * (neg + pos)
-        active = np.arange(len(x))  # pieces not yet converged
-        for _ in range(max_iter):
-            xa, na, pa, aa, ba = x[active], neg[active], pos[active], a[active], b[active]
-            fx = self.df(xa, aa, ba)
-            na = np.where(fx < 0, xa, na)
-            pa = np.where(fx > 0, xa, pa)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                newton = xa - fx / self.d2f(xa, aa, ba)
-            inside = (newton > np.minimum(na, pa)) & (newton < np.maximum(na, pa))
-            x_new = np.where(fx == 0, xa, np.where(inside, newton, 0.5 * (na + pa)))
-            moving = np.abs(x_new - xa) > 1e-15 * (1.0 + np.abs(xa))
-            x[active], neg[active], pos[active] = x_new, na, pa
-            active = active[moving]
-            if not len(active):
-                break
-        out[change] = x
+        if change.any():
+            out[change] = self._newton(lo[change], hi[change], f_lo[change] < 0, alpha[change],
+                                       beta[change], max_iter)
         return out
+
+    def _newton(self, lo, hi, rising, alpha, beta, max_iter: int) -> np.ndarray:
+        """The iterates of ``stationary_points`` on the brackets with a sign change, all (K,);
+        ``rising``: f'(lo) < 0. Until the step is below 1e-15 (1 + |w|).
+
+        Works on compact arrays of the brackets still moving, shrunk only when one stops, so
+        each bracket sees the same operations in the same order as an element-wise loop.
+        """
+        neg = np.where(rising, lo, hi)  # f'(neg) <= 0 <= f'(pos)
+        pos = np.where(rising, hi, lo)
+        x = 0.5 * (neg + pos)
+        roots = np.empty(len(x))
+        piece = np.arange(len(x))  # which bracket each working element is
+        q3dt, q3dt2, rw2 = self.q3 * self.dt, self.q3 * self.dt**2, 2.0 * self.rw
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for _ in range(max_iter):
+                phase = x * self.dt
+                c, s = np.cos(phase), np.sin(phase)  # shared by f' and f''
+                fx = q3dt * (beta * c - alpha * s) + rw2 * x  # f'(x)
+                np.copyto(neg, x, where=fx < 0)
+                np.copyto(pos, x, where=fx > 0)
+                newton = x - fx / (rw2 - q3dt2 * (alpha * c + beta * s))  # fx / f''(x)
+                inside = (newton > np.minimum(neg, pos)) & (newton < np.maximum(neg, pos))
+                x_new = 0.5 * (neg + pos)
+                np.copyto(x_new, newton, where=inside)
+                np.copyto(x_new, x, where=fx == 0)
+                moving = np.abs(x_new - x) > 1e-15 * (1.0 + np.abs(x))
+                if np.count_nonzero(moving) < len(x):
+                    roots[piece[~moving]] = x_new[~moving]
+                    x_new, neg, pos = x_new[moving], neg[moving], pos[moving]
+                    alpha, beta, piece = alpha[moving], beta[moving], piece[moving]
+                    if not len(piece):
+                        return roots
+                x = x_new
+        roots[piece] = x
+        return roots
