@@ -114,15 +114,22 @@ def _best_turn(xf, xl_next, cost: FollowerCost, world: World) -> np.ndarray:
     alpha = (dl * d).sum(-1)  # dL' . d
     beta = dl[:, 1] * d[:, 0] - dl[:, 0] * d[:, 1]  # dL' . [-sin th, cos th]
     turn = _TurnCost(cost.q_align, cost.r[1], world.dt)
-    breaks = turn.inflection_points(alpha, beta, -world.w_max, world.w_max)  # (B, P)
-    lo, hi = breaks[:, :-1], breaks[:, 1:]  # pieces on which f' is monotone
-    a_p = np.broadcast_to(alpha[:, None], lo.shape)
-    b_p = np.broadcast_to(beta[:, None], lo.shape)
-    roots = turn.stationary_points(lo, hi, a_p, b_p)
+    breaks = turn.inflection_points(alpha, beta, -world.w_max, world.w_max)  # (B, P + 1)
+    f_breaks, df_breaks = turn.f_df(breaks, alpha[:, None], beta[:, None])
+    lo, hi = breaks[:, :-1], breaks[:, 1:]  # the P pieces on which f' is monotone
+    df_lo, df_hi = df_breaks[:, :-1], df_breaks[:, 1:]
+    change = (np.sign(df_lo) != np.sign(df_hi)) & (hi > lo)  # one stationary point inside
+    roots = np.full(lo.shape, np.nan)
+    f_roots = np.full(lo.shape, np.inf)
+    if change.any():
+        a = np.broadcast_to(alpha[:, None], lo.shape)[change]
+        b = np.broadcast_to(beta[:, None], lo.shape)[change]
+        x = turn.stationary_points(lo[change], hi[change], df_lo[change] < 0, a, b)
+        roots[change] = x
+        f_roots[change] = turn.f_df(x, a, b)[0]
     cand = np.concatenate([breaks, roots], axis=1)
-    vals = turn.f(cand, alpha[:, None], beta[:, None])
-    vals = np.where(np.isnan(cand), np.inf, vals)
-    return cand[np.arange(len(cand)), np.argmin(vals, axis=1)]
+    best = np.concatenate([f_breaks, f_roots], axis=1).argmin(axis=1)
+    return cand[np.arange(len(cand)), best]
 
 
 @dataclass(frozen=True)
@@ -133,60 +140,45 @@ class _TurnCost:
     rw: float
     dt: float
 
-    def f(self, w, alpha, beta):
+    def f_df(self, w, alpha, beta) -> tuple[np.ndarray, np.ndarray]:
+        """f(w) and f'(w), sharing cos(w dt) and sin(w dt)."""
         phase = w * self.dt
-        return self.q3 * (alpha * np.cos(phase) + beta * np.sin(phase)) + self.rw * w * w
-
-    def df(self, w, alpha, beta):
-        c, s = np.cos(w * self.dt), np.sin(w * self.dt)
-        return self.q3 * self.dt * (beta * c - alpha * s) + 2.0 * self.rw * w
-
-    def d2f(self, w, alpha, beta):
-        c, s = np.cos(w * self.dt), np.sin(w * self.dt)
-        return 2.0 * self.rw - self.q3 * self.dt**2 * (alpha * c + beta * s)
+        c, s = np.cos(phase), np.sin(phase)
+        f = self.q3 * (alpha * c + beta * s) + self.rw * w * w
+        return f, self.q3 * self.dt * (beta * c - alpha * s) + 2.0 * self.rw * w
 
     def inflection_points(self, alpha, beta, w_lo: float, w_hi: float) -> np.ndarray:
-        """Sorted [w_lo, zeros of f'' inside (w_lo, w_hi) ..., w_hi], padded with w_hi: (B, P).
+        """Sorted [w_lo, zeros of f'' inside (w_lo, w_hi) ..., w_hi], padded with w_hi: (B, P + 1).
 
         f''(w) = 2 rw - q3 dt^2 rho cos(w dt - psi), (rho, psi) the polar form of (alpha, beta),
         vanishes where cos(w dt - psi) = kappa: w dt = psi +- arccos(kappa) + 2 pi k.
         """
-        rho, psi = np.hypot(alpha, beta), np.arctan2(beta, alpha)
+        rho = np.hypot(alpha, beta)
         with np.errstate(divide="ignore", invalid="ignore"):
             kappa = 2.0 * self.rw / (self.q3 * self.dt**2 * rho)
         has = np.isfinite(kappa) & (np.abs(kappa) <= 1.0)
-        acos = np.arccos(np.clip(kappa, -1.0, 1.0))
         phi_lo, phi_hi = w_lo * self.dt, w_hi * self.dt
         per_branch = int(np.floor((phi_hi - phi_lo) / (2 * np.pi))) + 1  # zeros per branch
-        zeros = []
-        for branch in (psi + acos, psi - acos):
-            first = np.ceil((phi_lo - branch) / (2 * np.pi))  # first turn k at or above phi_lo
-            zeros.append(branch[:, None] + 2 * np.pi * (first[:, None] + np.arange(per_branch)))
-        w = np.concatenate(zeros, axis=1) / self.dt
-        w = np.where(has[:, None] & (w > w_lo) & (w < w_hi), w, w_hi)
+        if has.any():
+            psi, acos = np.arctan2(beta, alpha), np.arccos(np.clip(kappa, -1.0, 1.0))
+            zeros = []
+            for branch in (psi + acos, psi - acos):
+                first = np.ceil((phi_lo - branch) / (2 * np.pi))  # first turn k at or above phi_lo
+                zeros.append(branch[:, None] + 2 * np.pi * (first[:, None] + np.arange(per_branch)))
+            w = np.concatenate(zeros, axis=1) / self.dt
+            w = np.where(has[:, None] & (w > w_lo) & (w < w_hi), w, w_hi)
+        else:  # f'' keeps its sign in every row (a convex or concave turn cost): only padding
+            w = np.full((len(alpha), 2 * per_branch), w_hi)
         ends = np.ones((len(w), 1))
         return np.sort(np.concatenate([w_lo * ends, w, w_hi * ends], axis=1), axis=1)
 
-    def stationary_points(self, lo, hi, alpha, beta, max_iter: int = 100) -> np.ndarray:
-        """Root of f' on each piece [lo, hi] where f' is monotone and changes sign, else NaN.
+    def stationary_points(self, lo, hi, rising, alpha, beta, max_iter: int = 100) -> np.ndarray:
+        """The root of f' in each bracket [lo, hi] where f' is monotone and changes sign.
 
-        All inputs (B, P). Safeguarded Newton on the flattened pieces with a sign change: a
-        Newton step when it stays inside the bracket, else bisection; to machine precision.
-        """
-        out = np.full(lo.shape, np.nan)
-        f_lo, f_hi = self.df(lo, alpha, beta), self.df(hi, alpha, beta)
-        change = (np.sign(f_lo) != np.sign(f_hi)) & (hi > lo)
-        if change.any():
-            out[change] = self._newton(lo[change], hi[change], f_lo[change] < 0, alpha[change],
-                                       beta[change], max_iter)
-        return out
-
-    def _newton(self, lo, hi, rising, alpha, beta, max_iter: int) -> np.ndarray:
-        """The iterates of ``stationary_points`` on the brackets with a sign change, all (K,);
-        ``rising``: f'(lo) < 0. Until the step is below 1e-15 (1 + |w|).
-
-        Works on compact arrays of the brackets still moving, shrunk only when one stops, so
-        each bracket sees the same operations in the same order as an element-wise loop.
+        All inputs (K,); ``rising``: f'(lo) < 0. Safeguarded Newton, a Newton step when it
+        stays strictly inside the bracket, else bisection, until the step is below
+        1e-15 (1 + |w|). Works on compact arrays of the brackets still moving, shrunk only
+        when one stops, so each bracket sees the same operations as an element-wise loop.
         """
         neg = np.where(rising, lo, hi)  # f'(neg) <= 0 <= f'(pos)
         pos = np.where(rising, hi, lo)
@@ -197,7 +189,7 @@ class _TurnCost:
         with np.errstate(divide="ignore", invalid="ignore"):
             for _ in range(max_iter):
                 phase = x * self.dt
-                c, s = np.cos(phase), np.sin(phase)  # shared by f' and f''
+                c, s = np.cos(phase), np.sin(phase)
                 fx = q3dt * (beta * c - alpha * s) + rw2 * x  # f'(x)
                 np.copyto(neg, x, where=fx < 0)
                 np.copyto(pos, x, where=fx > 0)
