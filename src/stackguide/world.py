@@ -17,6 +17,7 @@ casadi for the planners (one state, column vectors); ``tests/test_world.py`` che
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Literal
 
 import casadi as ca
@@ -110,14 +111,26 @@ class World:
         p, d: (B, 2). Returns ``(box_lo, box_hi, obs_lo, obs_hi)``: the ray is in the closed box
         for t in [box_lo, box_hi] (box_lo > box_hi when never), and inside obstacle j (clearance
         < 0) exactly for t in the open interval (obs_lo[:, j], obs_hi[:, j]) (empty when
-        obs_lo >= obs_hi). Shapes (B,), (B,), (B, M), (B, M).
+        obs_lo >= obs_hi). Shapes (B,), (B,), (B, M), (B, M): views of one ``ray_ends`` array.
         """
-        box_lo, box_hi = _ray_box(p, d, self.lower, self.upper)
-        lo = np.empty((len(p), len(self.obstacles)))
-        hi = np.empty_like(lo)
-        for j, ob in enumerate(self.obstacles):
-            lo[:, j], hi[:, j] = _ray_obstacle(p, d, ob, self.margin)
-        return box_lo, box_hi, lo, hi
+        ends, m = self.ray_ends(p, d), len(self.obstacles)
+        return ends[0], ends[1], ends[2:2 + m].T, ends[2 + m:].T
+
+    def ray_ends(self, p: np.ndarray, d: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``ray_free_intervals`` as one array (2 + 2M, B), written to ``out`` if given: rows
+        box_lo, box_hi, obs_lo (M rows), obs_hi (M rows). p, d: (B, 2)."""
+        m = len(self.obstacles)
+        out = np.empty((2 + 2 * m, len(p))) if out is None else out
+        geometry = self._ray_geometry
+        with np.errstate(divide="ignore", invalid="ignore"):
+            _ray_box(p.T, d.T, self.lower, self.upper, out[0], out[1])
+            for rows, lo, hi in geometry.intervals(p, d):
+                out[2 + rows], out[2 + m + rows] = lo, hi
+        return out
+
+    @cached_property
+    def _ray_geometry(self) -> _RayGeometry:
+        return _RayGeometry(self.obstacles, self.margin)
 
     def max_free_step(self, p: np.ndarray, d: np.ndarray, t_max: float) -> np.ndarray:
         """Largest t in [0, t_max] such that ``p + s d`` is valid for every s in [0, t].
@@ -171,10 +184,6 @@ def unicycle_step(x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- per-obstacle geometry
-def _scaled(p: np.ndarray, ob: Obstacle) -> np.ndarray:
-    return (p - np.asarray(ob.centre)) / np.asarray(ob.scale)
-
-
 def _clearance(px: np.ndarray, py: np.ndarray, ob: Obstacle, margin: float) -> np.ndarray:
     z1 = np.abs(px - ob.centre[0]) / ob.scale[0]
     z2 = np.abs(py - ob.centre[1]) / ob.scale[1]
@@ -207,35 +216,73 @@ _FACES = {
 }
 
 
-def _ray_obstacle(p: np.ndarray, d: np.ndarray, ob: Obstacle, margin: float):
-    """Open interval (lo, hi) of t where p + t d is strictly inside the inflated obstacle."""
-    z0, e = _scaled(p, ob), d / np.asarray(ob.scale)
-    big = ob.radius + margin
-    if ob.norm == "l2":
-        a = np.einsum("bi,bi->b", e, e)
-        b = np.einsum("bi,bi->b", z0, e)
-        c = np.einsum("bi,bi->b", z0, z0) - big**2
+class _RayGeometry:
+    """A world's obstacles as arrays, so ``World.ray_ends`` meets every obstacle of a kind in
+    one batch of numpy calls: the l2 balls (a quadratic in t), and the l1 and l_inf balls
+    (four half-planes each). Built once per world; each obstacle's interval is computed with
+    the same elementwise arithmetic as it would be alone."""
+
+    def __init__(self, obstacles: tuple[Obstacle, ...], margin: float):
+        round_ = [j for j, ob in enumerate(obstacles) if ob.norm == "l2"]
+        faceted = [j for j, ob in enumerate(obstacles) if ob.norm != "l2"]
+        self.round_rows, self.faceted_rows = np.array(round_, int), np.array(faceted, int)
+        # l2: (K, 1, 2) so that p (B, 2) broadcasts to (K, B, 2)
+        self.round_centre = np.array([obstacles[j].centre for j in round_]).reshape(-1, 1, 2)
+        self.round_scale = np.array([obstacles[j].scale for j in round_]).reshape(-1, 1, 2)
+        self.round_big2 = np.array([(obstacles[j].radius + margin) ** 2 for j in round_])[:, None]
+        # l1, l_inf: (K, 2, 1) so that p.T (2, B) broadcasts to (K, 2, B); faces (K, 4, 2)
+        self.faceted_centre = np.array([obstacles[j].centre for j in faceted]).reshape(-1, 2, 1)
+        self.faceted_scale = np.array([obstacles[j].scale for j in faceted]).reshape(-1, 2, 1)
+        self.faceted_big = np.array([obstacles[j].radius + margin for j in faceted])[:, None, None]
+        self.faces = np.array([_FACES[obstacles[j].norm] for j in faceted]).reshape(-1, 4, 2)
+
+    def intervals(self, p: np.ndarray, d: np.ndarray):
+        """Yield ``(rows, lo, hi)`` per kind present: the open interval (lo, hi) (K, B) of t
+        where p + t d is strictly inside the obstacles ``rows`` (K,) (indices into
+        ``World.obstacles``); empty when lo >= hi. p, d: (B, 2). Floating-point errors are
+        the caller's to silence."""
+        if len(self.round_rows):
+            yield self.round_rows, *self._round(p, d)
+        if len(self.faceted_rows):
+            yield self.faceted_rows, *self._faceted(p.T, d.T)
+
+    def _round(self, p, d):
+        k = len(self.round_rows)
+        z0 = ((p - self.round_centre) / self.round_scale).reshape(-1, 2)  # (K B, 2)
+        e = (d / self.round_scale).reshape(-1, 2)
+        a = np.einsum("bi,bi->b", e, e).reshape(k, -1)
+        b = np.einsum("bi,bi->b", z0, e).reshape(k, -1)
+        c = np.einsum("bi,bi->b", z0, z0).reshape(k, -1) - self.round_big2
         disc = b * b - a * c
         root = np.sqrt(np.maximum(disc, 0.0))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lo, hi = (-b - root) / a, (-b + root) / a
+        lo, hi = (-b - root) / a, (-b + root) / a
         empty = (disc <= 0.0) | (a == 0.0)
         return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
-    faces = _FACES[ob.norm]
-    az0, ae = z0 @ faces.T, e @ faces.T  # (B, F): a.z(t) = az0 + t ae < big
-    with np.errstate(divide="ignore", invalid="ignore"):
+
+    def _faceted(self, p_t, d_t):
+        """p_t, d_t: (2, B)."""
+        z0 = (p_t - self.faceted_centre) / self.faceted_scale  # (K, 2, B)
+        e = d_t / self.faceted_scale
+        az0, ae = self.faces @ z0, self.faces @ e  # (K, 4, B): a.z(t) = az0 + t ae < big
+        big = self.faceted_big
         t_cross = (big - az0) / ae
-    lo = np.where(ae < 0, t_cross, -np.inf).max(axis=-1)
-    hi = np.where(ae > 0, t_cross, np.inf).min(axis=-1)
-    never = np.any((ae == 0) & (az0 >= big), axis=-1)  # parallel to a face, outside it
-    return np.where(never, np.inf, lo), np.where(never, -np.inf, hi)
+        lo = np.where(ae < 0, t_cross, -np.inf).max(axis=1)
+        hi = np.where(ae > 0, t_cross, np.inf).min(axis=1)
+        never = ((ae == 0) & (az0 >= big)).any(axis=1)  # parallel to a face, outside it
+        return np.where(never, np.inf, lo), np.where(never, -np.inf, hi)
 
 
-def _ray_box(p: np.ndarray, d: np.ndarray, lower: float, upper: float):
-    """Closed interval [lo, hi] of t where p + t d lies in [lower, upper]^2."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t1, t2 = (lower - p) / d, (upper - p) / d
-    inside = (p >= lower) & (p <= upper)
-    lo_ax = np.where(d == 0, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
-    hi_ax = np.where(d == 0, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
-    return lo_ax.max(axis=-1), hi_ax.min(axis=-1)
+def _ray_box(p_t: np.ndarray, d_t: np.ndarray, lower: float, upper: float, lo: np.ndarray,
+             hi: np.ndarray) -> None:
+    """Write to lo, hi (B,) the closed interval of t where p + t d lies in [lower, upper]^2.
+
+    p_t, d_t: (2, B). Floating-point errors are the caller's to silence."""
+    t1, t2 = (lower - p_t) / d_t, (upper - p_t) / d_t
+    lo_ax, hi_ax = np.minimum(t1, t2), np.maximum(t1, t2)  # (2, B), per axis
+    parallel = d_t == 0
+    if parallel.any():  # inside the slab of that axis for every t, or for none
+        inside = (p_t >= lower) & (p_t <= upper)
+        lo_ax[parallel] = np.where(inside, -np.inf, np.inf)[parallel]
+        hi_ax[parallel] = np.where(inside, np.inf, -np.inf)[parallel]
+    lo_ax.max(axis=0, out=lo)
+    hi_ax.min(axis=0, out=hi)
