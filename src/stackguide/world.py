@@ -97,7 +97,8 @@ class World:
         ok = (np.asarray(px) >= self.lower) & (px <= self.upper) & (py >= self.lower) & (
             py <= self.upper)
         for ob in self.obstacles:
-            ok &= _clearance(px, py, ob, self.margin) >= 0.0
+            # n - big >= 0 exactly when n >= big: a difference of distinct floats is nonzero
+            ok &= _scaled_norm(px, py, ob) >= ob.radius + self.margin
         return ok
 
     def distance_to_target(self, p: np.ndarray) -> np.ndarray:
@@ -184,16 +185,23 @@ def unicycle_step(x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------- per-obstacle geometry
+def _scaled_norm(px: np.ndarray, py: np.ndarray, ob: Obstacle) -> np.ndarray:
+    """||diag(1/scale)(p - centre)||_norm for coordinate arrays px, py of one shape.
+
+    Skips what cannot change a bit: dividing by a unit scale, and |z| before squaring."""
+    zx, zy = px - ob.centre[0], py - ob.centre[1]
+    if ob.scale[0] != 1.0:
+        zx = zx / ob.scale[0]
+    if ob.scale[1] != 1.0:
+        zy = zy / ob.scale[1]
+    if ob.norm == "l2":
+        return np.sqrt(zx * zx + zy * zy)
+    zx, zy = np.abs(zx), np.abs(zy)
+    return zx + zy if ob.norm == "l1" else np.maximum(zx, zy)
+
+
 def _clearance(px: np.ndarray, py: np.ndarray, ob: Obstacle, margin: float) -> np.ndarray:
-    z1 = np.abs(px - ob.centre[0]) / ob.scale[0]
-    z2 = np.abs(py - ob.centre[1]) / ob.scale[1]
-    if ob.norm == "l1":
-        n = z1 + z2
-    elif ob.norm == "l2":
-        n = np.sqrt(z1 * z1 + z2 * z2)
-    else:
-        n = np.maximum(z1, z2)
-    return n - (ob.radius + margin)
+    return _scaled_norm(px, py, ob) - (ob.radius + margin)
 
 
 def _clearance_sym(p, ob: Obstacle, margin: float):
