@@ -83,29 +83,23 @@ def _best_speed(xf, xl_next, cost: FollowerCost, world: World):
     a = e**2 @ (q1 + q2) + cost.r[0]
     b = 2.0 * (e * (q1 * (p - xl_next[:, :2]) + q2 * (p - np.asarray(world.target)))).sum(-1)
 
-    box_lo, box_hi, obs_lo, obs_hi = world.ray_free_intervals(p, e)
-    eps = _BOUNDARY_BACKOFF
+    # (C, B): every candidate of the optimum, 0, v_max, the vertex, then the interval ends of
+    # World.ray_ends each moved into its valid side; non-finite ones are dropped below
+    m = len(world.obstacles)
+    cand = np.empty((5 + 2 * m, len(p)))
+    cand[0], cand[1] = 0.0, world.v_max
+    ends = world.ray_ends(p, e, out=cand[3:])
+    side = np.repeat([1.0, -1.0, -1.0, 1.0], [1, 1, m, m])[:, None]  # box_lo, box_hi, obs_lo, hi
     with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.where(a > 0, -b / (2.0 * a), 0.0)
-        cand = np.concatenate(
-            [
-                np.zeros((len(p), 1)),
-                np.full((len(p), 1), world.v_max),
-                vertex[:, None],
-                (box_lo + eps * (1 + np.abs(box_lo)))[:, None],
-                (box_hi - eps * (1 + np.abs(box_hi)))[:, None],
-                obs_lo - eps * (1 + np.abs(obs_lo)),
-                obs_hi + eps * (1 + np.abs(obs_hi)),
-            ],
-            axis=1,
-        )  # (B, C): every candidate of the optimum; non-finite ones are dropped below
-    cand = np.clip(np.nan_to_num(cand, nan=0.0, posinf=0.0, neginf=0.0), 0.0, world.v_max)
+        np.copyto(cand[2], np.where(a > 0, -b / (2.0 * a), 0.0))
+        ends += (side * _BOUNDARY_BACKOFF) * (1 + np.abs(ends))  # x -+ eps (1 + |x|)
+    np.copyto(cand, 0.0, where=~np.isfinite(cand))
+    np.clip(cand, 0.0, world.v_max, out=cand)
     # Feasibility is judged by the same numeric check used everywhere else in the study.
-    valid = world.is_valid_xy(p[:, :1] + cand * e[:, :1], p[:, 1:] + cand * e[:, 1:])
-    j = np.where(valid, a[:, None] * cand**2 + b[:, None] * cand, np.inf)
-    best = np.argmin(j, axis=1)
-    rows = np.arange(len(p))
-    return cand[rows, best], valid[rows, best]
+    valid = world.is_valid_xy(p[:, 0] + cand * e[:, 0], p[:, 1] + cand * e[:, 1])
+    j = np.where(valid, a * cand**2 + b * cand, np.inf)
+    best, cols = j.argmin(axis=0), np.arange(len(p))
+    return cand[best, cols], valid[best, cols]
 
 
 def _best_turn(xf, xl_next, cost: FollowerCost, world: World) -> np.ndarray:
