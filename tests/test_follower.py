@@ -126,6 +126,29 @@ def test_bits_match_the_frozen_reference_for_any_weights(world, w, seed):
     assert_same_bits_as_reference(world, cost, xf[-1:], xl[-1:])  # B = 1
 
 
+@pytest.mark.parametrize("rows", [2, 40])  # brackets below and above follower._SCALAR_BELOW
+@pytest.mark.parametrize("max_iter", [0, 1, 2, 4, 100])
+def test_newton_bits_match_the_frozen_reference_at_any_iteration_cap(rows, max_iter):
+    # numpy iterations, then the last brackets in Python floats: both stop where the old loop did
+    from follower_reference import _TurnCost as ReferenceTurnCost
+
+    from stackguide.follower import _TurnCost
+
+    q3, rw, dt = -1.0, 0.05, 0.2  # the default cost: one root per row
+    th = np.random.default_rng(rows + max_iter).uniform(-np.pi, np.pi, rows)
+    alpha, beta = np.cos(th), np.sin(th)
+    old, new = ReferenceTurnCost(q3, rw, dt), _TurnCost(q3, rw, dt)
+    breaks = old.inflection_points(alpha, beta, -2.0, 2.0)
+    lo, hi = breaks[:, :-1], breaks[:, 1:]
+    a, b = np.broadcast_to(alpha[:, None], lo.shape), np.broadcast_to(beta[:, None], lo.shape)
+    ref = old.stationary_points(lo, hi, a, b, max_iter)
+    has = ~np.isnan(ref)
+    assert has.sum() >= rows
+    rising = old.df(lo, a, b)[has] < 0
+    ours = new.stationary_points(lo[has], hi[has], rising, a[has], b[has], max_iter)
+    assert same_bits(ours, ref[has])
+
+
 def test_negative_weights_are_handled_exactly(world):
     # concave speed cost and negative turn weight: optima sit at interval ends
     cost = FollowerCost((-3.0, -1.0), (0.5, 0.5), 40.0, (-0.5, -0.02))
