@@ -21,6 +21,7 @@ weights (convexity is never assumed).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -94,10 +95,9 @@ def _best_speed(xf, xl_next, cost: FollowerCost, world: World):
     cand = np.empty((5 + 2 * m, len(p)))
     cand[0], cand[1] = 0.0, world.v_max
     ends = world.ray_ends(p, e, out=cand[3:])
-    side = np.repeat([1.0, -1.0, -1.0, 1.0], [1, 1, m, m])[:, None]  # box_lo, box_hi, obs_lo, hi
     with np.errstate(divide="ignore", invalid="ignore"):
         np.copyto(cand[2], np.where(a > 0, -b / (2.0 * a), 0.0))
-        ends += (side * _BOUNDARY_BACKOFF) * (1 + np.abs(ends))  # x -+ eps (1 + |x|)
+        ends += _backoff(m) * (1 + np.abs(ends))  # x +- eps (1 + |x|)
     np.copyto(cand, 0.0, where=~np.isfinite(cand))
     np.clip(cand, 0.0, world.v_max, out=cand)
     # Feasibility is judged by the same numeric check used everywhere else in the study.
@@ -105,6 +105,15 @@ def _best_speed(xf, xl_next, cost: FollowerCost, world: World):
     j = np.where(valid, a * cand**2 + b * cand, np.inf)
     best, cols = j.argmin(axis=0), np.arange(len(p))
     return cand[best, cols], valid[best, cols]
+
+
+@functools.cache
+def _backoff(m: int) -> np.ndarray:
+    """(2 + 2M, 1): +-_BOUNDARY_BACKOFF, the sign that moves each row of World.ray_ends (box_lo,
+    box_hi, obs_lo x M, obs_hi x M) into its valid side. Read-only (shared)."""
+    side = np.repeat([1.0, -1.0, -1.0, 1.0], [1, 1, m, m])[:, None] * _BOUNDARY_BACKOFF
+    side.flags.writeable = False
+    return side
 
 
 def _best_turn(xf, xl_next, cost: FollowerCost, world: World) -> np.ndarray:
@@ -121,8 +130,8 @@ def _best_turn(xf, xl_next, cost: FollowerCost, world: World) -> np.ndarray:
     roots = np.full(lo.shape, np.nan)
     f_roots = np.full(lo.shape, np.inf)
     if change.any():
-        a = np.broadcast_to(alpha[:, None], lo.shape)[change]
-        b = np.broadcast_to(beta[:, None], lo.shape)[change]
+        rows = change.nonzero()[0]  # the row of each bracket, in the order of lo[change]
+        a, b = alpha[rows], beta[rows]
         x = turn.stationary_points(lo[change], hi[change], df_lo[change] < 0, a, b)
         roots[change] = x
         f_roots[change] = turn.f_df(x, a, b)[0]

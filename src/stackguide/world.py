@@ -122,11 +122,9 @@ class World:
         box_lo, box_hi, obs_lo (M rows), obs_hi (M rows). p, d: (B, 2)."""
         m = len(self.obstacles)
         out = np.empty((2 + 2 * m, len(p))) if out is None else out
-        geometry = self._ray_geometry
         with np.errstate(divide="ignore", invalid="ignore"):
             _ray_box(p.T, d.T, self.lower, self.upper, out[0], out[1])
-            for rows, lo, hi in geometry.intervals(p, d):
-                out[2 + rows], out[2 + m + rows] = lo, hi
+            self._ray_geometry.obstacle_ends(p, d, out)
         return out
 
     @cached_property
@@ -233,7 +231,10 @@ class _RayGeometry:
     def __init__(self, obstacles: tuple[Obstacle, ...], margin: float):
         round_ = [j for j, ob in enumerate(obstacles) if ob.norm == "l2"]
         faceted = [j for j, ob in enumerate(obstacles) if ob.norm != "l2"]
-        self.round_rows, self.faceted_rows = np.array(round_, int), np.array(faceted, int)
+        m = len(obstacles)
+        # their rows in World.ray_ends: obs_lo[j] is row 2 + j, obs_hi[j] row 2 + M + j
+        self.round_rows = 2 + np.array(round_, int), 2 + m + np.array(round_, int)
+        self.faceted_rows = 2 + np.array(faceted, int), 2 + m + np.array(faceted, int)
         # l2: (K, 1, 2) so that p (B, 2) broadcasts to (K, B, 2)
         self.round_centre = np.array([obstacles[j].centre for j in round_]).reshape(-1, 1, 2)
         self.round_scale = np.array([obstacles[j].scale for j in round_]).reshape(-1, 1, 2)
@@ -244,18 +245,20 @@ class _RayGeometry:
         self.faceted_big = np.array([obstacles[j].radius + margin for j in faceted])[:, None, None]
         self.faces = np.array([_FACES[obstacles[j].norm] for j in faceted]).reshape(-1, 4, 2)
 
-    def intervals(self, p: np.ndarray, d: np.ndarray):
-        """Yield ``(rows, lo, hi)`` per kind present: the open interval (lo, hi) (K, B) of t
-        where p + t d is strictly inside the obstacles ``rows`` (K,) (indices into
-        ``World.obstacles``); empty when lo >= hi. p, d: (B, 2). Floating-point errors are
-        the caller's to silence."""
-        if len(self.round_rows):
-            yield self.round_rows, *self._round(p, d)
-        if len(self.faceted_rows):
-            yield self.faceted_rows, *self._faceted(p.T, d.T)
+    def obstacle_ends(self, p: np.ndarray, d: np.ndarray, out: np.ndarray) -> None:
+        """Write the obstacle rows of ``World.ray_ends``' out (2 + 2M, B): the open interval
+        (lo, hi) of t where p + t d is strictly inside each obstacle (empty when lo >= hi).
+        p, d: (B, 2). Floating-point errors are the caller's to silence."""
+        if len(self.round_centre):
+            lo_rows, hi_rows = self.round_rows
+            out[lo_rows], out[hi_rows] = self._round(p, d)
+        if len(self.faceted_centre):
+            lo_rows, hi_rows = self.faceted_rows
+            out[lo_rows], out[hi_rows] = self._faceted(p.T, d.T)
 
     def _round(self, p, d):
-        k = len(self.round_rows)
+        """p, d: (B, 2) -> lo, hi (K, B)."""
+        k = len(self.round_centre)
         z0 = ((p - self.round_centre) / self.round_scale).reshape(-1, 2)  # (K B, 2)
         e = (d / self.round_scale).reshape(-1, 2)
         a = np.einsum("bi,bi->b", e, e).reshape(k, -1)
@@ -268,7 +271,7 @@ class _RayGeometry:
         return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
 
     def _faceted(self, p_t, d_t):
-        """p_t, d_t: (2, B)."""
+        """p_t, d_t: (2, B) -> lo, hi (K, B)."""
         z0 = (p_t - self.faceted_centre) / self.faceted_scale  # (K, 2, B)
         e = d_t / self.faceted_scale
         az0, ae = self.faces @ z0, self.faces @ e  # (K, 4, B): a.z(t) = az0 + t ae < big
