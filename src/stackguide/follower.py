@@ -21,6 +21,8 @@ weights (convexity is never assumed).
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +32,10 @@ from stackguide.world import World
 # Candidates that lie on a constraint boundary are moved this far (in v units, relative) into the
 # valid side, so the returned next position is valid in floating point; it costs < 1e-7 in J^F.
 _BOUNDARY_BACKOFF = 1e-9
+
+# Newton brackets still moving below which the iteration goes on in Python floats: one numpy
+# iteration costs ~14 us at any small size, one bracket's iteration in floats ~1.2 us.
+_SCALAR_BELOW = 12
 
 
 @dataclass(frozen=True)
@@ -83,29 +89,31 @@ def _best_speed(xf, xl_next, cost: FollowerCost, world: World):
     a = e**2 @ (q1 + q2) + cost.r[0]
     b = 2.0 * (e * (q1 * (p - xl_next[:, :2]) + q2 * (p - np.asarray(world.target)))).sum(-1)
 
-    box_lo, box_hi, obs_lo, obs_hi = world.ray_free_intervals(p, e)
-    eps = _BOUNDARY_BACKOFF
+    # (C, B): every candidate of the optimum, 0, v_max, the vertex, then the interval ends of
+    # World.ray_ends each moved into its valid side; non-finite ones are dropped below
+    m = len(world.obstacles)
+    cand = np.empty((5 + 2 * m, len(p)))
+    cand[0], cand[1] = 0.0, world.v_max
+    ends = world.ray_ends(p, e, out=cand[3:])
     with np.errstate(divide="ignore", invalid="ignore"):
-        vertex = np.where(a > 0, -b / (2.0 * a), 0.0)
-        cand = np.concatenate(
-            [
-                np.zeros((len(p), 1)),
-                np.full((len(p), 1), world.v_max),
-                vertex[:, None],
-                (box_lo + eps * (1 + np.abs(box_lo)))[:, None],
-                (box_hi - eps * (1 + np.abs(box_hi)))[:, None],
-                obs_lo - eps * (1 + np.abs(obs_lo)),
-                obs_hi + eps * (1 + np.abs(obs_hi)),
-            ],
-            axis=1,
-        )  # (B, C): every candidate of the optimum; non-finite ones are dropped below
-    cand = np.clip(np.nan_to_num(cand, nan=0.0, posinf=0.0, neginf=0.0), 0.0, world.v_max)
+        np.copyto(cand[2], np.where(a > 0, -b / (2.0 * a), 0.0))
+        ends += _backoff(m) * (1 + np.abs(ends))  # x +- eps (1 + |x|)
+    np.copyto(cand, 0.0, where=~np.isfinite(cand))
+    np.clip(cand, 0.0, world.v_max, out=cand)
     # Feasibility is judged by the same numeric check used everywhere else in the study.
-    valid = world.is_valid_xy(p[:, :1] + cand * e[:, :1], p[:, 1:] + cand * e[:, 1:])
-    j = np.where(valid, a[:, None] * cand**2 + b[:, None] * cand, np.inf)
-    best = np.argmin(j, axis=1)
-    rows = np.arange(len(p))
-    return cand[rows, best], valid[rows, best]
+    valid = world.is_valid_xy(p[:, 0] + cand * e[:, 0], p[:, 1] + cand * e[:, 1])
+    j = np.where(valid, a * cand**2 + b * cand, np.inf)
+    best, cols = j.argmin(axis=0), np.arange(len(p))
+    return cand[best, cols], valid[best, cols]
+
+
+@functools.cache
+def _backoff(m: int) -> np.ndarray:
+    """(2 + 2M, 1): +-_BOUNDARY_BACKOFF, the sign that moves each row of World.ray_ends (box_lo,
+    box_hi, obs_lo x M, obs_hi x M) into its valid side. Read-only (shared)."""
+    side = np.repeat([1.0, -1.0, -1.0, 1.0], [1, 1, m, m])[:, None] * _BOUNDARY_BACKOFF
+    side.flags.writeable = False
+    return side
 
 
 def _best_turn(xf, xl_next, cost: FollowerCost, world: World) -> np.ndarray:
@@ -114,15 +122,22 @@ def _best_turn(xf, xl_next, cost: FollowerCost, world: World) -> np.ndarray:
     alpha = (dl * d).sum(-1)  # dL' . d
     beta = dl[:, 1] * d[:, 0] - dl[:, 0] * d[:, 1]  # dL' . [-sin th, cos th]
     turn = _TurnCost(cost.q_align, cost.r[1], world.dt)
-    breaks = turn.inflection_points(alpha, beta, -world.w_max, world.w_max)  # (B, P)
-    lo, hi = breaks[:, :-1], breaks[:, 1:]  # pieces on which f' is monotone
-    a_p = np.broadcast_to(alpha[:, None], lo.shape)
-    b_p = np.broadcast_to(beta[:, None], lo.shape)
-    roots = turn.stationary_points(lo, hi, a_p, b_p)
+    breaks = turn.inflection_points(alpha, beta, -world.w_max, world.w_max)  # (B, P + 1)
+    f_breaks, df_breaks = turn.f_df(breaks, alpha[:, None], beta[:, None])
+    lo, hi = breaks[:, :-1], breaks[:, 1:]  # the P pieces on which f' is monotone
+    df_lo, df_hi = df_breaks[:, :-1], df_breaks[:, 1:]
+    change = (np.sign(df_lo) != np.sign(df_hi)) & (hi > lo)  # one stationary point inside
+    roots = np.full(lo.shape, np.nan)
+    f_roots = np.full(lo.shape, np.inf)
+    if change.any():
+        rows = change.nonzero()[0]  # the row of each bracket, in the order of lo[change]
+        a, b = alpha[rows], beta[rows]
+        x = turn.stationary_points(lo[change], hi[change], df_lo[change] < 0, a, b)
+        roots[change] = x
+        f_roots[change] = turn.f_df(x, a, b)[0]
     cand = np.concatenate([breaks, roots], axis=1)
-    vals = turn.f(cand, alpha[:, None], beta[:, None])
-    vals = np.where(np.isnan(cand), np.inf, vals)
-    return cand[np.arange(len(cand)), np.argmin(vals, axis=1)]
+    best = np.concatenate([f_breaks, f_roots], axis=1).argmin(axis=1)
+    return cand[np.arange(len(cand)), best]
 
 
 @dataclass(frozen=True)
@@ -133,69 +148,100 @@ class _TurnCost:
     rw: float
     dt: float
 
-    def f(self, w, alpha, beta):
+    def f_df(self, w, alpha, beta) -> tuple[np.ndarray, np.ndarray]:
+        """f(w) and f'(w), sharing cos(w dt) and sin(w dt)."""
         phase = w * self.dt
-        return self.q3 * (alpha * np.cos(phase) + beta * np.sin(phase)) + self.rw * w * w
-
-    def df(self, w, alpha, beta):
-        c, s = np.cos(w * self.dt), np.sin(w * self.dt)
-        return self.q3 * self.dt * (beta * c - alpha * s) + 2.0 * self.rw * w
-
-    def d2f(self, w, alpha, beta):
-        c, s = np.cos(w * self.dt), np.sin(w * self.dt)
-        return 2.0 * self.rw - self.q3 * self.dt**2 * (alpha * c + beta * s)
+        c, s = np.cos(phase), np.sin(phase)
+        f = self.q3 * (alpha * c + beta * s) + self.rw * w * w
+        return f, self.q3 * self.dt * (beta * c - alpha * s) + 2.0 * self.rw * w
 
     def inflection_points(self, alpha, beta, w_lo: float, w_hi: float) -> np.ndarray:
-        """Sorted [w_lo, zeros of f'' inside (w_lo, w_hi) ..., w_hi], padded with w_hi: (B, P).
+        """Sorted [w_lo, zeros of f'' inside (w_lo, w_hi) ..., w_hi], padded with w_hi: (B, P + 1).
 
         f''(w) = 2 rw - q3 dt^2 rho cos(w dt - psi), (rho, psi) the polar form of (alpha, beta),
         vanishes where cos(w dt - psi) = kappa: w dt = psi +- arccos(kappa) + 2 pi k.
         """
-        rho, psi = np.hypot(alpha, beta), np.arctan2(beta, alpha)
+        rho = np.hypot(alpha, beta)
         with np.errstate(divide="ignore", invalid="ignore"):
             kappa = 2.0 * self.rw / (self.q3 * self.dt**2 * rho)
         has = np.isfinite(kappa) & (np.abs(kappa) <= 1.0)
-        acos = np.arccos(np.clip(kappa, -1.0, 1.0))
         phi_lo, phi_hi = w_lo * self.dt, w_hi * self.dt
         per_branch = int(np.floor((phi_hi - phi_lo) / (2 * np.pi))) + 1  # zeros per branch
-        zeros = []
-        for branch in (psi + acos, psi - acos):
-            first = np.ceil((phi_lo - branch) / (2 * np.pi))  # first turn k at or above phi_lo
-            zeros.append(branch[:, None] + 2 * np.pi * (first[:, None] + np.arange(per_branch)))
-        w = np.concatenate(zeros, axis=1) / self.dt
-        w = np.where(has[:, None] & (w > w_lo) & (w < w_hi), w, w_hi)
+        if has.any():
+            psi, acos = np.arctan2(beta, alpha), np.arccos(np.clip(kappa, -1.0, 1.0))
+            zeros = []
+            for branch in (psi + acos, psi - acos):
+                first = np.ceil((phi_lo - branch) / (2 * np.pi))  # first turn k at or above phi_lo
+                zeros.append(branch[:, None] + 2 * np.pi * (first[:, None] + np.arange(per_branch)))
+            w = np.concatenate(zeros, axis=1) / self.dt
+            w = np.where(has[:, None] & (w > w_lo) & (w < w_hi), w, w_hi)
+        else:  # f'' keeps its sign in every row (a convex or concave turn cost): only padding
+            w = np.full((len(alpha), 2 * per_branch), w_hi)
         ends = np.ones((len(w), 1))
         return np.sort(np.concatenate([w_lo * ends, w, w_hi * ends], axis=1), axis=1)
 
-    def stationary_points(self, lo, hi, alpha, beta, max_iter: int = 100) -> np.ndarray:
-        """Root of f' on each piece [lo, hi] where f' is monotone and changes sign, else NaN.
+    def stationary_points(self, lo, hi, rising, alpha, beta, max_iter: int = 100) -> np.ndarray:
+        """The root of f' in each bracket [lo, hi] where f' is monotone and changes sign.
 
-        All inputs (B, P). Safeguarded Newton on the flattened pieces with a sign change: a
-        Newton step when it stays inside the bracket, else bisection; to machine precision.
+        All inputs (K,); ``rising``: f'(lo) < 0. Safeguarded Newton, a Newton step when it
+        stays strictly inside the bracket, else bisection, until the step is below
+        1e-15 (1 + |w|). Works on compact arrays of the brackets still moving, shrunk only
+        when one stops, so each bracket sees the same operations as an element-wise loop;
+        the last few brackets finish in ``_newton_one``.
         """
-        out = np.full(lo.shape, np.nan)
-        f_lo, f_hi = self.df(lo, alpha, beta), self.df(hi, alpha, beta)
-        change = (np.sign(f_lo) != np.sign(f_hi)) & (hi > lo)
-        if not change.any():
-            return out
-        a, b = alpha[change], beta[change]
-        neg = np.where(f_lo[change] < 0, lo[change], hi[change])  # f'(neg) <= 0 <= f'(pos)
-        pos = np.where(f_lo[change] < 0, hi[change], lo[change])
+        neg = np.where(rising, lo, hi)  # f'(neg) <= 0 <= f'(pos)
+        pos = np.where(rising, hi, lo)
         x = 0.5 * (neg + pos)
-        active = np.arange(len(x))  # pieces not yet converged
+        roots = np.empty(len(x))
+        piece = np.arange(len(x))  # which bracket each working element is
+        q3dt, q3dt2, rw2 = self.q3 * self.dt, self.q3 * self.dt**2, 2.0 * self.rw
+        done = 0  # iterations so far
+        with np.errstate(divide="ignore", invalid="ignore"):
+            while done < max_iter and len(piece) >= _SCALAR_BELOW:
+                done += 1
+                phase = x * self.dt
+                c, s = np.cos(phase), np.sin(phase)
+                fx = q3dt * (beta * c - alpha * s) + rw2 * x  # f'(x)
+                np.copyto(neg, x, where=fx < 0)
+                np.copyto(pos, x, where=fx > 0)
+                newton = x - fx / (rw2 - q3dt2 * (alpha * c + beta * s))  # fx / f''(x)
+                inside = (newton > np.minimum(neg, pos)) & (newton < np.maximum(neg, pos))
+                x_new = 0.5 * (neg + pos)
+                np.copyto(x_new, newton, where=inside)
+                np.copyto(x_new, x, where=fx == 0)
+                moving = np.abs(x_new - x) > 1e-15 * (1.0 + np.abs(x))
+                if np.count_nonzero(moving) < len(x):
+                    roots[piece[~moving]] = x_new[~moving]
+                    x_new, neg, pos = x_new[moving], neg[moving], pos[moving]
+                    alpha, beta, piece = alpha[moving], beta[moving], piece[moving]
+                x = x_new
+        for j, *state in zip(piece.tolist(), x.tolist(), neg.tolist(), pos.tolist(),
+                             alpha.tolist(), beta.tolist(), strict=True):
+            roots[j] = self._newton_one(*state, max_iter - done)
+        return roots
+
+    def _newton_one(self, x: float, neg: float, pos: float, alpha: float, beta: float,
+                    max_iter: int) -> float:
+        """``stationary_points``' iteration for one bracket, from iterate x, in Python floats:
+        the same IEEE operations in the same order (np.cos and np.sin as for arrays)."""
+        q3dt, q3dt2, rw2 = self.q3 * self.dt, self.q3 * self.dt**2, 2.0 * self.rw
         for _ in range(max_iter):
-            xa, na, pa, aa, ba = x[active], neg[active], pos[active], a[active], b[active]
-            fx = self.df(xa, aa, ba)
-            na = np.where(fx < 0, xa, na)
-            pa = np.where(fx > 0, xa, pa)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                newton = xa - fx / self.d2f(xa, aa, ba)
-            inside = (newton > np.minimum(na, pa)) & (newton < np.maximum(na, pa))
-            x_new = np.where(fx == 0, xa, np.where(inside, newton, 0.5 * (na + pa)))
-            moving = np.abs(x_new - xa) > 1e-15 * (1.0 + np.abs(xa))
-            x[active], neg[active], pos[active] = x_new, na, pa
-            active = active[moving]
-            if not len(active):
-                break
-        out[change] = x
-        return out
+            phase = x * self.dt
+            c, s = float(np.cos(phase)), float(np.sin(phase))
+            fx = q3dt * (beta * c - alpha * s) + rw2 * x
+            if fx < 0:
+                neg = x
+            if fx > 0:
+                pos = x
+            d2f = rw2 - q3dt2 * (alpha * c + beta * s)
+            newton = x - fx / d2f if d2f != 0 else math.nan  # numpy's +-inf: never inside
+            if fx == 0:
+                x_new = x
+            elif min(neg, pos) < newton < max(neg, pos):
+                x_new = newton
+            else:
+                x_new = 0.5 * (neg + pos)
+            if not abs(x_new - x) > 1e-15 * (1.0 + abs(x)):
+                return x_new
+            x = x_new
+        return x
