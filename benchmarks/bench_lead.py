@@ -40,8 +40,14 @@ TARGETS = {"koopman": (3, 6), "dmd": (3, 6), "edmdc": (3, 6), "nn": (5, None),
 
 
 def leader(name: str):
-    cfg = OmegaConf.merge(OmegaConf.structured(LeaderConfig),
-                          OmegaConf.load(ROOT / "conf" / "leader" / f"{name}.yaml"))
+    """The LeaderSpec of conf/leader/<name>.yaml, its defaults list (parents) merged first."""
+
+    def layers(name: str) -> list:
+        node = OmegaConf.load(ROOT / "conf" / "leader" / f"{name}.yaml")
+        parents = [d for d in node.pop("defaults", []) if d != "_self_"]
+        return [layer for parent in parents for layer in layers(parent)] + [node]
+
+    cfg = OmegaConf.merge(OmegaConf.structured(LeaderConfig), *layers(name))
     return OmegaConf.to_object(cfg).build()
 
 
