@@ -219,3 +219,9 @@ def test_the_sliding_normal_sees_the_box_walls(x, gap, wall):
     inward = np.array([(0, -1), (0, 1), (-1, 0), (1, 0)])[wall]
     assert clear[0] == pytest.approx(gap, abs=1e-9)
     np.testing.assert_allclose([nx[0], ny[0]], inward, atol=1e-6)
+
+
+def test_an_unknown_leader_problem_names_its_key():
+    with pytest.raises(ConfigError) as err:
+        LeaderConfig(problem="magic").build()
+    assert str(err.value) == "leader.problem='magic': expected one of horizon, lead"
