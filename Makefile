@@ -11,7 +11,7 @@ PORT ?= 5000
 MLFLOW_DB ?= $(CURDIR)/mlflow.db
 MLFLOW_ARTIFACTS ?= $(CURDIR)/mlartifacts
 
-.PHONY: install study quick test lint bench mlflow-server mlflow-ui
+.PHONY: install study quick test test-fast lint bench mlflow-server mlflow-ui
 
 install: $(VENV)/.installed
 
@@ -29,6 +29,9 @@ quick: install  ## the same pipeline at toy scale, outputs under quick/ (the ful
 
 test: install  ## the test suite (slow end-to-end tests included)
 	$(PY) -m pytest
+
+test-fast: install  ## the edit loop: every test not marked slow (no end-to-end pipeline runs)
+	$(PY) -m pytest -m "not slow" -q
 
 lint: install
 	$(PY) -m ruff check .
