@@ -106,6 +106,17 @@ PROTECTED_IN_TMP = [  # (out, reason); {cwd}, {home} filled in by the test
 def test_protected_folders_are_refused_at_validation(places, data_file, name, out, reason):
     cwd, home = places
     out = out.format(cwd=cwd, home=home)
+    if out in (str(ROOT), str(ROOT.parent)):
+        # wherever the checkout lies (a clone under /tmp holds the test's folders too), the
+        # first rule that applies names the folder, in the order root, current folder,
+        # $HOME, checkout
+        target = Path(out).resolve()
+        if target == Path(target.anchor):
+            reason = "it is the root of the file system"
+        elif cwd.resolve().is_relative_to(target):
+            reason = "it is the current folder or one of its ancestors"
+        elif home.resolve().is_relative_to(target):
+            reason = "it is $HOME or one of its ancestors"
     before = state(cwd.parent)
     args, what = base_args(name, data_file)
     with pytest.raises(ConfigError) as err:
@@ -254,7 +265,8 @@ def test_a_study_rerun_replaces_its_own_output(tmp_path):
                         f"out={out}", cwd=tmp_path)
         assert res.returncode == 0, res.stderr
         assert sorted(p.name for p in out.iterdir()) == [
-            MARKER, "results.csv", "summary.csv", "summary.json", "trajectories.npz"]
+            MARKER, "config.json", "results.csv", "summary.csv", "summary.json",
+            "trajectories.npz"]
         assert len((out / "results.csv").read_text().splitlines()) == 1 + count
     assert json.loads((out / MARKER).read_text()) == {"stage": "no_guidance"}
     assert sorted(p.name for p in out.parent.iterdir()) == ["alone"]  # nothing left beside
