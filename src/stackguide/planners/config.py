@@ -43,25 +43,26 @@ class LeadConfig:
     x heading offsets in rad), rollout horizon, policy gains, score weights, the obstacle clamp
     of learned predictions, the distance field and the cross-entropy refinement."""
 
-    gaps: list[float] = field(default_factory=lambda: [1.0, 1.5, 2.2, 3.0])
-    offsets: list[float] = field(default_factory=lambda: [-0.8, -0.4, 0.0, 0.4, 0.8])
-    horizon: int = 10
-    blend: float = 0.5
-    heading_bias: float = 0.5
-    speed_gain: float = 1.5
-    slide_clearance: float = 0.3
-    slide_push: float = 0.1
-    path_weight: float = 0.05
-    terminal_weight: float = 1.0
-    clamp: bool = True
-    keep_previous: bool = True
-    switch_margin: float = 0.5
-    field_spacing: float = 0.1
-    field_clearance: float = 0.2
-    refine_iterations: int = 0
-    refine_samples: int = 20
-    refine_elite: int = 5
-    seed: int = 0
+    # defaults are LeadSpec's (one place); lists here, as Hydra overrides need them
+    gaps: list[float] = field(default_factory=lambda: list(LeadSpec.gaps))
+    offsets: list[float] = field(default_factory=lambda: list(LeadSpec.offsets))
+    horizon: int = LeadSpec.horizon
+    blend: float = LeadSpec.blend
+    heading_bias: float = LeadSpec.heading_bias
+    speed_gain: float = LeadSpec.speed_gain
+    slide_clearance: float = LeadSpec.slide_clearance
+    slide_push: float = LeadSpec.slide_push
+    path_weight: float = LeadSpec.path_weight
+    terminal_weight: float = LeadSpec.terminal_weight
+    clamp: bool = LeadSpec.clamp
+    keep_previous: bool = LeadSpec.keep_previous
+    switch_margin: float = LeadSpec.switch_margin
+    field_spacing: float = LeadSpec.field_spacing
+    field_clearance: float = LeadSpec.field_clearance
+    refine_iterations: int = LeadSpec.refine_iterations
+    refine_samples: int = LeadSpec.refine_samples
+    refine_elite: int = LeadSpec.refine_elite
+    seed: int = LeadSpec.seed
 
     def build(self, key: str = "leader.lead") -> LeadSpec:
         require(1 <= len(self.gaps) <= 50, f"{key}.gaps", list(self.gaps), "1 to 50 gaps")
