@@ -27,13 +27,12 @@ from stackguide.planners import make_planner
 from stackguide.planners.config import GuideConfig
 from stackguide.plots import guidance_figure
 from stackguide.settings import SETTINGS_FILE, guide_settings, settings_text
-from stackguide.tracking import flatten, install_signal_handlers, tracked_run
+from stackguide.tracking import flatten, tracked_run
 
 log = logging.getLogger("stackguide.guide")
 
 
 def run(cfg: GuideConfig) -> None:
-    install_signal_handlers()
     world, follower, leader = cfg.world.build(), cfg.follower.build(), cfg.leader.build()
     learned = cfg.planner.kind == "learned"
     record = guide_settings(cfg)

@@ -8,16 +8,9 @@ The model folder defaults to models/<learner>/n<N>/s<seed>; see stackguide.train
 
 from stackguide import training
 from stackguide.cli import stage_main
-from stackguide.tracking import install_signal_handlers
-
-
-def run(cfg: training.TrainConfig) -> None:
-    install_signal_handlers()
-    training.run(cfg)
-
 
 training.register_configs()
-main = stage_main("train", training.TrainConfig, run)
+main = stage_main("train", training.TrainConfig, training.run)
 
 if __name__ == "__main__":
     main()

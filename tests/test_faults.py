@@ -7,14 +7,18 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
+import casadi as ca
 import mlflow
 import numpy as np
 import pytest
 
+from stackguide import interrupts
 from stackguide import io as sio
+from stackguide.planners.ocp import HorizonNLP, HorizonSolver, SolverSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -282,6 +286,34 @@ def test_a_killed_guide_run_keeps_the_old_output_and_its_run_never_stays_running
     else:
         assert "outputs not written" in rest.strip().splitlines()[-1]
         assert run.info.status == "KILLED"
+
+
+@pytest.mark.parametrize("sig, raised", [(signal.SIGINT, KeyboardInterrupt),
+                                         (signal.SIGTERM, interrupts.Terminated)])
+def test_a_signal_during_a_solve_stops_the_caller_though_casadi_swallows_it(
+        monkeypatch, sig, raised):
+    """CasADi catches what a signal handler raises inside its solve and returns a failed solve
+    (the CI run that lost a Ctrl-C in the guide loop); the solve call raises it all the same."""
+    monkeypatch.setattr(interrupts, "_received", [])
+    n = 6000  # an NLP whose IPOPT solve takes about 2.4 s (200 iterations)
+    x = ca.SX.sym("x", n)
+    nlp = HorizonNLP(x, ca.SX.sym("p", 0), ca.vertcat(ca.sin(x) * x, ca.cos(x) ** 2 * x ** 2),
+                     ca.SX(0, 1), np.full(n, -np.inf), np.full(n, np.inf), np.zeros(0),
+                     np.zeros(0), 1, (n,), 0)
+    solve = HorizonSolver(nlp, SolverSpec("ipopt", False, 10**6, 1e-30), "slow")
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    timer = threading.Timer(0.2, os.kill, (os.getpid(), sig))
+    try:
+        interrupts.install_signal_handlers()
+        timer.start()
+        start = time.perf_counter()
+        with pytest.raises(raised):
+            solve(np.zeros(0), np.arange(n, dtype=float), np.zeros(n), np.zeros(0))
+        assert time.perf_counter() - start < 1.0  # the solve ended at the signal
+    finally:
+        timer.cancel()
+        for s, handler in saved.items():
+            signal.signal(s, handler)
 
 
 # ---------------------------------------------------------------- failed writes

@@ -22,12 +22,8 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from stackguide.config import ConfigError
 from stackguide.io import OutputError
-from stackguide.tracking import (
-    Terminated,
-    ensure_store,
-    install_signal_handlers,
-    note_interrupted,
-)
+from stackguide.interrupts import Terminated, install_signal_handlers
+from stackguide.tracking import ensure_store
 
 log = logging.getLogger("stackguide")
 
@@ -79,6 +75,7 @@ def stage_main(name: str, schema: type, task: Callable[[Any], Any]) -> Callable[
 
     @hydra.main(config_path=str(CONF_DIR), config_name=name, version_base="1.3")
     def _hydra_entry(cfg: DictConfig) -> Any:
+        install_signal_handlers()  # again: a launcher's worker process runs only this
         try:
             return task(to_validated(cfg, schema))
         except Exception as err:
@@ -99,11 +96,9 @@ def stage_main(name: str, schema: type, task: Callable[[Any], Any]) -> Callable[
                 ensure_store()  # before parallel jobs (joblib, submitit) race to create it
             return _hydra_entry()
         except KeyboardInterrupt:
-            note_interrupted("SIGINT")
             print(f"error: {name}: interrupted; outputs not written", file=sys.stderr)
             sys.exit(EXIT_INTERRUPTED)
         except Terminated:
-            note_interrupted("SIGTERM")
             print(f"error: {name}: terminated; outputs not written", file=sys.stderr)
             sys.exit(EXIT_TERMINATED)
 

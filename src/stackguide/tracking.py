@@ -11,42 +11,17 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import signal
 import subprocess
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from stackguide.interrupts import Terminated
+
 log = logging.getLogger(__name__)
 
 CELL_TAG = "stackguide.cell"
-
-
-class Terminated(BaseException):
-    """Raised in the main thread on SIGTERM, so cleanup runs as for Ctrl-C."""
-
-
-def _raise_terminated(signum, frame):
-    raise Terminated(f"terminated by signal {signum}")
-
-
-_interrupted: list[str] = []
-
-
-def note_interrupted(reason: str) -> None:
-    """Record that this process is stopping on Ctrl-C or SIGTERM (read by exit handlers that
-    end runs, such as the sweep's parent run, after the exception itself has been handled)."""
-    _interrupted.append(reason)
-
-
-def was_interrupted() -> bool:
-    return bool(_interrupted)
-
-
-def install_signal_handlers() -> None:
-    """Turn SIGTERM into an exception (SIGINT already raises KeyboardInterrupt)."""
-    signal.signal(signal.SIGTERM, _raise_terminated)
 
 
 def tracking_uri() -> str:

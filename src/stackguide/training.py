@@ -243,7 +243,6 @@ class ParentRunCallback(Callback):
             CELL_TAG,
             experiment_id,
             git_sha,
-            install_signal_handlers,
             kill_stale_runs,
         )
 
@@ -256,7 +255,6 @@ class ParentRunCallback(Callback):
             tags={CELL_TAG: cell, "git_sha": git_sha(), "sweep": overrides})
         self.run_id = run.info.run_id
         os.environ[PARENT_ENV] = self.run_id  # inherited by joblib's worker processes
-        install_signal_handlers()
         atexit.register(self._end)
 
     def on_multirun_end(self, config, **kwargs) -> None:
@@ -266,7 +264,7 @@ class ParentRunCallback(Callback):
     def _end(self) -> None:
         import mlflow
 
-        from stackguide.tracking import was_interrupted
+        from stackguide.interrupts import was_interrupted
 
         if self.run_id is None:
             return

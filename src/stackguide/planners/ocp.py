@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from stackguide.interrupts import raise_if_interrupted
 from stackguide.planners.shapes import smooth_clearance_sym
 from stackguide.world import World
 
@@ -288,6 +289,7 @@ class HorizonSolver:
             sol = self._solver(x0=x0, p=p, lbx=n.lbx, ubx=n.ubx, lbg=n.lbg, ubg=n.ubg,
                                lam_x0=lam_x0, lam_g0=lam_g0)
             seconds = time.perf_counter() - start
+        raise_if_interrupted()  # CasADi turns a signal during the solve into a failed solve
         stats = self._solver.stats()
         x = np.asarray(sol["x"]).ravel()
         ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(x)))
