@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 export PATH := $(abspath $(VENV))/bin:$(PATH)
 
-# The tracking store the stages write by default (stackguide.tracking: ./mlflow.db and
+# The tracking store the stages write by default (stackguide.pipeline.tracking: ./mlflow.db and
 # ./mlartifacts/ in the folder they run in). The server binds 127.0.0.1 only; HOST=0.0.0.0
 # opens it to the network (then put it behind authentication).
 HOST ?= 127.0.0.1

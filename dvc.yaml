@@ -8,14 +8,13 @@ stages:
       data.seed=${data.seed} data.out=${profile.out}/data/interactions.npz
     deps:
       - stages/generate.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/world.py
-      - src/stackguide/follower.py
-      - src/stackguide/leader.py
-      - src/stackguide/data.py
-      - src/stackguide/io.py
-      - src/stackguide/config.py
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
       - conf/generate.yaml
       - conf/world
       - conf/follower
@@ -40,20 +39,15 @@ stages:
       data.path=${profile.out}/data/interactions.npz
     deps:
       - stages/train.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/training.py
-      - src/stackguide/models/__init__.py
-      - src/stackguide/models/base.py
-      - src/stackguide/models/config.py
-      - src/stackguide/models/errors.py
-      - src/stackguide/models/lifted.py
-      - src/stackguide/models/mlp.py
-      - src/stackguide/models/optim.py
-      - src/stackguide/models/${item.learner}.py
-      - src/stackguide/data.py
-      - src/stackguide/io.py
-      - src/stackguide/config.py
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/models
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
+      - src/stackguide/pipeline/training.py
       - conf/train.yaml
       - conf/common.yaml
       - conf/hydra
@@ -74,20 +68,15 @@ stages:
       data.path=${profile.out}/data/interactions.npz
     deps:
       - stages/train.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/training.py
-      - src/stackguide/models/__init__.py
-      - src/stackguide/models/base.py
-      - src/stackguide/models/config.py
-      - src/stackguide/models/errors.py
-      - src/stackguide/models/lifted.py
-      - src/stackguide/models/mlp.py
-      - src/stackguide/models/optim.py
-      - src/stackguide/models/koopman.py
-      - src/stackguide/data.py
-      - src/stackguide/io.py
-      - src/stackguide/config.py
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/models
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
+      - src/stackguide/pipeline/training.py
       - conf/train.yaml
       - conf/common.yaml
       - conf/hydra
@@ -105,9 +94,12 @@ stages:
     cmd: python stages/table1.py models=${profile.out}/models out=${profile.out}/reports/tables
     deps:
       - stages/table1.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/summary.py
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
       - conf/table1.yaml
       - ${profile.out}/models
     outs:
@@ -136,18 +128,16 @@ stages:
       out=${profile.out}/runs/guide/${item.leader}/${item.planner}/${item.start}
     deps:
       - stages/guide.py
-      - src/stackguide/settings.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/world.py
-      - src/stackguide/follower.py
-      - src/stackguide/leader.py
-      - src/stackguide/config.py
-      - src/stackguide/guidance.py
-      - src/stackguide/plots.py
-      - src/stackguide/io.py
-      - src/stackguide/planners
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
       - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/plots
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
       - conf/guide.yaml
       - conf/world
       - conf/follower
@@ -171,17 +161,16 @@ stages:
       out=${profile.out}/runs/guide/${item.leader}/model_based/${item.start}
     deps:
       - stages/guide.py
-      - src/stackguide/settings.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/world.py
-      - src/stackguide/follower.py
-      - src/stackguide/leader.py
-      - src/stackguide/config.py
-      - src/stackguide/guidance.py
-      - src/stackguide/plots.py
-      - src/stackguide/io.py
-      - src/stackguide/planners
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/plots
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
       - conf/guide.yaml
       - conf/world
       - conf/follower
@@ -198,11 +187,15 @@ stages:
       models=${profile.out}/models out=${profile.out}/metrics
     deps:
       - stages/evaluate.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/evaluation.py
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
       - src/stackguide/models
-      - src/stackguide/data.py
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
       - conf/evaluate.yaml
       - ${profile.out}/data/interactions.npz
       - ${profile.out}/models
@@ -230,9 +223,12 @@ stages:
       seeds=[${train.ablation_seeds}] out=${profile.out}/metrics
     deps:
       - stages/ablation.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/summary.py
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
       - conf/ablation.yaml
       - ${profile.out}/models/koopman/n${train.ablation_n}
       - ${profile.out}/models/koopman_paper/n${train.ablation_n}
@@ -258,17 +254,17 @@ stages:
       out=${profile.out}/runs/random_starts
     deps:
       - stages/random_starts.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/campaign.py
-      - src/stackguide/settings.py
-      - src/stackguide/guidance.py
-      - src/stackguide/world.py
-      - src/stackguide/follower.py
-      - src/stackguide/leader.py
-      - src/stackguide/config.py
-      - src/stackguide/planners
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
       - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/studies.py
+      - src/stackguide/pipeline/tracking.py
       - conf/random_starts.yaml
       - conf/world
       - conf/follower
@@ -304,17 +300,17 @@ stages:
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_geodesic
     deps:
       - stages/random_starts.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/campaign.py
-      - src/stackguide/settings.py
-      - src/stackguide/guidance.py
-      - src/stackguide/world.py
-      - src/stackguide/follower.py
-      - src/stackguide/leader.py
-      - src/stackguide/config.py
-      - src/stackguide/planners
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
       - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/studies.py
+      - src/stackguide/pipeline/tracking.py
       - conf/random_starts_geodesic.yaml
       - conf/world
       - conf/follower
@@ -349,19 +345,17 @@ stages:
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_lead
     deps: &lead_study_deps
       - stages/random_starts.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/campaign.py
-      - src/stackguide/settings.py
-      - src/stackguide/study.py
-      - src/stackguide/guidance.py
-      - src/stackguide/world.py
-      - src/stackguide/follower.py
-      - src/stackguide/leader.py
-      - src/stackguide/config.py
-      - src/stackguide/io.py
-      - src/stackguide/planners
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
       - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/studies.py
+      - src/stackguide/pipeline/tracking.py
       - conf/random_starts.yaml
       - conf/random_starts_lead.yaml
       - conf/random_starts_lead_paper_like.yaml
@@ -421,14 +415,17 @@ stages:
       out=${profile.out}/runs/no_guidance
     deps:
       - stages/no_guidance.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/campaign.py
-      - src/stackguide/settings.py
-      - src/stackguide/guidance.py
-      - src/stackguide/world.py
-      - src/stackguide/follower.py
-      - src/stackguide/config.py
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/studies.py
+      - src/stackguide/pipeline/tracking.py
       - conf/no_guidance.yaml
       - conf/world
       - conf/follower
@@ -455,16 +452,17 @@ stages:
       out=${profile.out}/runs/robustness
     deps:
       - stages/robustness.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/campaign.py
-      - src/stackguide/settings.py
-      - src/stackguide/guidance.py
-      - src/stackguide/world.py
-      - src/stackguide/follower.py
-      - src/stackguide/config.py
-      - src/stackguide/planners
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
       - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/studies.py
+      - src/stackguide/pipeline/tracking.py
       - conf/robustness.yaml
       - conf/world
       - conf/follower
@@ -498,19 +496,17 @@ stages:
       models.n=${guide.n} models.seed=${guide.seed} out=${profile.out}/runs/robustness_lead
     deps:
       - stages/robustness.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/campaign.py
-      - src/stackguide/settings.py
-      - src/stackguide/study.py
-      - src/stackguide/guidance.py
-      - src/stackguide/world.py
-      - src/stackguide/follower.py
-      - src/stackguide/leader.py
-      - src/stackguide/config.py
-      - src/stackguide/io.py
-      - src/stackguide/planners
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
       - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/studies.py
+      - src/stackguide/pipeline/tracking.py
       - conf/robustness.yaml
       - conf/robustness_lead.yaml
       - conf/world
@@ -544,14 +540,17 @@ stages:
       metrics=${profile.out}/metrics runs=${profile.out}/runs out=${profile.out}/reports
     deps:
       - stages/report.py
-      - src/stackguide/cli.py
-      - src/stackguide/tracking.py
-      - src/stackguide/report_study.py
-      - src/stackguide/claims.py
-      - src/stackguide/report.py
-      - src/stackguide/settings.py
-      - src/stackguide/plots.py
-      - src/stackguide/evaluation.py
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/models
+      - src/stackguide/analysis
+      - src/stackguide/plots
+      - src/stackguide/report
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
       - conf/report.yaml
       - ${profile.out}/reports/tables/table1.csv
       - ${profile.out}/reports/tables/spectrum.csv

@@ -17,8 +17,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import best_of, slsqp_multistart
 
-from stackguide.follower import FollowerCost, best_response
-from stackguide.world import World, heading_state
+from stackguide.sim.follower import FollowerCost, best_response
+from stackguide.sim.world import World, heading_state
 
 
 def states(world, n, rng):

@@ -27,8 +27,8 @@ from follower_reference import (
     varied_states,
 )
 
-from stackguide.follower import FollowerCost, best_response
-from stackguide.world import World
+from stackguide.sim.follower import FollowerCost, best_response
+from stackguide.sim.world import World
 
 
 def per_call(fn, budget: float = 0.3, repeats: int = 7) -> float:

@@ -22,8 +22,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench_best_response import states
 from common import slsqp_multistart
 
-from stackguide.follower import FollowerCost
-from stackguide.world import World
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -24,12 +24,12 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from stackguide import models
-from stackguide.follower import FollowerCost
-from stackguide.guidance import TrueFollower, guide
-from stackguide.planners import make_planner
-from stackguide.planners.config import LeaderConfig
-from stackguide.study import sample_start_pairs
-from stackguide.world import World, heading_state
+from stackguide.analysis.sampling import sample_start_pairs
+from stackguide.control.config import LeaderConfig
+from stackguide.control.guidance import TrueFollower, guide
+from stackguide.control.planners import make_planner
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World, heading_state
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_planners import ROOT, planner_config, start_states

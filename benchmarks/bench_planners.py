@@ -32,12 +32,12 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from stackguide import models
-from stackguide.data import load, split
-from stackguide.follower import FollowerCost
-from stackguide.guidance import guide
-from stackguide.planners import SOLVERS, SolverSpec, make_planner
-from stackguide.planners.config import LeaderConfig, PlannerConfig
-from stackguide.world import World, heading_state
+from stackguide.control.config import LeaderConfig, PlannerConfig
+from stackguide.control.guidance import guide
+from stackguide.control.planners import SOLVERS, SolverSpec, make_planner
+from stackguide.data.trajectories import load, split
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World, heading_state
 
 ROOT = Path(__file__).resolve().parents[1]
 STARTS = {name: OmegaConf.load(ROOT / "conf" / "start" / f"{name}.yaml") for name in "ABC"}
@@ -68,7 +68,7 @@ def stats(ms: np.ndarray) -> str:
 
 
 def cold_situations(world, n, rng):
-    from stackguide.leader import sample_valid_positions
+    from stackguide.sim.leader import sample_valid_positions
 
     pl = sample_valid_positions(world, n, rng)
     pf = sample_valid_positions(world, n, rng, centre=pl, half_width=2.0)

@@ -19,11 +19,11 @@ from omegaconf import OmegaConf
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from stackguide import data as datamod  # noqa: E402
 from stackguide import models  # noqa: E402
-from stackguide.cli import compose  # noqa: E402
+from stackguide.data import trajectories as datamod  # noqa: E402
 from stackguide.models.errors import rollout_errors  # noqa: E402
-from stackguide.training import register_configs  # noqa: E402
+from stackguide.pipeline.cli import compose  # noqa: E402
+from stackguide.pipeline.training import register_configs  # noqa: E402
 
 
 def preset(learner: str) -> dict:

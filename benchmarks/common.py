@@ -5,8 +5,8 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from stackguide.follower import FollowerCost
-from stackguide.world import World
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World
 
 
 def best_of(fn, repeats: int = 3) -> float:

@@ -27,8 +27,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_train import preset  # noqa: E402
 
-from stackguide import data as datamod  # noqa: E402
 from stackguide import models  # noqa: E402
+from stackguide.data import trajectories as datamod  # noqa: E402
 from stackguide.models.errors import rollout_errors  # noqa: E402
 from stackguide.models.optim import TrainingDiverged  # noqa: E402
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from stackguide.data import Interactions
+from stackguide.data.trajectories import Interactions
 from stackguide.models.base import FitResult, FollowerModel, LinearLift, transitions
 
 

@@ -17,4 +17,4 @@ out: ${models_dir}/${learner.name}/n${train.n}/s${seed}
 hydra:
   callbacks:
     mlflow_parent:
-      _target_: stackguide.training.ParentRunCallback
+      _target_: stackguide.pipeline.training.ParentRunCallback

@@ -9,16 +9,17 @@ measured) and writes <out>/ablation.csv and <out>/ablation.json.
 import logging
 from pathlib import Path
 
-from stackguide import summary
-from stackguide.cli import StageError, stage_main
-from stackguide.io import atomic_path, write_json
+from stackguide.analysis import tables
+from stackguide.base.errors import StageError
+from stackguide.base.io import atomic_path, write_json
+from stackguide.pipeline.cli import stage_main
 
 log = logging.getLogger("stackguide.ablation")
 
 
-def run(cfg: summary.AblationConfig) -> None:
+def run(cfg: tables.AblationConfig) -> None:
     try:
-        table = summary.ablation(summary.collect(cfg.models), list(cfg.learners), cfg.n,
+        table = tables.ablation(tables.collect(cfg.models), list(cfg.learners), cfg.n,
                                  list(cfg.seeds))
     except ValueError as err:
         raise StageError(f"models={cfg.models!r}: {err}") from err
@@ -30,7 +31,7 @@ def run(cfg: summary.AblationConfig) -> None:
              list(cfg.seeds), out)
 
 
-main = stage_main("ablation", summary.AblationConfig, run)
+main = stage_main("ablation", tables.AblationConfig, run)
 
 if __name__ == "__main__":
     main()

@@ -15,17 +15,17 @@ from pathlib import Path
 
 import mlflow
 
-from stackguide import data as datamod
-from stackguide import evaluation
-from stackguide.cli import StageError, stage_main
-from stackguide.config import require
-from stackguide.io import atomic_path, md5, write_json
-from stackguide.tracking import tracked_run
+from stackguide.analysis import prediction
+from stackguide.base.errors import StageError, require
+from stackguide.base.io import atomic_path, md5, write_json
+from stackguide.data import trajectories as datamod
+from stackguide.pipeline.cli import stage_main
+from stackguide.pipeline.tracking import tracked_run
 
 log = logging.getLogger("stackguide.evaluate")
 
 
-def run(cfg: evaluation.EvaluateConfig) -> None:
+def run(cfg: prediction.EvaluateConfig) -> None:
     try:
         data = datamod.load(cfg.data.path)
     except datamod.DataFileError as err:
@@ -43,12 +43,12 @@ def run(cfg: evaluation.EvaluateConfig) -> None:
                      params={"horizon": cfg.horizon, "learners": cfg.learners,
                              "test_trajectories": test.n}):
         start = time.perf_counter()
-        result = evaluation.evaluate(cfg, data, test)
+        result = prediction.evaluate(cfg, data, test)
         per_model = result["per_model"]
         if per_model.empty:
             raise StageError(f"models={cfg.models!r}: no saved models of {cfg.learners}")
-        steps = evaluation.summarise(per_model, cfg.horizon)
-        summary = evaluation.metrics_summary(per_model, steps)
+        steps = prediction.summarise(per_model, cfg.horizon)
+        summary = prediction.metrics_summary(per_model, steps)
         tables = {"prediction_steps.csv": steps, "prediction_models.csv": per_model,
                   "prediction_single.csv": result["single"],
                   "prediction_paper.csv": per_model[["learner", "n", "seed", "paper_state",
@@ -64,7 +64,7 @@ def run(cfg: evaluation.EvaluateConfig) -> None:
              test.n, seconds, out)
 
 
-main = stage_main("evaluate", evaluation.EvaluateConfig, run)
+main = stage_main("evaluate", prediction.EvaluateConfig, run)
 
 if __name__ == "__main__":
     main()

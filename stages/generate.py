@@ -9,11 +9,11 @@ import time
 
 import mlflow
 
-from stackguide import data as datamod
-from stackguide.cli import stage_main
-from stackguide.config import GenerateConfig
-from stackguide.io import md5
-from stackguide.tracking import flatten, tracked_run
+from stackguide.base.io import md5
+from stackguide.data import trajectories as datamod
+from stackguide.data.config import GenerateConfig
+from stackguide.pipeline.cli import stage_main
+from stackguide.pipeline.tracking import flatten, tracked_run
 
 log = logging.getLogger("stackguide.generate")
 

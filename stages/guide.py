@@ -6,7 +6,7 @@
 
 Writes ``<out>/trajectory.npz`` (xl, xf (K+1, 4); ul, uf (K, 2); solve_time (K,) seconds;
 iterations (K,); status (K,) strings; fallback (K,) bools), ``<out>/summary.json``,
-``<out>/config.json`` (the run's resolved settings, ``stackguide.settings``) and
+``<out>/config.json`` (the run's resolved settings, ``stackguide.base.settings``) and
 ``<out>/trajectory.png``, and one MLflow run (experiment ``guide``) with the summary, per-step
 planning time and cumulative control cost, and the plot.
 """
@@ -20,14 +20,14 @@ import numpy as np
 from mlflow.entities import Metric
 
 from stackguide import models
-from stackguide.cli import stage_main
-from stackguide.guidance import TrueFollower, guide, summarize
-from stackguide.io import atomic_dir, md5, save_npz
-from stackguide.planners import make_planner
-from stackguide.planners.config import GuideConfig
-from stackguide.plots import guidance_figure
-from stackguide.settings import SETTINGS_FILE, guide_settings, settings_text
-from stackguide.tracking import flatten, tracked_run
+from stackguide.base.io import atomic_dir, md5, save_npz
+from stackguide.base.settings import SETTINGS_FILE, guide_settings, settings_text
+from stackguide.control.config import GuideConfig
+from stackguide.control.guidance import TrueFollower, guide, summarize
+from stackguide.control.planners import make_planner
+from stackguide.pipeline.cli import stage_main
+from stackguide.pipeline.tracking import flatten, tracked_run
+from stackguide.plots.figures import guidance_figure
 
 log = logging.getLogger("stackguide.guide")
 

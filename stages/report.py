@@ -9,11 +9,12 @@ import json
 import logging
 from pathlib import Path
 
-from stackguide.cli import StageError, stage_main
-from stackguide.io import write_text
-from stackguide.report_study import Inputs, ReportConfig, build
+from stackguide.base.errors import StageError
+from stackguide.base.io import write_text
+from stackguide.pipeline.cli import stage_main
+from stackguide.report.study import Inputs, ReportConfig, build
 
-log = logging.getLogger("stackguide.report")
+log = logging.getLogger("stackguide.report.document")
 
 
 def run(cfg: ReportConfig) -> None:

@@ -7,8 +7,9 @@ planner and model seed: success rate with its Wilson 95% interval, collisions, t
 failure kind, success within 0.5 and 1.0) and trajectories.npz; see stackguide.campaign.
 """
 
-from stackguide.campaign import StudyConfig, run_stage
-from stackguide.cli import stage_main
+from stackguide.analysis.campaign import StudyConfig
+from stackguide.pipeline.cli import stage_main
+from stackguide.pipeline.studies import run_stage
 
 main = stage_main("robustness", StudyConfig, run_stage)
 

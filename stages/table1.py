@@ -9,28 +9,29 @@ the models' model.json only; see stackguide.summary.
 import logging
 from pathlib import Path
 
-from stackguide import summary
-from stackguide.cli import StageError, stage_main
-from stackguide.io import atomic_path, write_text
+from stackguide.analysis import tables
+from stackguide.base.errors import StageError
+from stackguide.base.io import atomic_path, write_text
+from stackguide.pipeline.cli import stage_main
 
 log = logging.getLogger("stackguide.table1")
 
 
-def run(cfg: summary.Table1Config) -> None:
-    records = summary.collect(cfg.models)
+def run(cfg: tables.Table1Config) -> None:
+    records = tables.collect(cfg.models)
     if not records:
         raise StageError(f"models={cfg.models!r}: no saved models (*/n*/s*/model.json)")
     out = Path(cfg.out)
-    table = summary.table1(records)
+    table = tables.table1(records)
     with atomic_path(out / "table1.csv") as tmp:
         table.to_csv(tmp, index=False, float_format="%.6g")
-    write_text(out / "table1.md", summary.markdown(table))
+    write_text(out / "table1.md", tables.markdown(table))
     with atomic_path(out / "spectrum.csv") as tmp:
-        summary.spectra(records).to_csv(tmp, index=False, float_format="%.6g")
+        tables.spectra(records).to_csv(tmp, index=False, float_format="%.6g")
     log.info("table 1 of %d models (%d cells) -> %s", len(records), len(table), out)
 
 
-main = stage_main("table1", summary.Table1Config, run)
+main = stage_main("table1", tables.Table1Config, run)
 
 if __name__ == "__main__":
     main()

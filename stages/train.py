@@ -6,8 +6,8 @@
 The model folder defaults to models/<learner>/n<N>/s<seed>; see stackguide.training.
 """
 
-from stackguide import training
-from stackguide.cli import stage_main
+from stackguide.pipeline import training
+from stackguide.pipeline.cli import stage_main
 
 training.register_configs()
 main = stage_main("train", training.TrainConfig, training.run)

@@ -9,8 +9,8 @@ structure of the problem (separability, convexity) is used.
 
 import numpy as np
 
-from stackguide.follower import FollowerCost
-from stackguide.world import World
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World
 
 
 def brute_force(world: World, cost: FollowerCost, xf: np.ndarray, xl_next: np.ndarray,

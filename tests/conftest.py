@@ -5,7 +5,7 @@ import os
 import numpy as np
 import pytest
 
-from stackguide.world import World, heading_state
+from stackguide.sim.world import World, heading_state
 
 
 @pytest.fixture(autouse=True)

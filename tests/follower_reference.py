@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from stackguide.follower import FollowerCost
-from stackguide.world import Obstacle, World, heading_state
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import Obstacle, World, heading_state
 
 _BOUNDARY_BACKOFF = 1e-9
 

@@ -4,12 +4,12 @@ from functools import lru_cache
 
 import numpy as np
 
-from stackguide import data as datamod
 from stackguide import models
-from stackguide.config import LeaderDataConfig
-from stackguide.follower import FollowerCost
+from stackguide.data import trajectories as datamod
+from stackguide.data.config import LeaderDataConfig
 from stackguide.models.base import FollowerModel
-from stackguide.world import World
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World
 
 
 @lru_cache(maxsize=1)

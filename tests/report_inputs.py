@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from stackguide.campaign import (
+from stackguide.analysis.campaign import (
     ConditionConfig,
     ModelsConfig,
     SpreadConfig,
@@ -30,12 +30,10 @@ from stackguide.campaign import (
     error_row,
     make_jobs,
     result_row,
-    write_study,
 )
-from stackguide.config import ObstacleConfig, WorldConfig
-from stackguide.guidance import GuidanceRun, summarize
-from stackguide.io import save_npz
-from stackguide.planners.config import (
+from stackguide.base.io import save_npz
+from stackguide.base.settings import guide_settings, settings_text, study_settings
+from stackguide.control.config import (
     GuidanceConfig,
     GuideConfig,
     LeadConfig,
@@ -44,8 +42,10 @@ from stackguide.planners.config import (
     PlannerConfig,
     StartConfig,
 )
-from stackguide.settings import guide_settings, settings_text, study_settings
-from stackguide.world import World, heading_state
+from stackguide.control.guidance import GuidanceRun, summarize
+from stackguide.pipeline.studies import write_study
+from stackguide.sim.config import ObstacleConfig, WorldConfig
+from stackguide.sim.world import World, heading_state
 
 W = World()
 PAPER_WORLD = WorldConfig(obstacles=[ObstacleConfig(list(o.centre), o.radius, o.norm,

@@ -20,15 +20,17 @@ import pytest
 from hydra.core.config_store import ConfigStore
 from planning_helpers import dmd_model
 
-from stackguide import cli, models, training
-from stackguide import data as datamod
-from stackguide.config import ConfigError, GenerateConfig, LeaderDataConfig
-from stackguide.evaluation import EvaluateConfig
-from stackguide.follower import FollowerCost
-from stackguide.io import atomic_dir, save_npz
+from stackguide import models
+from stackguide.analysis.prediction import EvaluateConfig
+from stackguide.base.errors import ConfigError
+from stackguide.base.io import atomic_dir, save_npz
+from stackguide.control.config import GuideConfig
+from stackguide.data import trajectories as datamod
+from stackguide.data.config import GenerateConfig, LeaderDataConfig
 from stackguide.models.base import ModelFileError
-from stackguide.planners.config import GuideConfig
-from stackguide.world import World
+from stackguide.pipeline import cli, training
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMAS = {"generate": GenerateConfig, "evaluate": EvaluateConfig, "guide": GuideConfig,

@@ -20,21 +20,22 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_study import GOLDEN_SHA256
 
-from stackguide.campaign import (
+from stackguide.analysis.campaign import (
     ConditionConfig,
     SpreadConfig,
     StartsConfig,
     StudyConfig,
     make_jobs,
-    run_stage,
 )
-from stackguide.config import ConfigError, ObstacleConfig, WorldConfig
-from stackguide.guidance import FAILURES, GuidanceRun, classify_run, guide
-from stackguide.planners import FixedControls, LeaderSpec
-from stackguide.planners.config import GuidanceConfig, PlannerConfig
-from stackguide.settings import study_settings
-from stackguide.study import sample_paper_like_pairs, sample_start_pairs
-from stackguide.world import World, heading_state
+from stackguide.analysis.sampling import sample_paper_like_pairs, sample_start_pairs
+from stackguide.base.errors import ConfigError
+from stackguide.base.settings import study_settings
+from stackguide.control.config import GuidanceConfig, PlannerConfig
+from stackguide.control.guidance import FAILURES, GuidanceRun, classify_run, guide
+from stackguide.control.planners import FixedControls, LeaderSpec
+from stackguide.pipeline.studies import run_stage
+from stackguide.sim.config import ObstacleConfig, WorldConfig
+from stackguide.sim.world import World, heading_state
 
 ROOT = Path(__file__).resolve().parents[1]
 W = World()
@@ -292,7 +293,7 @@ class Flaky:
 
 def test_a_failing_run_and_an_unbuildable_planner_become_error_rows(tmp_path, monkeypatch,
                                                                     caplog):
-    import stackguide.planners as planners_mod
+    import stackguide.control.planners as planners_mod
 
     cfg = StudyConfig(name="errors", world=PAPER,
                       planners={"steady": PlannerConfig("steady", "model_based"),
@@ -311,7 +312,7 @@ def test_a_failing_run_and_an_unbuildable_planner_become_error_rows(tmp_path, mo
         return Flaky(world, bad)
 
     monkeypatch.setattr(planners_mod, "make_planner", fake_make_planner)
-    with caplog.at_level("WARNING", logger="stackguide.campaign"):
+    with caplog.at_level("WARNING", logger="stackguide.analysis.campaign"):
         run_stage(cfg)
     out = Path(cfg.out)
     res = pd.read_csv(out / "results.csv")  # NaN and "" are both empty fields

@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stackguide import data as datamod
-from stackguide.config import DataConfig, LeaderDataConfig
-from stackguide.follower import FollowerCost, best_response
-from stackguide.io import save_npz
-from stackguide.world import World
+from stackguide.base.io import save_npz
+from stackguide.data import trajectories as datamod
+from stackguide.data.config import DataConfig, LeaderDataConfig
+from stackguide.sim.follower import FollowerCost, best_response
+from stackguide.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -161,7 +161,7 @@ def test_generate_stage_writes_a_loadable_file_and_tracks_it(tmp_path):
 
     runs = mlflow.search_runs(experiment_names=["generate"])
     assert len(runs) == 1 and runs.loc[0, "status"] == "FINISHED"
-    from stackguide.io import md5
+    from stackguide.base.io import md5
 
     assert runs.loc[0, "tags.output_md5"] == md5(out)
     assert runs.loc[0, "metrics.trajectories"] == 40

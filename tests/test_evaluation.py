@@ -11,11 +11,12 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from stackguide import data as datamod
-from stackguide import evaluation, models
-from stackguide.config import LeaderDataConfig
-from stackguide.follower import FollowerCost
-from stackguide.world import World
+from stackguide import models
+from stackguide.analysis import prediction
+from stackguide.data import trajectories as datamod
+from stackguide.data.config import LeaderDataConfig
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,7 +36,7 @@ def test_open_loop_errors_equal_a_step_by_step_rollout(small_data):
     _, d = small_data
     m = models.create("dmd", {})
     m.fit(d, d, seed=0, progress=False)
-    err = evaluation.open_loop_errors(m, d, horizon=12)
+    err = prediction.open_loop_errors(m, d, horizon=12)
     x = d.xf[:, 0]
     for k in range(12):
         x = np.concatenate([x, d.xl[:, k], d.ul[:, k]], -1) @ m.theta.T
@@ -47,11 +48,11 @@ def test_open_loop_errors_equal_a_step_by_step_rollout(small_data):
 
 def test_mean_interval_is_the_t_interval():
     v = np.array([1.0, 2.0, 4.0, 7.0])
-    mean, std, lo, hi = evaluation.mean_interval(v)
+    mean, std, lo, hi = prediction.mean_interval(v)
     half = stats.t.ppf(0.975, 3) * np.std(v, ddof=1) / 2
     assert np.isclose(mean, 3.5) and np.isclose(std, np.std(v, ddof=1))
     assert np.isclose(lo, 3.5 - half) and np.isclose(hi, 3.5 + half)
-    assert evaluation.mean_interval(np.array([2.0]))[1:] == (0.0, 2.0, 2.0)
+    assert prediction.mean_interval(np.array([2.0]))[1:] == (0.0, 2.0, 2.0)
 
 
 def test_evaluate_stage_summarises_every_model(small_data, tmp_path):
@@ -77,7 +78,7 @@ def test_evaluate_stage_summarises_every_model(small_data, tmp_path):
         direct = []
         for seed in (0, 1):
             m = models.load(tmp_path / "models" / "dmd" / f"n{n}" / f"s{seed}")
-            direct.append(evaluation.open_loop_errors(m, test, 30).position.mean(0))
+            direct.append(prediction.open_loop_errors(m, test, 30).position.mean(0))
         got = steps[(steps.n == n)].sort_values("k").pos_mean.to_numpy()
         np.testing.assert_allclose(got, np.mean(direct, axis=0), rtol=1e-5)
     summary = json.loads((out / "prediction.json").read_text())

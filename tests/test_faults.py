@@ -16,9 +16,9 @@ import mlflow
 import numpy as np
 import pytest
 
-from stackguide import interrupts
-from stackguide import io as sio
-from stackguide.planners.ocp import HorizonNLP, HorizonSolver, SolverSpec
+from stackguide.base import interrupts
+from stackguide.base import io as sio
+from stackguide.control.ocp import HorizonNLP, HorizonSolver, SolverSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -160,10 +160,10 @@ def snapshot(folder: Path) -> dict[str, bytes]:
 
 @pytest.fixture(scope="module")
 def data_file(tmp_path_factory):
-    from stackguide import data as datamod
-    from stackguide.config import LeaderDataConfig
-    from stackguide.follower import FollowerCost
-    from stackguide.world import World
+    from stackguide.data import trajectories as datamod
+    from stackguide.data.config import LeaderDataConfig
+    from stackguide.sim.follower import FollowerCost
+    from stackguide.sim.world import World
 
     world = World()
     leader = datamod.make_leader(world, LeaderDataConfig())

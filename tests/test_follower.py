@@ -14,8 +14,8 @@ from follower_reference import (
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from stackguide.follower import FollowerCost, best_response
-from stackguide.world import World, heading_state
+from stackguide.sim.follower import FollowerCost, best_response
+from stackguide.sim.world import World, heading_state
 
 
 def hard_states(world: World, n_per_kind: int, rng: np.random.Generator):
@@ -132,7 +132,7 @@ def test_newton_bits_match_the_frozen_reference_at_any_iteration_cap(rows, max_i
     # numpy iterations, then the last brackets in Python floats: both stop where the old loop did
     from follower_reference import _TurnCost as ReferenceTurnCost
 
-    from stackguide.follower import _TurnCost
+    from stackguide.sim.follower import _TurnCost
 
     q3, rw, dt = -1.0, 0.05, 0.2  # the default cost: one root per row
     th = np.random.default_rng(rows + max_iter).uniform(-np.pi, np.pi, rows)
@@ -195,7 +195,7 @@ def test_shape_errors_are_clear():
 
 
 def test_an_empty_world_is_a_box(world):
-    from stackguide.world import World
+    from stackguide.sim.world import World
 
     empty = World(obstacles=())
     xf = heading_state(9.5, 5.0, 0.0)[None]  # facing the right wall 0.4 away

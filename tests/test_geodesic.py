@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from planning_helpers import dmd_model
 
-from stackguide.config import ConfigError
-from stackguide.leader import DistanceField
-from stackguide.planners import LeaderSpec, LearnedPlanner, SolverSpec
-from stackguide.planners.config import LeaderConfig
-from stackguide.planners.ocp import geodesic_distance_sym, rollout
-from stackguide.world import World
+from stackguide.base.errors import ConfigError
+from stackguide.control.config import LeaderConfig
+from stackguide.control.ocp import geodesic_distance_sym, rollout
+from stackguide.control.planners import LeaderSpec, LearnedPlanner, SolverSpec
+from stackguide.sim.leader import DistanceField
+from stackguide.sim.world import World
 
 
 def test_without_obstacles_the_geodesic_distance_is_the_straight_line():

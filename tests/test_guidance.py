@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from planning_helpers import dmd_model
 
-from stackguide.follower import FollowerCost
-from stackguide.guidance import TrueFollower, guide, summarize
-from stackguide.planners import FixedControls, LeaderSpec, LearnedPlanner, Plan, SolverSpec
-from stackguide.world import Obstacle, World, heading_state
+from stackguide.control.guidance import TrueFollower, guide, summarize
+from stackguide.control.planners import FixedControls, LeaderSpec, LearnedPlanner, Plan, SolverSpec
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import Obstacle, World, heading_state
 
 W = World()
 

@@ -9,14 +9,14 @@ from hypothesis import strategies as st
 from omegaconf import OmegaConf
 from planning_helpers import dmd_model
 
-from stackguide.config import ConfigError
-from stackguide.follower import FollowerCost, best_response
-from stackguide.guidance import TrueFollower, guide
+from stackguide.base.errors import ConfigError
+from stackguide.control.config import LeaderConfig, PlannerConfig
+from stackguide.control.guidance import TrueFollower, guide
+from stackguide.control.lead import LeadSpec, make_lead_planner
+from stackguide.control.planners import LeaderSpec, make_planner
 from stackguide.models.dmd import DMD
-from stackguide.planners import LeaderSpec, make_planner
-from stackguide.planners.config import LeaderConfig, PlannerConfig
-from stackguide.planners.lead import LeadSpec, make_lead_planner
-from stackguide.world import World, heading_state
+from stackguide.sim.follower import FollowerCost, best_response
+from stackguide.sim.world import World, heading_state
 
 W = World()
 STARTS = {  # conf/start/{A,B,C}.yaml

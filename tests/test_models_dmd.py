@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from stackguide import models
-from stackguide.data import Interactions, split
+from stackguide.data.trajectories import Interactions, split
 from stackguide.models.base import ModelFileError
 
 

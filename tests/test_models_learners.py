@@ -7,13 +7,13 @@ import pytest
 from omegaconf import OmegaConf
 
 from stackguide import models
-from stackguide.cli import compose
-from stackguide.config import ConfigError
-from stackguide.data import Interactions
+from stackguide.base.errors import ConfigError
+from stackguide.data.trajectories import Interactions
 from stackguide.models.errors import rollout_errors
 from stackguide.models.lifted import LiftedLinear
 from stackguide.models.optim import TrainingDiverged
-from stackguide.training import register_configs
+from stackguide.pipeline.cli import compose
+from stackguide.pipeline.training import register_configs
 
 LEARNERS = ["koopman", "koopman_paper", "nn", "dmd", "edmdc"]
 
@@ -69,10 +69,10 @@ def liftable():
 @pytest.fixture(scope="module")
 def small_real():
     """Trajectories of the real follower (the study's data stage at a small size)."""
-    from stackguide import data as datamod
-    from stackguide.config import LeaderDataConfig
-    from stackguide.follower import FollowerCost
-    from stackguide.world import World
+    from stackguide.data import trajectories as datamod
+    from stackguide.data.config import LeaderDataConfig
+    from stackguide.sim.follower import FollowerCost
+    from stackguide.sim.world import World
 
     world = World()
     leader = datamod.make_leader(world, LeaderDataConfig())

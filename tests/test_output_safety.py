@@ -21,11 +21,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from planning_helpers import dmd_model
 
-from stackguide import cli, training
-from stackguide import io as sio
-from stackguide.campaign import StudyConfig
-from stackguide.config import ConfigError, check_output_dir
-from stackguide.io import MARKER
+from stackguide.analysis.campaign import StudyConfig
+from stackguide.base import io as sio
+from stackguide.base.errors import ConfigError
+from stackguide.base.io import MARKER, check_output_dir
+from stackguide.pipeline import cli, training
 
 ROOT = bad.ROOT
 SCHEMAS = {**bad.SCHEMAS, "no_guidance": StudyConfig}

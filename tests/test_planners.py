@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from planning_helpers import NonlinearView, dmd_model, relaxed_log
 
-from stackguide.follower import FollowerCost
-from stackguide.planners import (
+from stackguide.control.model_based import barrier_cost_sym
+from stackguide.control.ocp import rollout
+from stackguide.control.planners import (
     SOLVERS,
     BarrierSpec,
     LeaderSpec,
@@ -17,10 +18,9 @@ from stackguide.planners import (
     SolverSpec,
     condense,
 )
-from stackguide.planners.model_based import barrier_cost_sym
-from stackguide.planners.ocp import rollout
-from stackguide.planners.shapes import smooth_clearance, smooth_clearance_sym
-from stackguide.world import World, heading_state
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.shapes import smooth_clearance, smooth_clearance_sym
+from stackguide.sim.world import World, heading_state
 
 LEADER = LeaderSpec()
 # the shipped solver choices (conf/planner/*.yaml) without jit, which only changes speed

@@ -2,7 +2,7 @@
 
 import base64
 
-from stackguide.report import Bullets, Code, Document, Figure, Heading, Paragraph, Table
+from stackguide.report.document import Bullets, Code, Document, Figure, Heading, Paragraph, Table
 
 # a 1x1 PNG
 PNG = base64.b64decode(

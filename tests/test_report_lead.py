@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 import report_inputs as ri
 
-from stackguide import claims as cl
+from stackguide.report import claims as cl
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE_STUDIES = ("random_starts_lead", "random_starts_lead_paper_like", "random_starts",

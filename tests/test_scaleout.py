@@ -15,11 +15,11 @@ from pathlib import Path
 
 import pytest
 
-from stackguide import data as datamod
-from stackguide.config import LeaderDataConfig
-from stackguide.follower import FollowerCost
-from stackguide.io import md5
-from stackguide.world import World
+from stackguide.base.io import md5
+from stackguide.data import trajectories as datamod
+from stackguide.data.config import LeaderDataConfig
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -211,7 +211,7 @@ def test_a_stage_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch
     exp = client.get_experiment_by_name("generate")
     (run,) = client.search_runs([exp.experiment_id])
     assert run.info.status == "FINISHED" and run.data.metrics["trajectories"] == 30
-    from stackguide.io import md5
+    from stackguide.base.io import md5
 
     assert run.data.tags["output_md5"] == md5(out)
     assert not (tmp_path / "mlflow.db").exists()  # nothing went to a local store

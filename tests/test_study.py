@@ -4,12 +4,8 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from stackguide.follower import FollowerCost
-from stackguide.study import (
-    perturbed_cost,
-    sample_start_pairs,
-    wilson_interval,
-)
+from stackguide.analysis.sampling import perturbed_cost, sample_start_pairs, wilson_interval
+from stackguide.sim.follower import FollowerCost
 
 
 def test_start_pairs_meet_their_definition(world):
@@ -51,7 +47,7 @@ def test_perturbed_cost_scales_each_weight_in_range():
 def test_noisy_observations_stay_in_the_free_space_and_are_unbiased_away_from_obstacles(world):
     """Next to an obstacle every draw is valid (the planner's barrier needs it); far from one
     the noise is the plain Gaussian (mean ~ the truth, std ~ as configured)."""
-    from stackguide.campaign import noisy_observation
+    from stackguide.analysis.campaign import noisy_observation
 
     rng = np.random.default_rng(0)
     near = np.array([1.905, 2.5, 1.0, 0.0])  # on the margin of the rectangle (left face x = 2)

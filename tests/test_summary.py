@@ -4,7 +4,8 @@ import numpy as np
 import pandas as pd
 from test_models_dmd import linear_system_data
 
-from stackguide import models, summary
+from stackguide import models
+from stackguide.analysis import tables
 from stackguide.models.errors import rollout_errors
 
 
@@ -20,15 +21,15 @@ def test_table1_is_mean_and_std_over_seeds_of_the_saved_metrics(tmp_path):
             "n": 75, "seed": seed, "metrics": metrics,
             "spectrum": [[z.real, z.imag] for z in m.spectrum()]})
         saved.append(metrics)
-    records = summary.collect(tmp_path)
-    table = summary.table1(records)
+    records = tables.collect(tmp_path)
+    table = tables.table1(records)
     (row,) = table.to_dict("records")
     assert (row["learner"], row["n"], row["seeds"]) == ("dmd", 75, 3)
     pos10 = [s["err_pos_10"] for s in saved]
     assert row["err_pos_10_mean"] == np.mean(pos10)
     assert row["err_pos_10_std"] == np.std(pos10, ddof=1)
     assert row["lifted_train_mean"] == np.mean([s["lifted_train"] for s in saved])
-    assert "| dmd | 75 | 3 | lifted loss, nz = 4 |" in summary.markdown(table)
-    spectra = summary.spectra(records)
+    assert "| dmd | 75 | 3 | lifted loss, nz = 4 |" in tables.markdown(table)
+    spectra = tables.spectra(records)
     assert len(spectra) == 12 and isinstance(spectra, pd.DataFrame)
     assert (spectra["modulus"] > 0).all()

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stackguide import data as datamod
-from stackguide.config import LeaderDataConfig
-from stackguide.follower import FollowerCost
-from stackguide.world import World
+from stackguide.data import trajectories as datamod
+from stackguide.data.config import LeaderDataConfig
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,7 +74,7 @@ def test_missing_data_file_is_one_line(tmp_path):
 
 def test_a_run_saves_the_model_with_its_run_and_tracks_it(tmp_path, data_file):
     from stackguide import models
-    from stackguide.io import md5
+    from stackguide.base.io import md5
 
     res = train(tmp_path, "learner=nn", "train.n=200", "seed=3", "learner.optim.epochs=3",
                 data=data_file)

@@ -14,7 +14,7 @@ from follower_reference import (
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stackguide.world import World, heading_state, unicycle_step
+from stackguide.sim.world import World, heading_state, unicycle_step
 
 
 def inside_shape_by_definition(p: np.ndarray, margin: float) -> np.ndarray:

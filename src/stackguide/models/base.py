@@ -23,17 +23,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from stackguide.data import Interactions
-from stackguide.io import atomic_dir
+from stackguide.base.errors import ModelFileError
+from stackguide.base.io import atomic_dir
+from stackguide.data.trajectories import Interactions
 
 SCHEMA_VERSION = 1
 STAGE = "train"  # model folders are outputs of the train stage (their marker names it)
 WEIGHTS_FILE = "model.safetensors"
 META_FILE = "model.json"
-
-
-class ModelFileError(ValueError):
-    """A saved model is missing, of the wrong kind, or its tensors have the wrong shape."""
 
 
 @dataclass(frozen=True)

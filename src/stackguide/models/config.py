@@ -12,7 +12,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
-from stackguide.config import ConfigError, require
+from stackguide.base.errors import ConfigError, require
 from stackguide.models.mlp import ACTIVATIONS
 
 

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from stackguide.data import Interactions
+from stackguide.data.trajectories import Interactions
 from stackguide.models.base import FitResult
 from stackguide.models.config import DMDConfig, from_dict, to_dict
 from stackguide.models.lifted import LiftedLinear

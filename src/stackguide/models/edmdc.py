@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from stackguide.data import Interactions
+from stackguide.data.trajectories import Interactions
 from stackguide.models.base import FitResult
 from stackguide.models.config import EDMDcConfig, from_dict, to_dict
 from stackguide.models.lifted import N_INPUTS, LiftedLinear

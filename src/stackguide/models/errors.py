@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stackguide.data import Interactions
+from stackguide.data.trajectories import Interactions
 from stackguide.models.base import FollowerModel
 
 HORIZONS = (1, 10, 30)

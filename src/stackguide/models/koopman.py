@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from stackguide.data import Interactions
+from stackguide.data.trajectories import Interactions
 from stackguide.models import optim
 from stackguide.models.base import FitResult, MetricLogger
 from stackguide.models.config import KoopmanConfig, from_dict, to_dict

@@ -16,7 +16,7 @@ from abc import abstractmethod
 import casadi as ca
 import numpy as np
 
-from stackguide.data import Interactions
+from stackguide.data.trajectories import Interactions
 from stackguide.models.base import FollowerModel, LinearLift, discount_weights
 
 N_INPUTS = 6  # x^L (4) and u^L (2)

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from stackguide.data import Interactions
+from stackguide.data.trajectories import Interactions
 from stackguide.models import optim
 from stackguide.models.base import FitResult, FollowerModel, MetricLogger, transitions
 from stackguide.models.config import NNConfig, from_dict, to_dict

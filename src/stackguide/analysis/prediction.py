@@ -1,0 +1,157 @@
+"""Open-loop prediction errors of trained models on the fixed held-out test set.
+
+Every model predicts each test trajectory open loop from its first follower state with the
+leader's true states and controls (``FollowerModel.rollout``); the error at step k compares
+the k-th prediction with the true x^F_k (position in workspace units, heading in radians, and
+the norm of the whole 4-D state difference, the paper's "norm of the state difference").
+
+Summaries over the seeds of one (learner, N) cell use the t distribution for 95% intervals of
+the mean, since a cell has few seeds (10 in the study).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from stackguide import models
+from stackguide.base.errors import require
+from stackguide.base.io import check_output
+from stackguide.data.config import DataFileConfig
+from stackguide.data.trajectories import Interactions
+from stackguide.models.errors import step_errors
+
+
+@dataclass
+class EvaluateConfig:
+    """Stage `evaluate` (see stages/evaluate.py)."""
+
+    data: DataFileConfig = field(default_factory=DataFileConfig)
+    models: str = "models"
+    learners: list[str] = field(default_factory=lambda: ["koopman", "nn", "dmd", "edmdc"])
+    horizon: int = 30  # steps of the open-loop predictions over the whole test set
+    paper_trajectories: int = 20  # the paper's Fig. 3a: 10-step predictions of 20 trajectories
+    paper_horizon: int = 10
+    single_trajectory: int = 0  # the paper's Fig. 3b: step-wise errors of one test trajectory
+    out: str = "metrics"
+
+    def validate(self) -> None:
+        require(self.horizon >= 1, "horizon", self.horizon, "at least 1 step")
+        require(1 <= self.paper_horizon <= self.horizon, "paper_horizon", self.paper_horizon,
+                f"1..horizon={self.horizon}")
+        require(self.paper_trajectories >= 1, "paper_trajectories", self.paper_trajectories,
+                "at least 1")
+        require(self.single_trajectory >= 0, "single_trajectory", self.single_trajectory, ">= 0")
+        unknown = sorted(set(self.learners) - set(models.REGISTRY))
+        require(not unknown and bool(self.learners), "learners", list(self.learners),
+                f"a non-empty list of {sorted(models.REGISTRY)}")
+        check_output(str(Path(self.out) / "prediction.json"), "out")
+
+
+@dataclass(frozen=True)
+class StepErrors:
+    """Errors of one model on trajectories: each (T, K) for steps k = 1..K."""
+
+    position: np.ndarray
+    heading: np.ndarray
+    state: np.ndarray
+
+
+def open_loop_errors(model: models.FollowerModel, test: Interactions, horizon: int) -> StepErrors:
+    """Errors of the open-loop predictions x^F_1..x^F_K from x^F_0 of every test trajectory."""
+    pred = model.rollout(test.xf[:, 0], test.xl[:, :horizon], test.ul[:, :horizon])
+    truth = test.xf[:, 1:horizon + 1]
+    pos, head = step_errors(pred, truth)
+    return StepErrors(pos, head, np.linalg.norm(pred - truth, axis=-1))
+
+
+def mean_interval(values: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray,
+                                                               np.ndarray, np.ndarray]:
+    """Mean, sample std and the 95% t-interval of the mean over ``axis``: (mean, std, lo, hi).
+    With one value the std is 0 and the interval collapses to it."""
+    values = np.asarray(values, dtype=float)
+    n = values.shape[axis]
+    mean = values.mean(axis)
+    if n < 2:
+        zero = np.zeros_like(mean)
+        return mean, zero, mean, mean
+    std = values.std(axis, ddof=1)
+    half = stats.t.ppf(0.975, n - 1) * std / np.sqrt(n)
+    return mean, std, mean - half, mean + half
+
+
+def model_folders(root: str | Path, learner: str) -> list[tuple[int, int, Path]]:
+    """(N, seed, folder) of every saved model of ``learner`` under root/<learner>/n<N>/s<seed>,
+    sorted by N then seed."""
+    found = []
+    for folder in Path(root, learner).glob("n*/s*"):
+        if (folder / models.base.META_FILE).is_file():
+            found.append((int(folder.parent.name[1:]), int(folder.name[1:]), folder))
+    return sorted(found)
+
+
+def summarise(per_model: pd.DataFrame, horizon: int) -> pd.DataFrame:
+    """Per (learner, n, k): mean / std / 95% interval over seeds of the test-set mean errors.
+
+    per_model has one row per (learner, n, seed) with columns pos_<k>, head_<k> (k = 1..K).
+    """
+    rows = []
+    for (learner, n), g in per_model.groupby(["learner", "n"], sort=False):
+        for k in range(1, horizon + 1):
+            row = {"learner": learner, "n": int(n), "k": k, "seeds": len(g)}
+            for q in ("pos", "head"):
+                mean, std, lo, hi = mean_interval(g[f"{q}_{k}"].to_numpy())
+                row.update({f"{q}_mean": float(mean), f"{q}_std": float(std),
+                            f"{q}_lo": float(lo), f"{q}_hi": float(hi)})
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def evaluate(cfg: EvaluateConfig, data: Interactions, test: Interactions) -> dict:
+    """Errors of every saved model of cfg.learners. Returns {"per_model": DataFrame (one row per
+    model: learner, n, seed, pos_k / head_k test-set means, paper_* and single-trajectory
+    errors), "single": DataFrame (learner, n, seed, k, position, heading, state)}."""
+    rows, single = [], []
+    if cfg.single_trajectory >= test.n:
+        raise ValueError(f"single_trajectory={cfg.single_trajectory}: the test set has "
+                         f"{test.n} trajectories")
+    paper = test.subset(np.arange(min(cfg.paper_trajectories, test.n)))
+    for learner in cfg.learners:
+        for n, seed, folder in model_folders(cfg.models, learner):
+            model = models.load(folder)
+            err = open_loop_errors(model, test, cfg.horizon)
+            row = {"learner": learner, "n": n, "seed": seed, "folder": str(folder)}
+            row.update({f"pos_{k + 1}": float(v) for k, v in enumerate(err.position.mean(0))})
+            row.update({f"head_{k + 1}": float(v) for k, v in enumerate(err.heading.mean(0))})
+            p = open_loop_errors(model, paper, cfg.paper_horizon)
+            row.update(paper_state=float(p.state[:, -1].mean()),
+                       paper_pos=float(p.position[:, -1].mean()),
+                       paper_head=float(p.heading[:, -1].mean()))
+            rows.append(row)
+            one = cfg.single_trajectory
+            for k in range(cfg.paper_horizon):
+                single.append({"learner": learner, "n": n, "seed": seed, "k": k + 1,
+                               "position": float(err.position[one, k]),
+                               "heading": float(err.heading[one, k]),
+                               "state": float(err.state[one, k])})
+    return {"per_model": pd.DataFrame(rows), "single": pd.DataFrame(single)}
+
+
+def metrics_summary(per_model: pd.DataFrame, steps: pd.DataFrame, ks=(1, 10, 30)) -> dict:
+    """Nested {learner: {n<N>: {...}}} of headline numbers for `dvc metrics show`."""
+    out: dict = {}
+    for (learner, n), g in per_model.groupby(["learner", "n"], sort=False):
+        cell = out.setdefault(learner, {}).setdefault(f"n{n}", {"seeds": len(g)})
+        for k in ks:
+            s = steps[(steps.learner == learner) & (steps.n == n) & (steps.k == k)]
+            if len(s):
+                cell[f"pos_{k}_mean"] = float(s.pos_mean.iloc[0])
+                cell[f"pos_{k}_std"] = float(s.pos_std.iloc[0])
+                cell[f"head_{k}_mean"] = float(s.head_mean.iloc[0])
+        mean, std, _, _ = mean_interval(g.paper_state.to_numpy())
+        cell.update(paper_state_10_mean=float(mean), paper_state_10_std=float(std))
+    return out

@@ -1,0 +1,153 @@
+"""Table 1 and the Koopman spectra, from the saved models' model.json alone.
+
+Every model folder ``<models>/<label>/n<N>/s<seed>/model.json`` carries the metrics its
+training run measured (see ``stackguide.pipeline.training``); these functions only read and
+aggregate
+them, so the tables can be rebuilt without retraining or MLflow. The label is the learner in
+the study's layout (``models/koopman/n10000/s0``); any other folder name (e.g. one per
+variant of a sweep) labels its own rows.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from stackguide.base.errors import require
+
+# The loss each learner optimises, as Table 1 names it
+LOSS_NAMES = {"koopman": "state-space rollout loss", "koopman_paper": "lifted loss (paper)",
+              "nn": "one-step squared error", "dmd": "lifted loss, nz = 4",
+              "edmdc": "lifted loss, fixed features"}
+COLUMNS = {  # column -> metric key in model.json
+    "train_loss": "train_loss_final", "test_loss": "test_loss_final",
+    "lifted_train": "lifted_train", "lifted_test": "lifted_test",
+    "err_pos_10": "err_pos_10", "err_head_10": "err_head_10",
+    "train_seconds": "train_seconds", "h_scale": "h_scale", "h_nonaffine": "h_nonaffine",
+    "spectral_radius": "spectral_radius"}
+ORDER = ["koopman", "koopman_paper", "edmdc", "dmd", "nn"]
+
+
+@dataclass
+class Table1Config:
+    models: str = "models"
+    out: str = "reports/tables"
+
+    def validate(self) -> None:
+        require(Path(self.models).is_dir(), "models", self.models, "a folder of saved models")
+        require(bool(self.out), "out", self.out, "an output folder")
+
+
+def collect(models_dir: str | Path) -> list[dict]:
+    """One record per saved model: label (folder), learner, n, seed, its metrics and A's
+    spectrum (if any)."""
+    out = []
+    for meta_file in sorted(Path(models_dir).glob("*/n*/s*/model.json")):
+        record = json.loads(meta_file.read_text())
+        meta = record["meta"]
+        out.append({"label": meta_file.parents[2].name, "learner": record["learner"],
+                    "n": int(meta["n"]),
+                    "seed": int(meta["seed"]), **meta["metrics"],
+                    "spectrum": meta.get("spectrum")})
+    return out
+
+
+def table1(records: list[dict]) -> pd.DataFrame:
+    """Per label (learner) and N: the number of seeds and mean / std (ddof 1) over seeds of
+    each column of ``COLUMNS`` (NaN where a learner has no such metric)."""
+    df = pd.DataFrame(records)
+    rows = []
+    for (label, n), group in df.groupby(["label", "n"]):
+        learner = group["learner"].iloc[0]
+        row = {"learner": label, "n": n, "seeds": len(group),
+               "loss": LOSS_NAMES.get(learner, "")}
+        for col, key in COLUMNS.items():
+            values = group[key].to_numpy(dtype=float) if key in group else np.full(len(group),
+                                                                                   np.nan)
+            row[f"{col}_mean"] = float(np.mean(values))
+            row[f"{col}_std"] = float(np.std(values, ddof=1)) if len(values) > 1 else np.nan
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    table["rank"] = table["learner"].map({name: i for i, name in enumerate(ORDER)}).fillna(
+        len(ORDER))
+    return table.sort_values(["rank", "learner", "n"]).drop(columns="rank").reset_index(
+        drop=True)
+
+
+def markdown(table: pd.DataFrame) -> str:
+    """Table 1 as markdown: mean (std over seeds, 2 significant digits)."""
+
+    def cell(row, col, fmt):
+        m, s = row[f"{col}_mean"], row[f"{col}_std"]
+        if np.isnan(m):
+            return "-"
+        if np.isnan(s):
+            return f"{m:{fmt}}"
+        return f"{m:{fmt}} ({0.0 if s < 1e-12 * abs(m) else s:.2g})"  # same data: std 0
+
+    head = ["learner", "N", "seeds", "loss optimised", "train loss", "test loss",
+            "lifted loss train (paper's)", "lifted loss test", "10-step position error [m]",
+            "10-step heading error [rad]", "train time [s]"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for _, r in table.iterrows():
+        lines.append("| " + " | ".join([
+            r["learner"], str(r["n"]), str(r["seeds"]), r["loss"],
+            cell(r, "train_loss", ".4g"), cell(r, "test_loss", ".4g"),
+            cell(r, "lifted_train", ".4g"), cell(r, "lifted_test", ".4g"),
+            cell(r, "err_pos_10", ".3f"), cell(r, "err_head_10", ".3f"),
+            cell(r, "train_seconds", ".1f")]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def spectra(records: list[dict]) -> pd.DataFrame:
+    """Eigenvalues of A of every lifted model: learner (label), n, seed, index, real, imag,
+    modulus."""
+    rows = []
+    for r in records:
+        for i, (re, im) in enumerate(r.get("spectrum") or []):
+            rows.append({"learner": r["label"], "n": r["n"], "seed": r["seed"], "index": i,
+                         "real": re, "imag": im, "modulus": float(np.hypot(re, im))})
+    return pd.DataFrame(rows, columns=["learner", "n", "seed", "index", "real", "imag",
+                                       "modulus"])
+
+
+@dataclass
+class AblationConfig:
+    models: str = "models"
+    learners: list[str] = field(default_factory=lambda: ["koopman", "koopman_paper"])
+    n: int = 10000
+    seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
+    out: str = "metrics"
+
+    def validate(self) -> None:
+        require(Path(self.models).is_dir(), "models", self.models, "a folder of saved models")
+        require(len(self.learners) >= 2, "learners", list(self.learners), "two or more learners")
+        require(bool(self.seeds), "seeds", list(self.seeds), "at least one seed")
+
+
+ABLATION_METRICS = ("err_pos_1", "err_pos_10", "err_pos_30", "err_head_10", "lifted_test",
+                    "train_seconds", "spectral_radius", "h_scale")
+
+
+def ablation(records: list[dict], learners: list[str], n: int, seeds: list[int]) -> pd.DataFrame:
+    """Per learner: its models at size n with the given seeds, mean and std of each of
+    ``ABLATION_METRICS`` (held-out errors, the lifted loss, train time, spectral radius, the
+    collapse measure). Raises ValueError naming what is missing."""
+    df = pd.DataFrame(records)
+    rows = []
+    for learner in learners:
+        g = df[(df.label == learner) & (df.n == n) & (df.seed.isin(seeds))] if len(df) else df
+        missing = sorted(set(seeds) - set(g.seed)) if len(g) else sorted(seeds)
+        if missing:
+            raise ValueError(f"no {learner} models at n{n} for seeds {missing}")
+        row = {"learner": learner, "n": n, "seeds": len(g)}
+        for key in ABLATION_METRICS:
+            v = g[key].to_numpy(dtype=float) if key in g else np.full(len(g), np.nan)
+            row[f"{key}_mean"] = float(np.mean(v))
+            row[f"{key}_std"] = float(np.std(v, ddof=1)) if len(v) > 1 else 0.0
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,296 @@
+"""Atomic, deterministic file writes and content hashes.
+
+Every output of the study is written to a temporary file in the destination folder and renamed
+into place, so an interrupted or failed run never leaves a half-written file that a later stage
+could take for a good one, and an existing good file is replaced only by a complete new one.
+
+A folder output (``atomic_dir``) carries a marker file, ``.stackguide-output.json``, naming the
+stage that wrote it. An existing folder is replaced only if it is an earlier output of the same
+stage or empty; anything else, and the folders a mistyped ``out`` could wipe (``/``, the current
+folder, ``$HOME``, the project checkout and their ancestors), is refused
+(``output_dir_problem``, the one rule used by the stages' pre-flight checks and by the write).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import io
+import json
+import os
+import shutil
+import tempfile
+import zipfile
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+
+import numpy as np
+
+from stackguide.base.errors import require
+
+# zip entries carry a timestamp; a fixed one makes identical arrays give identical bytes
+_ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+
+
+class OutputError(RuntimeError):
+    """An output could not be written (bad path, full disk, ...); nothing was left behind."""
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; rename it onto ``path`` if the block succeeds.
+
+    On any exception the temporary file is removed and ``path`` is left as it was.
+    """
+    path = Path(path)
+    _refuse_special(path)
+    _refuse_file_ancestor(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        os.chmod(tmp, 0o666 & ~_UMASK)
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | os.PathLike, *, stage: str) -> Iterator[Path]:
+    """Yield a temporary folder next to ``path``; on success it replaces ``path`` as a whole.
+
+    The folder gets the marker file naming ``stage`` (written last, before the rename). An
+    existing ``path`` is replaced only if it is an earlier output of the same stage (its marker
+    names ``stage``) or an empty folder (nothing to lose); anything else raises OutputError and
+    is left as it was (``output_dir_problem``). The rule is checked on entry and again just
+    before the rename, since the folder may appear while the block runs. On any exception the
+    temporary folder is removed and ``path`` is left as it was.
+    """
+    path = Path(path)
+    _refuse_dir(path, stage)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    except OSError as err:
+        raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
+    try:
+        yield tmp
+        (tmp / MARKER).write_bytes(marker_bytes(stage))
+        os.chmod(tmp, 0o777 & ~_UMASK)
+        _refuse_dir(path, stage)
+        old = None
+        if path.exists():
+            old = path.with_name(f".{path.name}.old-{os.getpid()}")
+            os.replace(path, old)
+        os.replace(tmp, path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except OSError as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+MARKER = ".stackguide-output.json"  # in every folder output: {"stage": <the stage that wrote it>}
+
+
+def marker_bytes(stage: str) -> bytes:
+    """The marker file of a folder written by ``stage``: deterministic (DVC hashes the folder)."""
+    if not isinstance(stage, str) or not stage:
+        raise ValueError(f"stage must be a non-empty name, got {stage!r}")
+    return (json.dumps({"stage": stage}, indent=2, sort_keys=True) + "\n").encode()
+
+
+def marker_stage(folder: str | os.PathLike) -> str | None:
+    """The stage named by the marker in ``folder``; None if it has none or it is unreadable."""
+    marker = Path(folder) / MARKER
+    try:
+        if not marker.is_file() or marker.stat().st_size > 4096:
+            return None
+        record = json.loads(marker.read_bytes())
+    except (OSError, ValueError):
+        return None
+    stage = record.get("stage") if isinstance(record, dict) else None
+    return stage if isinstance(stage, str) and stage else None
+
+
+def output_problem(path: str | os.PathLike) -> str | None:
+    """Why ``path`` cannot be written as an output file, or None if it looks writable.
+
+    Checked before a stage does any work: the path must not be an existing non-regular file
+    (a folder, a device such as /dev/full) and its nearest existing ancestor must be a folder.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_file():
+        return "it exists and is not a regular file"
+    for parent in path.parents:
+        if parent.exists():
+            return None if parent.is_dir() else f"{parent} is not a folder"
+    return None
+
+
+def output_dir_problem(path: str | os.PathLike, stage: str) -> str | None:
+    """Why ``path`` cannot be written as an output folder of ``stage`` (``atomic_dir``), or None.
+
+    Refused whatever their content: ``/``, the current folder, ``$HOME``, the project checkout
+    and every ancestor of those (symlinks resolved), and a symbolic link as the folder itself.
+    An existing folder is accepted only if it is empty (nothing to lose) or an earlier output
+    of the same stage (its marker names ``stage``); its nearest existing ancestor must be a
+    folder.
+    """
+    marker_bytes(stage)  # a bad stage name is a programming error, not bad input
+    path = Path(path)
+    problem = _protected(path)
+    if problem is not None:
+        return problem
+    if path.is_symlink():
+        return "it is a symbolic link; give the folder it points to, or another out"
+    if path.exists() and not path.is_dir():
+        return "it exists and is not a folder"
+    if not path.exists():
+        for parent in path.parents:
+            if parent.exists():
+                return None if parent.is_dir() else f"{parent} is not a folder"
+        return None
+    try:
+        with os.scandir(path) as entries:
+            empty = next(entries, None) is None
+    except OSError as err:
+        return f"it cannot be read ({err.strerror or err})"
+    if empty:
+        return None
+    found = marker_stage(path)
+    if found == stage:
+        return None
+    why = f"it holds no valid {MARKER}" if found is None else f"its {MARKER} names stage {found}"
+    return (f"it exists and is not an earlier output of stage {stage}: {why}; remove it "
+            "yourself or choose another out")
+
+
+def _refuse_dir(path: Path, stage: str) -> None:
+    problem = output_dir_problem(path, stage)
+    if problem is not None:
+        raise OutputError(f"cannot write {path}: {problem}")
+
+
+@functools.cache
+def project_root() -> Path | None:
+    """The checkout holding this package: the nearest parent with pyproject.toml or dvc.yaml."""
+    here = Path(__file__).resolve()
+    return next((p for p in here.parents
+                 if (p / "pyproject.toml").is_file() or (p / "dvc.yaml").is_file()), None)
+
+
+def _protected(path: Path) -> str | None:
+    """Why ``path`` is a folder no output may replace, whatever it holds, or None."""
+    try:
+        target = path.resolve()
+    except (OSError, RuntimeError) as err:  # e.g. a symlink loop
+        return f"its path cannot be resolved ({err})"
+
+    def at_or_above(folder: Path) -> bool:
+        return target == folder or target in folder.parents
+
+    if target == Path(target.anchor):
+        return "it is the root of the file system"
+    try:
+        if at_or_above(Path.cwd().resolve()):
+            return "it is the current folder or one of its ancestors"
+    except OSError:  # the current folder was removed
+        pass
+    home = os.environ.get("HOME")
+    if home and at_or_above(Path(home).resolve()):
+        return "it is $HOME or one of its ancestors"
+    root = project_root()
+    if root is not None and at_or_above(root):
+        return f"it is the project checkout {root} or one of its ancestors"
+    return None
+
+
+def _refuse_special(path: Path) -> None:
+    """Outputs replace regular files only: never a device such as /dev/full, or a folder."""
+    if path.exists() and not path.is_file():
+        raise OutputError(f"cannot write {path}: it exists and is not a regular file")
+
+
+def _refuse_file_ancestor(path: Path) -> None:
+    """A path under a regular file cannot be created; mkdir would only say 'File exists'."""
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputError(f"cannot write {path}: {parent} is not a folder")
+            return
+
+
+def _current_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _current_umask()
+
+
+def save_npz(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> None:
+    """Write arrays to an uncompressed .npz atomically; same arrays, same bytes.
+
+    Readable by ``numpy.load`` with ``allow_pickle=False`` (object arrays are refused).
+    """
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_STORED) as zf:
+        for name, arr in arrays.items():
+            arr = np.asarray(arr)
+            if arr.dtype == object:
+                raise TypeError(f"array {name!r} has dtype object; it would need pickle")
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, arr, allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_EPOCH)
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, buf.getvalue())
+
+
+def write_json(path: str | os.PathLike, obj) -> None:
+    """Write obj as indented, key-sorted JSON atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def write_text(path: str | os.PathLike, text: str) -> None:
+    """Write text atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def md5(path: str | os.PathLike) -> str:
+    """md5 hex digest of a file's bytes (as DVC records it)."""
+    h = hashlib.md5()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def check_output(path: str, key: str) -> None:
+    """ConfigError naming ``key`` unless ``path`` can be written as an output file."""
+    require(bool(path), key, path, "an output path")
+    problem = output_problem(path)
+    require(problem is None, key, path, f"a writable output path ({problem})")
+
+
+def check_output_dir(path: str, key: str, stage: str, what: str = "output folder") -> None:
+    """ConfigError naming ``key`` unless ``path`` can be written as an output folder of
+    ``stage`` (``io.output_dir_problem``: new, empty, or an earlier output of that stage)."""
+    require(bool(path), key, path, f"the path of the {what}")
+    problem = output_dir_problem(path, stage)
+    require(problem is None, key, path, f"a writable {what} ({problem})")

@@ -1,0 +1,232 @@
+"""Receding-horizon guidance (paper Algorithm 1), closed on the true follower.
+
+Each step k: the leader observes the follower (``observe``, identity by default), plans from
+(x^L_k, observed x^F_k), applies the first control; the true follower answers the leader's next
+state with his exact best response. A run ends with one of ``REASONS``:
+
+* ``reached`` (success): the follower is within ``reach_radius`` of the destination;
+* ``max_steps``: ``max_steps`` steps without reaching it;
+* ``collision_leader`` / ``collision_follower``: a robot's new state is not valid (exact
+  clearance with margin, closed box), judged leader first;
+* ``follower_infeasible``: no control keeps the follower valid (his row is NaN, see below).
+
+A failed solve is never applied: the loop applies the previous successful plan shifted by one
+more step (status ``fail_shifted``) or, when that plan is used up or there is none, stops the
+leader, u = (0, 0) (``fail_stop``); a good solve is ``ok``.
+
+The loop is reusable: the true follower (his cost and the world he believes in) and the
+observation of his state are parameters, so random starts, perturbed follower weights, noisy
+observations or a follower alone (a ``FixedControls`` leader standing still, his cost without
+the leader term) run through the same code.
+
+``summarize`` gives a run's numbers, ``classify_run`` how it failed (``FAILURES``, by a fixed
+rule on its trajectory) and whether it came within 0.5 / 1.0 of the destination.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from stackguide.control.ocp import LeaderSpec
+from stackguide.control.planners import Planner
+from stackguide.sim.follower import FollowerCost, best_response
+from stackguide.sim.world import World
+
+log = logging.getLogger(__name__)
+
+REASONS = ("reached", "max_steps", "collision_leader", "collision_follower",
+           "follower_infeasible")
+STATUSES = ("ok", "fail_shifted", "fail_stop")
+
+Observation = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class TrueFollower:
+    """The real follower: his cost and the world he plans in (by default the true one)."""
+
+    cost: FollowerCost = field(default_factory=FollowerCost)
+    world: World = field(default_factory=World)
+
+    def respond(self, xf: np.ndarray, xl_next: np.ndarray) -> tuple[np.ndarray, bool]:
+        """His exact best response u (2,) from xf (4,) to the leader's next state (4,)."""
+        u, ok = best_response(xf[None], xl_next[None], self.cost, self.world)
+        return u[0], bool(ok[0])
+
+
+@dataclass(frozen=True)
+class GuidanceRun:
+    """A closed-loop run of K steps.
+
+    xl, xf (K+1, 4) states; ul, uf (K, 2) controls; solve_time (K,) seconds of the solver
+    calls; iterations (K,); status (K,) strings in ``STATUSES``; fallback (K,) whether the
+    fallback solver was needed; reason in ``REASONS``. When the run ends
+    ``follower_infeasible``, the follower's last control and state are NaN.
+    """
+
+    xl: np.ndarray
+    xf: np.ndarray
+    ul: np.ndarray
+    uf: np.ndarray
+    solve_time: np.ndarray
+    iterations: np.ndarray
+    status: np.ndarray
+    fallback: np.ndarray
+    reason: str
+
+    @property
+    def steps(self) -> int:
+        return len(self.ul)
+
+    @property
+    def success(self) -> bool:
+        return self.reason == "reached"
+
+
+def guide(planner: Planner, world: World, xl0: np.ndarray, xf0: np.ndarray,
+          follower: TrueFollower | None = None, observe: Observation | None = None,
+          max_steps: int = 150, reach_radius: float = 0.5,
+          progress: bool = False) -> GuidanceRun:
+    """Run Algorithm 1 from x^L_0, x^F_0 (4,) each; see the module docstring."""
+    follower = TrueFollower(world=world) if follower is None else follower
+    observe = (lambda x: x) if observe is None else observe
+    target = np.asarray(world.target)
+    xl, xf = [np.asarray(xl0, dtype=float)], [np.asarray(xf0, dtype=float)]
+    ul, uf, times, iters, status, fallback = [], [], [], [], [], []
+    planner.reset()
+    last, age = None, 0  # last successful plan and how many of its steps were applied
+    reason = "reached" if np.hypot(*(xf[0][:2] - target)) <= reach_radius else None
+    bar = tqdm(total=max_steps, desc="guide", disable=not progress, leave=False)
+    while reason is None:
+        plan = planner.plan(xl[-1], observe(xf[-1]))
+        times.append(plan.solve_time)
+        iters.append(plan.iterations)
+        fallback.append(plan.fallback)
+        if plan.success:
+            last, age, u_l = plan, 0, plan.ul[0]
+            status.append("ok")
+        elif last is not None and age + 1 < len(last.ul):
+            age += 1
+            u_l = last.ul[age]
+            status.append("fail_shifted")
+        else:
+            last, u_l = None, np.zeros(2)
+            status.append("fail_stop")
+        xl_next = world.step(xl[-1], u_l)
+        u_f, feasible = follower.respond(xf[-1], xl_next)
+        xf_next = world.step(xf[-1], u_f)  # NaN when infeasible
+        ul.append(u_l)
+        uf.append(u_f)
+        xl.append(xl_next)
+        xf.append(xf_next)
+        bar.update()
+        if not feasible:
+            reason = "follower_infeasible"
+        elif not world.is_valid(xl_next[:2]):
+            reason = "collision_leader"
+        elif not world.is_valid(xf_next[:2]):
+            reason = "collision_follower"
+        elif np.hypot(*(xf_next[:2] - target)) <= reach_radius:
+            reason = "reached"
+        elif len(ul) >= max_steps:
+            reason = "max_steps"
+    bar.close()
+    k = len(ul)
+    return GuidanceRun(np.stack(xl), np.stack(xf), np.reshape(ul, (k, 2)),
+                       np.reshape(uf, (k, 2)), np.asarray(times, dtype=float),
+                       np.asarray(iters, dtype=int), np.asarray(status, dtype=str),
+                       np.asarray(fallback, dtype=bool), reason)
+
+
+def summarize(run: GuidanceRun, world: World, leader: LeaderSpec) -> dict:
+    """The numbers of a run: outcome, distances, clearances, control cost, planning times.
+
+    Distances and clearances in workspace units (clearance: exact, margin included, minimum
+    over obstacles and time); control cost sum_k u_k^T R u_k with the leader's R; times in ms.
+    """
+    finite = np.isfinite(run.xf).all(axis=1)
+    last_f = run.xf[finite][-1]
+    ms = 1e3 * run.solve_time
+    has = len(ms) > 0
+    return {
+        "success": run.success,
+        "reason": run.reason,
+        "steps": run.steps,
+        "final_distance": float(world.distance_to_target(last_f[:2])),
+        "min_clearance_leader": float(world.min_clearance(run.xl[:, :2]).min()),
+        "min_clearance_follower": float(world.min_clearance(run.xf[finite, :2]).min()),
+        "control_cost": float(leader.control_cost(run.ul).sum()),
+        "planning_ms_median": float(np.median(ms)) if has else 0.0,
+        "planning_ms_p95": float(np.percentile(ms, 95)) if has else 0.0,
+        "planning_ms_max": float(ms.max()) if has else 0.0,
+        "failed_solves": int(np.sum(run.status != "ok")),
+        "fallback_solves": int(np.sum(run.fallback)),
+    }
+
+
+# ---------------------------------------------------------------------------- failure kinds
+FAILURES = ("", "collision", "standstill", "pinned", "near_miss", "wandering", "error")
+WINDOW = 20  # steps: the end of a run that standstill and pinned look at
+STANDSTILL_COST = 1e-3  # mean leader u^T R u per step over the window below which she stands
+PINNED_CLEARANCE = 0.02  # follower clearance (margin included) at the end below which he is on it
+PINNED_MOTION = 0.05  # farthest distance from his final position over the window (units)
+NEAR_MISS_DISTANCE = 1.0  # smallest follower distance to the destination of a near miss
+SUCCESS_RADII = (0.5, 1.0)  # the radii of the success_r<radius> columns
+
+
+def classify_run(run: GuidanceRun, world: World, leader: LeaderSpec,
+                 guided: bool = True) -> dict:
+    """How a run ended, from its trajectory: ``failure`` (one of ``FAILURES``), ``min_distance``
+    and ``success_r0.5`` / ``success_r1.0``.
+
+    ``min_distance``: the smallest distance (workspace units) of the follower to the
+    destination over the run's finite states x^F_0..x^F_K. ``success_r<r>``: the follower was
+    within r of the destination at some state before any collision (a run ending in a
+    collision counts x^F_0..x^F_{K-1} only, not the colliding state).
+
+    ``failure``: the first rule that holds, in this order (deterministic; the window is the
+    last w = min(WINDOW, K) steps):
+
+    1. ``""`` the run ``reached`` the destination;
+    2. ``collision``: it ended ``collision_leader`` or ``collision_follower``;
+    3. ``standstill``: the leader's mean control cost u^T R u (her R) over the window's w
+       controls is below ``STANDSTILL_COST`` (she stopped, e.g. a planner stuck at
+       ``fail_stop`` or in a local minimum); skipped when ``guided`` is False (a follower
+       alone, whose leader stands still by design);
+    4. ``pinned``: the follower's last finite position has clearance (margin included) below
+       ``PINNED_CLEARANCE`` to an obstacle and his last w + 1 finite positions all lie within
+       ``PINNED_MOTION`` of it (he is held on an obstacle's margin);
+    5. ``near_miss``: ``min_distance`` <= ``NEAR_MISS_DISTANCE``;
+    6. ``wandering``: anything else (``max_steps`` or ``follower_infeasible`` far from the
+       destination while both still move).
+
+    ``error`` (the run raised, no trajectory) is set by the caller
+    (``stackguide.analysis.campaign``).
+    """
+    finite = np.isfinite(run.xf).all(axis=1)
+    d = np.where(finite, world.distance_to_target(np.nan_to_num(run.xf[:, :2])), np.inf)
+    collided = run.reason in ("collision_leader", "collision_follower")
+    before = d[:-1] if collided else d
+    out = {"min_distance": float(d.min())}
+    out |= {f"success_r{r}": bool((before <= r).any()) for r in SUCCESS_RADII}
+    w = min(WINDOW, run.steps)
+    pf = run.xf[finite, :2][-(w + 1):]
+    if run.reason == "reached":
+        failure = ""
+    elif collided:
+        failure = "collision"
+    elif guided and w > 0 and float(leader.control_cost(run.ul[-w:]).mean()) < STANDSTILL_COST:
+        failure = "standstill"
+    elif (float(world.min_clearance(pf[-1])) < PINNED_CLEARANCE
+          and float(np.linalg.norm(pf - pf[-1], axis=1).max()) < PINNED_MOTION):
+        failure = "pinned"
+    elif out["min_distance"] <= NEAR_MISS_DISTANCE:
+        failure = "near_miss"
+    else:
+        failure = "wandering"
+    return {"failure": failure, **out}

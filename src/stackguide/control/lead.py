@@ -1,0 +1,383 @@
+"""The lead planner (ours, not the paper's): receding-horizon search over closed-loop lead
+policies, scored by the follower's progress along the shortest free path.
+
+The paper's leader problem pulls the *leader* toward the destination and never asks for the
+*follower's* progress; with a 5-step horizon she parks where no short plan moves him
+(docs/results.md). Here, each step, the leader rolls out a small family of feedback policies for
+``horizon`` steps against a follower model and applies the first control of the best one:
+
+* **Policy** pi_{g, o}(x^L, x^F), a gap g (m) and a heading offset o (rad):
+  - lead point q: the follower's position advanced a path length g down the geodesic distance
+    field D (steps of 0.1 m along delta = -grad D / |grad D|, from the grid node nearest him);
+  - heading target h = rot(o) delta(p^F), the descent direction at the *follower*;
+  - aim = s d/|d| + (1 - s) h + bias s h, with d = q - p^L and s = clip(|d| / blend, 0, 1);
+  - sliding: within ``slide_clearance`` of an obstacle or a wall of the box, an aim into it
+    (aim . n < 0, n the unit clearance gradient at p^L) loses its inward part and gains
+    ``slide_push`` n;
+  - w = clip(wrap(angle(aim) - theta^L) / dt, +-w_max);
+    v = clip(gain |d|, 0, v_max) max(cos err, 0)^2, err the angle between her heading and the
+    aim, capped by the largest collision-free step along her heading (``World.max_free_step``,
+    exact clearance), so she never collides.
+* **Rollout** over all candidates at once, one array operation per step: the exact best response
+  (``model_based``: the baseline that knows the follower) or a learned model's own step from its
+  lift of x^F. With ``clamp`` each predicted learned step is cut at the first obstacle crossing
+  (the leader knows the map; DMD and Koopman otherwise predict him through obstacles), and the
+  cut rows are lifted again from the cut state.
+* **Score** J = path_weight sum_{t=1..H} D(p^F_t) + terminal_weight D(p^F_H); a candidate with an
+  invalid leader state scores +inf.
+* **The last plan** (``keep_previous``): the previous step's best controls, shifted by one step,
+  compete as one more candidate (as in predictive sampling), and another candidate replaces it
+  only when its score is lower by ``switch_margin`` (m), so the leader does not flip between
+  two ways of turning or round an obstacle from one step to the next.
+* **Refinement** (``refine_iterations`` > 0): a few cross-entropy iterations over (g, o), the
+  policy parameters held for the whole horizon, sampled around the best candidates.
+
+The field D is ``leader.DistanceField`` (Dijkstra, ``field_spacing``, nodes within
+``field_clearance`` of an obstacle blocked), made continuous inside the obstacles (``filled``)
+and looked up by bilinear interpolation together with its grid gradient.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from stackguide.control.ocp import Plan
+from stackguide.models.base import FollowerModel
+from stackguide.sim.follower import FollowerCost, best_response
+from stackguide.sim.world import World
+
+_EPS = 1e-12
+# offsets (m) of the central differences of the exact clearance: p, p +- h x, p +- h y
+_PROBES = 1e-6 * np.array([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+_MAX_REFINED_GAP = 5.0  # m: the longest gap the refinement may sample
+_REFINE_MIN_STD = np.array([0.1, 0.1])  # m, rad: the refinement never samples a single point
+
+
+@dataclass(frozen=True)
+class LeadSpec:
+    """Knobs of the lead planner; lengths in m, angles in rad (see the module docstring)."""
+
+    gaps: tuple[float, ...] = (1.0, 1.5, 2.2, 3.0)
+    offsets: tuple[float, ...] = (-0.8, -0.4, 0.0, 0.4, 0.8)
+    horizon: int = 10
+    blend: float = 0.5
+    heading_bias: float = 0.5
+    speed_gain: float = 1.5
+    slide_clearance: float = 0.3
+    slide_push: float = 0.1
+    path_weight: float = 0.05
+    terminal_weight: float = 1.0
+    clamp: bool = True
+    keep_previous: bool = True
+    switch_margin: float = 0.5
+    field_spacing: float = 0.1
+    field_clearance: float = 0.2
+    refine_iterations: int = 0
+    refine_samples: int = 20
+    refine_elite: int = 5
+    seed: int = 0
+
+
+class GridLookup:
+    """Bilinear interpolation of K channels sampled on a square grid of spacing h from (0, 0).
+
+    ``table`` (G, G, K): value at position (i h, j h). Each cell stores the four coefficients of
+    its bilinear patch, so a look-up is one gather and three multiply-adds. Positions outside
+    the grid are clamped to its edge.
+    """
+
+    def __init__(self, table: np.ndarray, spacing: float):
+        t = np.asarray(table, dtype=float)
+        self.n, self.spacing = t.shape[0], float(spacing)
+        a, bx, by = t[:-1, :-1], t[1:, :-1] - t[:-1, :-1], t[:-1, 1:] - t[:-1, :-1]
+        bxy = t[1:, 1:] - t[1:, :-1] - t[:-1, 1:] + t[:-1, :-1]
+        self.coef = np.stack([a, bx, by, bxy], axis=2).reshape((self.n - 1) ** 2, 4, t.shape[2])
+        self._stride = np.array([self.n - 1, 1])
+
+    def __call__(self, p: np.ndarray) -> np.ndarray:
+        """Channels at positions p (B, 2) -> (B, K)."""
+        g = np.minimum(np.maximum(p * (1.0 / self.spacing), 0.0), self.n - 1 - 1e-9)
+        i = g.astype(np.intp)
+        f = g - i
+        c = self.coef[i @ self._stride]
+        fx, fy = f[:, :1], f[:, 1:]
+        return c[:, 0] + fx * c[:, 1] + fy * (c[:, 2] + fx * c[:, 3])
+
+
+class LeadField:
+    """What the lead policies read off the map, precomputed once per world.
+
+    * ``distance(p)``: the geodesic distance D to the destination (bilinear, m);
+    * ``lead(p, k)``: from the grid node nearest to p, the point k walk steps (of ``walk_step``
+      m, along the normalised descent direction, shortened to end at the destination) down the
+      field, and the unit descent direction delta at that node: (B, 2) each. Nearest-node
+      tables keep both sides of a ridge of D apart, where interpolation would average the two
+      ways round an obstacle into a point inside it.
+    """
+
+    def __init__(self, world: World, spacing: float, clearance: float, max_gap: float):
+        from stackguide.sim.leader import DistanceField
+
+        dist = DistanceField.compute(world, spacing=spacing, clearance=clearance).filled()
+        n = dist.shape[0]
+        nodes = (np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), axis=-1)
+                 * spacing).reshape(-1, 2)
+        self.n, self.spacing = n, float(spacing)
+        self._distance = GridLookup(_with_gradient(dist, spacing), spacing)
+        self.walk_step = max(self.spacing, max_gap / 100.0)
+        self.max_steps = int(np.ceil(max_gap / self.walk_step - 1e-9))
+        walk = np.empty((self.max_steps + 1, n * n, 2))
+        walk[0] = q = nodes
+        for k in range(1, self.max_steps + 1):
+            v = self._distance(q)
+            grad = v[:, 1:]
+            norm = np.maximum(np.hypot(grad[:, 0], grad[:, 1]), _EPS)
+            q = q - (np.minimum(self.walk_step, v[:, 0]) / norm)[:, None] * grad
+            walk[k] = q
+        grad = self._distance(nodes)[:, 1:]
+        self._walk = walk
+        self._delta = -grad / np.maximum(np.hypot(grad[:, 0], grad[:, 1]), _EPS)[:, None]
+        self._stride = np.array([n, 1])
+
+    def steps(self, gap: np.ndarray) -> np.ndarray:
+        """Walk steps (int, >= 1) nearest to path lengths ``gap`` (m)."""
+        return np.clip(np.rint(np.asarray(gap) / self.walk_step), 1, self.max_steps).astype(int)
+
+    def distance(self, p: np.ndarray) -> np.ndarray:
+        """D at positions p (B, 2) -> (B,)."""
+        return self._distance(p)[:, 0]
+
+    def lead(self, p: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Lead points and descent directions, (B, 2) each, for positions p (B, 2) and walk
+        steps k (B,)."""
+        node = np.minimum(np.maximum(np.rint(p * (1.0 / self.spacing)), 0), self.n - 1)
+        node = node.astype(np.intp) @ self._stride
+        return self._walk[k, node], self._delta[node]
+
+
+def _with_gradient(v: np.ndarray, spacing: float) -> np.ndarray:
+    """Channels [v, dv/dx, dv/dy] (G, G, 3) of grid values v (G, G) (central differences)."""
+    gx, gy = np.gradient(v, spacing)
+    return np.stack([v, gx, gy], axis=-1)
+
+
+@functools.lru_cache(maxsize=8)
+def lead_field(world: World, spacing: float, clearance: float, max_gap: float) -> LeadField:
+    """The ``LeadField`` of a world, built once per process and settings (~0.3 s)."""
+    return LeadField(world, spacing, clearance, max_gap)
+
+
+class ExactRollout:
+    """The follower's exact best response (the baseline that knows his cost); his predicted
+    states are valid by construction, so nothing is clamped."""
+
+    clamp = False
+
+    def __init__(self, world: World, cost: FollowerCost):
+        self.world, self.cost = world, cost
+
+    def start(self, xf: np.ndarray, count: int) -> np.ndarray:
+        """``count`` copies of his state xf (4,): (count, 4)."""
+        return np.tile(np.asarray(xf, dtype=float), (count, 1))
+
+    def step(self, state: np.ndarray, xl: np.ndarray, ul: np.ndarray,
+             xl_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """His answers to the leaders' next states xl_next (B, 4): (state, x^F_{t+1} (B, 4))."""
+        u, ok = best_response(state, xl_next, self.cost, self.world)
+        u[~ok] = 0.0  # no valid control only from an invalid state: he stays
+        nxt = self.world.step(state, u)
+        return nxt, nxt
+
+
+class LearnedRollout:
+    """A learned model stepped in its own state z; ``clamp`` asks the planner to cut each
+    predicted step at the first obstacle crossing (then ``replace`` lifts the cut rows again)."""
+
+    def __init__(self, model: FollowerModel, clamp: bool):
+        self.model, self.clamp = model, clamp
+
+    def start(self, xf: np.ndarray, count: int) -> np.ndarray:
+        """The lift of his state xf (4,), ``count`` times: z (count, nz)."""
+        return np.tile(self.model.lift(np.asarray(xf, dtype=float)[None]), (count, 1))
+
+    def step(self, state: np.ndarray, xl: np.ndarray, ul: np.ndarray,
+             xl_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """z_{t+1} = step(z_t, x^L_t, u^L_t): (z (B, nz), x^F_{t+1} (B, 4), unit heading)."""
+        z = self.model.step(state, xl, ul)
+        x = self.model.observe(z).copy()
+        x[:, 2:] /= np.maximum(np.hypot(x[:, 2], x[:, 3]), _EPS)[:, None]
+        return z, x
+
+    def replace(self, state: np.ndarray, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """z with the rows ``rows`` (bool (B,)) lifted again from x[rows] (.., 4)."""
+        z = state.copy()
+        z[rows] = self.model.lift(x[rows])
+        return z
+
+
+class LeadPlanner:
+    """Receding-horizon search over lead policies; ``plan(xl, xf) -> Plan`` like the others.
+
+    ``rollout`` predicts the follower (``ExactRollout`` or ``LearnedRollout``). Times are the
+    whole ``plan`` call (there is no separate solver).
+    """
+
+    label = "lead"
+
+    def __init__(self, world: World, spec: LeadSpec,
+                 rollout: ExactRollout | LearnedRollout):
+        self.world, self.spec, self.rollout = world, spec, rollout
+        self.field = lead_field(world, spec.field_spacing, spec.field_clearance,
+                                max(max(spec.gaps), _MAX_REFINED_GAP))
+        g, o = np.meshgrid(np.asarray(spec.gaps, float), np.asarray(spec.offsets, float),
+                           indexing="ij")
+        self.family = np.column_stack([g.ravel(), o.ravel()])  # (C, 2) = [gap m, offset rad]
+        self.rng = np.random.default_rng(spec.seed)
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None  # last best (params, ul)
+
+    @property
+    def horizon(self) -> int:
+        return self.spec.horizon
+
+    def reset(self) -> None:
+        """Forget the last plan and restart the refinement's random stream (before a run)."""
+        self.rng = np.random.default_rng(self.spec.seed)
+        self._previous = None
+
+    def plan(self, xl: np.ndarray, xf: np.ndarray) -> Plan:
+        """Best policy's controls (H, 2) from the leader's xl (4,) and the follower's xf (4,)."""
+        start = time.perf_counter()
+        xl, xf = np.asarray(xl, dtype=float), np.asarray(xf, dtype=float)
+        spec = self.spec
+        params, fixed = self.family, None
+        if spec.keep_previous and self._previous is not None:
+            # the last plan shifted by one step, its policy for the new last step
+            prev_params, prev_ul = self._previous
+            params = np.concatenate([params, prev_params[None]])
+            fixed = np.full((len(params), spec.horizon, 2), np.nan)
+            fixed[-1, :-1] = prev_ul[1:]
+        result = self.evaluate(xl, xf, params, fixed)
+        for _ in range(spec.refine_iterations):
+            elite = params[np.argsort(result[0])[:spec.refine_elite]]
+            spread = elite.std(axis=0) + _REFINE_MIN_STD
+            samples = elite.mean(axis=0) + spread * self.rng.standard_normal(
+                (spec.refine_samples, 2))
+            samples[:, 0] = np.clip(samples[:, 0], self.field.walk_step, _MAX_REFINED_GAP)
+            trial = self.evaluate(xl, xf, samples)
+            params = np.concatenate([params, samples])
+            result = tuple(np.concatenate(pair) for pair in zip(result, trial, strict=True))
+        score, ul, xls, xfs = result
+        if fixed is not None:  # the last plan is kept unless another is better by the margin
+            score = score.copy()
+            score[len(self.family)] -= spec.switch_margin
+        k = int(np.argmin(score))
+        ok = bool(np.isfinite(score[k]))
+        self._previous = (params[k], ul[k]) if ok else None
+        seconds = time.perf_counter() - start
+        xl_pred, xf_pred = xls[k], xfs[k]
+        return Plan(ul[k], ok, "ok" if ok else "no_valid_candidate", len(params), seconds,
+                    predict=lambda: (xl_pred, xf_pred))
+
+    def evaluate(self, xl: np.ndarray, xf: np.ndarray, params: np.ndarray,
+                 fixed: np.ndarray | None = None):
+        """Roll out candidates params (C, 2) = [gap m, offset rad] for H steps from the states
+        xl, xf (4,); where ``fixed`` (C, H, 2) is not NaN, its controls replace the policy's
+        (the speed still capped by her free run). Returns (score (C,), ul (C, H, 2),
+        xl (C, H+1, 4), xf (C, H+1, 4))."""
+        spec, world, field, model = self.spec, self.world, self.field, self.rollout
+        c, h = len(params), spec.horizon
+        xls, xfs, uls = np.empty((c, h + 1, 4)), np.empty((c, h + 1, 4)), np.empty((c, h, 2))
+        xls[:, 0], xfs[:, 0] = xl, xf
+        state = model.start(xf, c)
+        steps = field.steps(params[:, 0])
+        cos_o, sin_o = np.cos(params[:, 1]), np.sin(params[:, 1])
+        reach = world.v_max * world.dt
+        free = world.max_free_step(xls[:, 0, :2], xls[:, 0, 2:], reach)
+        path = np.zeros(c)
+        for t in range(h):
+            u = self.policy(xls[:, t], xfs[:, t], steps, cos_o, sin_o)
+            if fixed is not None:
+                u = np.where(np.isnan(fixed[:, t]), u, fixed[:, t])
+            u[:, 0] = np.minimum(u[:, 0], free * (1.0 / world.dt))
+            uls[:, t] = u
+            xls[:, t + 1] = nxt = world.step(xls[:, t], u)
+            state, x = model.step(state, xls[:, t], u, nxt)
+            if model.clamp:  # one exact ray query for his cut and her next free run
+                prev = xfs[:, t, :2]
+                move = x[:, :2] - prev
+                length = np.hypot(move[:, 0], move[:, 1])
+                direction = move / np.maximum(length, _EPS)[:, None]
+                run = world.max_free_step(np.concatenate([prev, nxt[:, :2]]),
+                                          np.concatenate([direction, nxt[:, 2:]]),
+                                          max(float(length.max()), reach))
+                cut = run[:c] < length
+                if cut.any():
+                    x[cut, :2] = prev[cut] + run[:c][cut, None] * direction[cut]
+                    state = model.replace(state, cut, x)
+                free = np.minimum(run[c:], reach)
+            else:
+                free = world.max_free_step(nxt[:, :2], nxt[:, 2:], reach)
+            xfs[:, t + 1] = x
+            d = field.distance(x[:, :2])
+            path += d
+        score = spec.path_weight * path + spec.terminal_weight * d
+        valid = world.is_valid(xls[:, 1:, :2].reshape(-1, 2)).reshape(c, h).all(axis=1)
+        return np.where(valid, score, np.inf), uls, xls, xfs
+
+    def clearance_normal(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact clearance (B,) at positions p (B, 2) to the obstacles and the box walls, and the
+        unit normal (nx, ny) of its central difference, in one batched clearance call. Near a
+        face it is the face's normal; at a vertex of a convex obstacle it averages the faces',
+        a supporting direction, so sliding along its tangent never aims into the obstacle (an
+        interpolated grid gradient mixes faces near a vertex, and a slide along its tangent
+        stalled her against the face)."""
+        world = self.world
+        probe = (p[None] + _PROBES[:, None]).reshape(-1, 2)
+        walls = np.minimum(probe - world.lower, world.upper - probe).min(axis=-1)
+        c = np.minimum(world.min_clearance(probe), walls).reshape(len(_PROBES), len(p))
+        gx, gy = c[1] - c[2], c[3] - c[4]
+        norm = np.maximum(np.hypot(gx, gy), _EPS)
+        return c[0], gx / norm, gy / norm
+
+    def policy(self, xl: np.ndarray, xf: np.ndarray, steps: np.ndarray, cos_o: np.ndarray,
+               sin_o: np.ndarray) -> np.ndarray:
+        """Controls u^L (B, 2) of the policies (walk steps to the lead point, cos and sin of the
+        heading offset; (B,) each) at states xl, xf (B, 4), before the cap of v dt by her
+        largest collision-free step (``evaluate`` applies it)."""
+        spec, world = self.spec, self.world
+        q, delta = self.field.lead(xf[:, :2], steps)
+        hx = cos_o * delta[:, 0] - sin_o * delta[:, 1]
+        hy = sin_o * delta[:, 0] + cos_o * delta[:, 1]
+        pl = xl[:, :2]
+        d = q - pl
+        dist = np.hypot(d[:, 0], d[:, 1])
+        s = np.minimum(dist * (1.0 / spec.blend), 1.0)
+        toward = s / np.maximum(dist, _EPS)
+        along = 1.0 - s + spec.heading_bias * s
+        ax, ay = toward * d[:, 0] + along * hx, toward * d[:, 1] + along * hy
+        clear, nx, ny = self.clearance_normal(pl)
+        inward = ax * nx + ay * ny
+        slide = (clear < spec.slide_clearance) & (inward < 0.0)
+        corr = np.where(slide, spec.slide_push - inward, 0.0)
+        ax, ay = ax + corr * nx, ay + corr * ny
+        err = np.arctan2(ay, ax) - np.arctan2(xl[:, 3], xl[:, 2])
+        err = (err + np.pi) % (2.0 * np.pi) - np.pi
+        w = np.clip(err * (1.0 / world.dt), -world.w_max, world.w_max)
+        align = np.maximum(np.cos(err), 0.0)
+        v = np.minimum(spec.speed_gain * dist, world.v_max) * align * align
+        return np.column_stack([v, w])
+
+
+def make_lead_planner(world: World, spec: LeadSpec, follower: FollowerCost | None,
+                      model: FollowerModel | None) -> LeadPlanner:
+    """The lead planner over a learned ``model``, or over the exact follower of cost
+    ``follower`` when ``model`` is None (the model-based baseline)."""
+    if model is None:
+        if follower is None:
+            raise ValueError("the exact lead planner needs the follower's cost")
+        return LeadPlanner(world, spec, ExactRollout(world, follower))
+    return LeadPlanner(world, spec, LearnedRollout(model, spec.clamp))

@@ -1,0 +1,76 @@
+"""Leader planners: the learned-model planner (eq. 10), the model-based baseline (eq. 5), our
+lead planner (``planners.lead``, with either follower model) and a fixed-control leader; all
+answer ``plan(xl, xf) -> Plan`` (see ``planners.ocp``).
+
+    planner = make_planner(cfg.planner, world, leader_spec, follower_cost, model)
+    plan = planner.plan(xl, xf)      # xl, xf: (4,) states [px, py, cos th, sin th]
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from stackguide.control.lead import LeadPlanner, LeadSpec, make_lead_planner
+from stackguide.control.learned import LearnedPlanner, condense
+from stackguide.control.model_based import BarrierSpec, ModelBasedPlanner
+from stackguide.control.ocp import SOLVERS, LeaderSpec, Plan, SolverSpec, rollout
+from stackguide.models.base import FollowerModel
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World
+
+
+class Planner(Protocol):
+    """What the guidance loop needs from a planner."""
+
+    horizon: int
+
+    def plan(self, xl: np.ndarray, xf: np.ndarray) -> Plan: ...
+
+    def reset(self) -> None: ...
+
+
+class FixedControls:
+    """A leader that applies one control forever, e.g. (0, 0) to stand still (runs of the
+    follower alone) or a straight drive (scripted situations). Never fails, no solve time."""
+
+    def __init__(self, world: World, control=(0.0, 0.0), horizon: int = 1):
+        self.world, self.horizon = world, horizon
+        self.control = np.asarray(control, dtype=float)
+
+    def plan(self, xl: np.ndarray, xf: np.ndarray) -> Plan:
+        ul = np.tile(self.control, (self.horizon, 1))
+
+        def predict():  # she knows her path; she predicts nothing of the follower
+            xf_pred = np.full((self.horizon + 1, 4), np.nan)
+            xf_pred[0] = xf
+            return rollout(self.world, xl, ul), xf_pred
+
+        return Plan(ul, True, "fixed", 0, 0.0, predict=predict)
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+
+def make_planner(cfg, world: World, leader: LeaderSpec, follower: FollowerCost,
+                 model: FollowerModel | None) -> LearnedPlanner | ModelBasedPlanner | LeadPlanner:
+    """The planner described by a validated ``PlannerConfig`` for the leader problem
+    ``leader`` (the horizon NLP, or our lead planner when ``leader.lead`` is set);
+    ``follower`` is the cost the model-based leader believes the follower has, ``model`` the
+    learned model (learned kind)."""
+    if cfg.kind == "learned" and model is None:
+        raise ValueError("a learned planner needs a model")
+    if leader.lead is not None:
+        return make_lead_planner(world, leader.lead, follower,
+                                 model if cfg.kind == "learned" else None)
+    solver = cfg.solver.build("planner.solver")
+    if cfg.kind == "model_based":
+        return ModelBasedPlanner(world, leader, solver, follower,
+                                 cfg.barrier.build("planner.barrier"))
+    return LearnedPlanner(model, world, leader, solver)
+
+
+__all__ = ["SOLVERS", "BarrierSpec", "FixedControls", "LeadPlanner", "LeadSpec", "LeaderSpec",
+           "LearnedPlanner",
+           "ModelBasedPlanner", "Plan", "Planner", "SolverSpec", "condense", "make_planner"]

@@ -1,0 +1,87 @@
+"""The body of the study stages: run a campaign's jobs, write its folder as a whole, track it."""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import asdict, is_dataclass
+from pathlib import Path
+
+import mlflow
+import numpy as np
+import pandas as pd
+
+from stackguide.analysis.campaign import ERROR, StudyConfig, make_jobs, run_jobs, summarize_runs
+from stackguide.base.io import atomic_dir, save_npz
+from stackguide.base.settings import SETTINGS_FILE, settings_text, study_settings
+from stackguide.pipeline.tracking import flatten, tracked_run
+
+log = logging.getLogger(__name__)
+
+
+def write_study(out: str | Path, rows: list[dict], settings: dict, stage: str) -> list[dict]:
+    """Write ``<out>/`` as a whole from the study's rows (``result_row`` / ``error_row``) and
+    return its summary cells (``summarize_runs``).
+
+    Files: results.csv (one row per run: ``summarize``'s numbers, ``classify_run``'s
+    ``failure``, ``min_distance``, ``success_r0.5``, ``success_r1.0``, the labels,
+    ``collision``, ``build_seconds`` and ``error_message``, "" unless the run raised; then
+    reason and failure are ``error`` and the numbers NaN), summary.csv / summary.json (per
+    cell), trajectories.npz (xl, xf (runs, K_max+1, 4) padded with NaN; steps (runs,)) and
+    config.json (``settings``: the study's resolved settings, ``stackguide.base.settings``); the
+    folder's marker names ``stage``.
+    """
+    summary = summarize_runs(rows)
+    table = pd.DataFrame([{k: v for k, v in r.items() if k not in ("xl", "xf")} for r in rows])
+    ran = next((r for r in rows if r["failure"] != ERROR), None)
+    if ran is not None:  # the columns in a run row's order, whichever rows are errors
+        table = table[[k for k in ran if k not in ("xl", "xf")]]
+    steps = max(len(r["xl"]) for r in rows)
+    xl = np.full((len(rows), steps, 4), np.nan)
+    xf = np.full((len(rows), steps, 4), np.nan)
+    for k, r in enumerate(rows):
+        xl[k, :len(r["xl"])], xf[k, :len(r["xf"])] = r["xl"], r["xf"]
+    with atomic_dir(out, stage=stage) as tmp:
+        table.to_csv(tmp / "results.csv", index=False, float_format="%.6g")
+        pd.DataFrame(summary).to_csv(tmp / "summary.csv", index=False, float_format="%.6g")
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        save_npz(tmp / "trajectories.npz", {"xl": xl, "xf": xf,
+                                            "steps": table["steps"].to_numpy()})
+        (tmp / SETTINGS_FILE).write_text(settings_text(settings))
+    return summary
+
+
+def run_stage(cfg: StudyConfig) -> None:
+    """The body of the study stages: run every job, write ``<out>/`` as a whole
+    (``write_study``: results.csv, summary.csv / summary.json, trajectories.npz and the
+    resolved settings in config.json), track one MLflow run (experiment ``study``) with each
+    cell's success rate. A study with errors is still written whole.
+    """
+    jobs = make_jobs(cfg)
+    record = {"starts": cfg.starts, "spread": cfg.spread, "conditions": cfg.conditions,
+              "models": cfg.models, "guidance": cfg.guidance, "seed": cfg.seed,
+              "planners": sorted(cfg.planners)}
+    params = flatten({k: (asdict(v) if is_dataclass(v) else v) for k, v in record.items()
+                      if k != "conditions"})
+    params["conditions"] = [c.name for c in cfg.conditions]
+    out = Path(cfg.out)
+    with tracked_run("study", cell=f"study:{out.resolve()}", run_name=cfg.name,
+                     tags={"study": cfg.name}, params=params):
+        start = time.perf_counter()
+        rows = run_jobs(cfg, jobs)
+        seconds = time.perf_counter() - start
+        summary = write_study(out, rows, study_settings(cfg), cfg.name)
+        errors = sum(r["failure"] == ERROR for r in rows)
+        mlflow.log_metrics({"study_seconds": seconds, "runs": len(rows), "errors": errors} | {
+            f"success_rate.{s['condition']}.{s['planner']}.s{s['model_seed']}": s["success_rate"]
+            for s in summary})
+        mlflow.log_artifacts(str(out), artifact_path=cfg.name)
+    for s in summary:
+        log.info("%s %s seed %s: %d/%d reached [%.2f, %.2f], collisions %d/%d", s["condition"],
+                 s["planner"], s["model_seed"], s["successes"], s["runs"], s["success_lo"],
+                 s["success_hi"], s["collision_leader"], s["collision_follower"])
+    if errors:
+        log.warning("%s: %d of %d runs failed with an error (failure 'error' in %s)",
+                    cfg.name, errors, len(rows), out / "results.csv")
+    log.info("%s: %d runs in %.0f s -> %s", cfg.name, len(rows), seconds, out)

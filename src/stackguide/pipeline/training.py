@@ -1,0 +1,277 @@
+"""The train stage: its config schema, one tracked training run, and the sweep's parent run.
+
+One run (``stages/train.py learner=<name> train.n=<N> seed=<s>``) loads and validates the data
+file, takes the paper's 80/20 split at size N (``stackguide.data.split``), fits the learner,
+measures held-out 1/10/30-step rollout errors and saves the model folder with its MLflow run
+id, the data md5 and every metric in model.json. MLflow (experiment ``train``) gets the
+flattened config as params, the loss curves (streamed in batches), the final metrics and the
+model folder as an artifact. A multirun (``-m``) gets a parent run from
+:class:`ParentRunCallback`; each job's run is its child, also under the joblib launcher, whose
+worker processes inherit the parent's id through the environment.
+"""
+
+from __future__ import annotations
+
+import atexit
+import dataclasses
+import logging
+import os
+import time
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from hydra.core.config_store import ConfigStore
+from hydra.experimental.callback import Callback
+from omegaconf import MISSING
+
+from stackguide.base.errors import ConfigError, require
+from stackguide.base.io import check_output_dir
+from stackguide.models.base import STAGE
+from stackguide.models.config import DMDConfig, EDMDcConfig, KoopmanConfig, NNConfig, to_dict
+
+log = logging.getLogger(__name__)
+
+EXPERIMENT = "train"
+PARENT_ENV = "STACKGUIDE_PARENT_RUN_ID"
+# learner name -> schema; koopman_paper is the koopman schema with other values
+SCHEMAS: dict[str, type] = {"koopman": KoopmanConfig, "koopman_paper": KoopmanConfig,
+                            "nn": NNConfig, "dmd": DMDConfig, "edmdc": EDMDcConfig}
+
+
+@dataclass
+class TrainSettings:
+    n: int = 10000  # data size N: trains on 0.8 N trajectories (see stackguide.data.split)
+    threads: int = 2  # torch threads in all; parallel jobs of a multirun share them
+    progress: bool = True
+
+
+@dataclass
+class TrainDataConfig:
+    path: str = "data/interactions.npz"
+
+
+@dataclass
+class TrainConfig:
+    learner: Any = MISSING
+    train: TrainSettings = field(default_factory=TrainSettings)
+    data: TrainDataConfig = field(default_factory=TrainDataConfig)
+    seed: int = 0
+    models_dir: str = "models"
+    out: str = MISSING
+
+    def validate(self) -> None:
+        name = getattr(self.learner, "name", None)
+        require(name in SCHEMAS and isinstance(self.learner, SCHEMAS[name]), "learner.name",
+                name, f"one of {sorted(SCHEMAS)} with its schema")
+        self.learner.validate("learner")
+        require(self.seed >= 0, "seed", self.seed, "a seed >= 0")
+        require(self.train.threads >= 1, "train.threads", self.train.threads, "at least 1")
+        check_output_dir(self.out, "out", STAGE, "model folder")
+        total = count_trajectories(self.data.path)
+        require(1 <= self.train.n <= total, "train.n", self.train.n,
+                f"1..{total}, the trajectories in {self.data.path}")
+
+
+def register_configs() -> None:
+    """Store the stage's schema and the learner schemas, so ``conf/train.yaml`` and
+    ``conf/learner/<name>.yaml`` can start from them (also for ``cli.compose`` in tests)."""
+    cs = ConfigStore.instance()
+    cs.store(name="train_schema", node=TrainConfig)
+    for name, schema in (("koopman", KoopmanConfig), ("nn", NNConfig), ("dmd", DMDConfig),
+                         ("edmdc", EDMDcConfig)):
+        cs.store(group="learner", name=f"{name}_schema", node=schema)
+
+
+def count_trajectories(path: str) -> int:
+    """N of a data file from the header of its ``xf`` array alone (no data read).
+
+    Raises ConfigError naming ``data.path`` if the file is missing or not a data file; the
+    full validation happens when the stage loads it.
+    """
+    try:
+        with zipfile.ZipFile(path) as zf, zf.open("xf.npy") as f:
+            version = np.lib.format.read_magic(f)
+            read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0)
+            shape, _, _ = read_header(f)
+    except FileNotFoundError:
+        raise ConfigError(f"data.path={path!r}: no such data file") from None
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as err:
+        raise ConfigError(f"data.path={path!r}: not a data file ({err})") from None
+    return int(shape[0])
+
+
+# ---------------------------------------------------------------------------- one run
+def run(cfg: TrainConfig) -> dict[str, float]:
+    """Train one model as ``cfg`` says, tracked in MLflow; returns its metrics."""
+    import mlflow
+    import torch
+
+    from stackguide import models
+    from stackguide.base.errors import StageError
+    from stackguide.base.io import md5
+    from stackguide.data import trajectories as datamod
+    from stackguide.models.errors import rollout_errors
+    from stackguide.models.lifted import LiftedLinear
+    from stackguide.models.optim import TrainingDiverged
+    from stackguide.pipeline.tracking import flatten, tracked_run
+
+    torch.set_num_threads(threads_per_job(cfg.train.threads))
+    name, n, seed = cfg.learner.name, cfg.train.n, cfg.seed
+    try:
+        data = datamod.load(cfg.data.path)
+        train_idx, test_idx = datamod.split(data, n, seed)
+    except (datamod.DataFileError, datamod.SplitError) as err:
+        raise StageError(str(err)) from err
+    digest = md5(cfg.data.path)
+    train, test = data.subset(train_idx), data.subset(test_idx)
+    model = models.create(name, to_dict(cfg.learner))
+    record = dataclasses.asdict(cfg)
+    del record["out"], record["data"]  # where things are is not what they are
+    tags = {"learner": name, "n": n, "seed": seed, "data_md5": digest, "out": cfg.out,
+            "torch_threads": torch.get_num_threads()}
+    with tracked_run(EXPERIMENT, cell=f"train:{Path(cfg.out).resolve()}",
+                     run_name=f"{name}-n{n}-s{seed}", tags=tags, params=flatten(record),
+                     parent_run_id=parent_run_id()) as active:
+        run_id = active.info.run_id
+        curves = BatchLogger(run_id)
+        try:
+            fit = model.fit(train, test, seed, progress=cfg.train.progress, log=curves)
+        except TrainingDiverged as err:
+            raise StageError(str(err)) from err
+        finally:
+            curves.flush()
+        start = time.perf_counter()
+        errors = rollout_errors(model, test)
+        metrics = {"train_loss_final": fit.train_loss, "test_loss_final": fit.test_loss,
+                   "train_seconds": fit.seconds, **fit.extras, **errors,
+                   "eval_seconds": time.perf_counter() - start}
+        meta: dict[str, Any] = {"mlflow_run_id": run_id, "data_md5": digest, "n": n,
+                                "seed": seed, "n_train": len(train_idx),
+                                "n_test": len(test_idx), "metrics": metrics}
+        if isinstance(model, LiftedLinear):
+            meta["spectrum"] = [[float(z.real), float(z.imag)] for z in model.spectrum()]
+        model.save(cfg.out, meta)
+        mlflow.log_metrics(metrics)
+        mlflow.log_artifacts(cfg.out, artifact_path="model")
+    log.info("%s n=%d seed=%d: %.1f s, loss %.4g/%.4g, 10-step position error %.3f m -> %s",
+             name, n, seed, fit.seconds, fit.train_loss, fit.test_loss,
+             errors.get("err_pos_10", float("nan")), cfg.out)
+    return metrics
+
+
+class BatchLogger:
+    """MetricLogger that buffers (metrics, step) and writes them with log_batch."""
+
+    LIMIT = 1000  # MLflow's maximum metrics per log_batch call
+
+    def __init__(self, run_id: str):
+        self.run_id = run_id
+        self.buffer: list = []
+
+    def __call__(self, metrics: dict[str, float], step: int) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        self.buffer += [Metric(k, float(v), now, int(step)) for k, v in metrics.items()]
+        if len(self.buffer) >= self.LIMIT:
+            self.flush()
+
+    def flush(self) -> None:
+        import mlflow
+
+        client = mlflow.MlflowClient()
+        for i in range(0, len(self.buffer), self.LIMIT):
+            client.log_batch(self.run_id, metrics=self.buffer[i:i + self.LIMIT])
+        self.buffer = []
+
+
+# ---------------------------------------------------------------------------- the sweep
+def parent_run_id() -> str | None:
+    """The parent run of this job when it runs inside a multirun, else None."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN:
+        return os.environ.get(PARENT_ENV)
+    return None
+
+
+def parallel_jobs() -> int:
+    """How many jobs of this multirun run at once: the launcher's ``n_jobs`` (joblib's
+    convention: -1 = all cores, -2 = all but one, ...), 1 for a single run or the basic
+    launcher."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return 1
+    n = int(HydraConfig.get().launcher.get("n_jobs", 1) or 1)
+    return n if n > 0 else max(1, (os.cpu_count() or 1) + 1 + n)
+
+
+def threads_per_job(total: int) -> int:
+    """Torch threads of this job: the ``cpus_per_task`` a submitit launcher (SLURM, or its
+    local stand-in) gave the job, else an even share of ``total`` among the parallel jobs."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN:
+        cpus = HydraConfig.get().launcher.get("cpus_per_task")
+        if cpus:
+            return int(cpus)
+    return max(1, total // parallel_jobs())
+
+
+class ParentRunCallback(Callback):
+    """A parent MLflow run per multirun: FINISHED when every job succeeded, FAILED when one
+    failed, KILLED on Ctrl-C / SIGTERM. Creating it also creates the SQLite store before any
+    parallel job starts. When the sweep stops early, its children still RUNNING are marked
+    KILLED: their jobs went down with the sweep (joblib's workers are stopped at exit)."""
+
+    def __init__(self) -> None:
+        self.run_id: str | None = None
+        self.exp_id: str | None = None
+        self.status = "FAILED"  # unless the sweep ends or is interrupted
+
+    def on_multirun_start(self, config, **kwargs) -> None:
+        import mlflow
+
+        from stackguide.pipeline.tracking import CELL_TAG, experiment_id, git_sha, kill_stale_runs
+
+        overrides = " ".join(config.hydra.overrides.task)
+        cell = f"train-sweep:{Path.cwd()}:{overrides}"
+        self.exp_id = experiment_id(EXPERIMENT)
+        kill_stale_runs(self.exp_id, cell)
+        run = mlflow.MlflowClient().create_run(
+            self.exp_id, run_name=f"sweep {overrides}",
+            tags={CELL_TAG: cell, "git_sha": git_sha(), "sweep": overrides})
+        self.run_id = run.info.run_id
+        os.environ[PARENT_ENV] = self.run_id  # inherited by joblib's worker processes
+        atexit.register(self._end)
+
+    def on_multirun_end(self, config, **kwargs) -> None:
+        self.status = "FINISHED"
+        self._end()
+
+    def _end(self) -> None:
+        import mlflow
+
+        from stackguide.base.interrupts import was_interrupted
+
+        if self.run_id is None:
+            return
+        client = mlflow.MlflowClient()
+        status = "KILLED" if was_interrupted() else self.status
+        if status != "FINISHED":
+            for child in client.search_runs([self.exp_id], filter_string=(
+                    f"tags.`mlflow.parentRunId` = '{self.run_id}' "
+                    "and attributes.status = 'RUNNING'")):
+                client.set_terminated(child.info.run_id, status="KILLED")
+        client.set_terminated(self.run_id, status=status)
+        log.info("sweep parent run %s %s", self.run_id, status)
+        self.run_id = None
+        os.environ.pop(PARENT_ENV, None)

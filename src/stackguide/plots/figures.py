@@ -1,0 +1,96 @@
+"""Figures of the world and of guidance runs (matplotlib, no global pyplot state)."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from stackguide.sim.world import World
+
+
+def draw_world(ax, world: World, resolution: int = 500) -> None:
+    """Obstacles (filled: the shapes, dashed: their margin), the box and the target on ax."""
+    g = np.linspace(0.0, 10.0, resolution)
+    xx, yy = np.meshgrid(g, g)
+    p = np.stack([xx, yy], axis=-1)
+    bare = World(world.obstacles, 0.0, world.lower, world.upper, world.target)
+    ax.contourf(xx, yy, bare.min_clearance(p), levels=[-1e9, 0.0], colors=["0.55"])
+    ax.contour(xx, yy, world.min_clearance(p), levels=[0.0], colors=["0.35"],
+               linestyles="dashed", linewidths=0.8)
+    lo, hi = world.lower, world.upper
+    ax.plot([lo, hi, hi, lo, lo], [lo, lo, hi, hi, lo], color="0.3", linewidth=0.8)
+    ax.plot(*world.target, marker="*", markersize=14, color="gold", markeredgecolor="k",
+            linestyle="none", label="destination")
+    ax.set_xlim(0, 10)
+    ax.set_ylim(0, 10)
+    ax.set_aspect("equal")
+
+
+def draw_paths(ax, xl: np.ndarray, xf: np.ndarray, legend: bool = True) -> None:
+    """The leader's and the follower's paths, xl and xf (K+1, 4), with start markers."""
+    for x, colour, name in ((xl, "tab:blue", "leader"), (xf, "tab:red", "follower")):
+        ok = np.isfinite(x).all(axis=1)
+        ax.plot(x[ok, 0], x[ok, 1], color=colour, linewidth=1.4, label=name)
+        ax.plot(x[0, 0], x[0, 1], marker="o", color=colour, linestyle="none")
+        ax.quiver(x[0, 0], x[0, 1], x[0, 2], x[0, 3], color=colour, scale=12, width=0.006)
+    if legend:
+        ax.legend(loc="lower right", fontsize=8)
+
+
+def guidance_figure(world: World, xl: np.ndarray, xf: np.ndarray, title: str) -> Figure:
+    """The leader's and the follower's paths, xl and xf (K+1, 4), over the world."""
+    fig = Figure(figsize=(5.5, 5.5), layout="constrained")
+    ax = fig.subplots()
+    draw_world(ax, world)
+    draw_paths(ax, xl, xf)
+    ax.set_title(title, fontsize=10)
+    return fig
+
+
+def guidance_grid(world: World, runs: dict, planners: list[str], starts: list[str]) -> Figure:
+    """Fig. 4: one panel per (planner row, start column); runs[(planner, start)] = (xl, xf,
+    label). Missing runs leave an empty panel."""
+    fig = Figure(figsize=(3.0 * len(starts), 3.0 * len(planners)), layout="constrained")
+    axes = np.atleast_2d(fig.subplots(len(planners), len(starts), squeeze=False))
+    for i, planner in enumerate(planners):
+        for j, start in enumerate(starts):
+            ax = axes[i, j]
+            draw_world(ax, world, resolution=250)
+            if (planner, start) in runs:
+                xl, xf, label = runs[(planner, start)]
+                draw_paths(ax, xl, xf, legend=(i == 0 and j == 0))
+                ax.set_title(f"{planner}, {start}: {label}", fontsize=8)
+            ax.tick_params(labelsize=6)
+    return fig
+
+
+def animation_frames(world: World, xl: np.ndarray, xf: np.ndarray, title: str,
+                     every: int = 2, dpi: int = 70) -> list:
+    """PIL images of the run drawn up to step k for k = 0, every, 2 every, ..., K."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
+
+    fig = Figure(figsize=(5, 5), layout="constrained")
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    draw_world(ax, world, resolution=250)
+    (line_l,) = ax.plot([], [], color="tab:blue", linewidth=1.4, label="leader")
+    (line_f,) = ax.plot([], [], color="tab:red", linewidth=1.4, label="follower")
+    (dot_l,) = ax.plot([], [], "o", color="tab:blue")
+    (dot_f,) = ax.plot([], [], "o", color="tab:red")
+    ax.legend(loc="lower right", fontsize=8)
+    frames = []
+    steps = list(range(0, len(xl), every))
+    if steps[-1] != len(xl) - 1:
+        steps.append(len(xl) - 1)
+    for k in steps:
+        for line, dot, x in ((line_l, dot_l, xl), (line_f, dot_f, xf)):
+            ok = np.isfinite(x[:k + 1]).all(axis=1)
+            line.set_data(x[:k + 1][ok, 0], x[:k + 1][ok, 1])
+            if ok[-1]:
+                dot.set_data([x[k, 0]], [x[k, 1]])
+        ax.set_title(f"{title}, step {k}", fontsize=10)
+        canvas.draw()
+        frames.append(Image.frombuffer("RGBA", canvas.get_width_height(),
+                                       canvas.buffer_rgba()).convert("P", palette=Image.ADAPTIVE))
+    return frames

@@ -1,0 +1,247 @@
+"""The myopic follower: his cost and his exact, batched best response.
+
+Each step the follower minimises, over u = [v, w] in [0, v_max] x [-w_max, w_max],
+
+    J^F = ||p' - pL'||^2_Q1 + ||p' - target||^2_Q2 + Q3 <dL', d'> + R_v v^2 + R_w w^2
+
+subject to p' valid (in the box, clearance >= 0), where ' is the next step and pL', dL' the
+leader's announced next position and heading. With Euler dynamics p' = p + dt v d depends on v
+only and d' = rot(w dt) d on w only, so the problem splits exactly into
+
+* v: a quadratic a v^2 + b v on the valid part of the ray p + dt v d, a finite union of closed
+  intervals whose ends are computed in closed form (``World.ray_free_intervals``); its minimum is
+  at an interval end or at the vertex;
+* w: f(w) = Q3 (alpha cos(w dt) + beta sin(w dt)) + R_w w^2 on a box, no constraint. Between
+  consecutive zeros of f'' (closed form, arccos) f' is monotone, so every stationary point is
+  bracketed and found by safeguarded Newton; the minimum is at one of them or at an end.
+
+Both parts enumerate every candidate of the global optimum, so the result is exact for any real
+weights (convexity is never assumed).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from stackguide.sim.world import World
+
+# Candidates that lie on a constraint boundary are moved this far (in v units, relative) into the
+# valid side, so the returned next position is valid in floating point; it costs < 1e-7 in J^F.
+_BOUNDARY_BACKOFF = 1e-9
+
+# Newton brackets still moving below which the iteration goes on in Python floats: one numpy
+# iteration costs ~14 us at any small size, one bracket's iteration in floats ~1.2 us.
+_SCALAR_BELOW = 12
+
+
+@dataclass(frozen=True)
+class FollowerCost:
+    """Weights of the follower's cost; Q1, Q2 and R are diagonals, Q3 a scalar."""
+
+    q_leader: tuple[float, float] = (10.0, 10.0)
+    q_target: tuple[float, float] = (0.1, 0.1)
+    q_align: float = -1.0
+    r: tuple[float, float] = (2.0, 0.05)
+
+    def evaluate(self, world: World, xf: np.ndarray, xl_next: np.ndarray,
+                 u: np.ndarray) -> np.ndarray:
+        """J^F of controls u (B, 2) from states xf (B, 4) against leader's next xl_next (B, 4)."""
+        xn = world.step(xf, u)
+        dp_l = xn[..., :2] - xl_next[..., :2]
+        dp_t = xn[..., :2] - np.asarray(world.target)
+        return (
+            np.einsum("...i,i,...i->...", dp_l, np.asarray(self.q_leader), dp_l)
+            + np.einsum("...i,i,...i->...", dp_t, np.asarray(self.q_target), dp_t)
+            + self.q_align * np.einsum("...i,...i->...", xl_next[..., 2:], xn[..., 2:])
+            + np.einsum("...i,i,...i->...", u, np.asarray(self.r), u)
+        )
+
+
+def best_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None = None,
+                  world: World | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The follower's globally optimal control against the leader's next state.
+
+    xf, xl_next: (B, 4). Returns ``(u, feasible)``: u (B, 2), NaN in rows where no control keeps
+    the follower valid, and ``feasible`` (B,) bool. From a valid state v = 0 is always valid.
+    """
+    cost = FollowerCost() if cost is None else cost
+    world = World() if world is None else world
+    xf = np.asarray(xf, dtype=float)
+    xl_next = np.asarray(xl_next, dtype=float)
+    if xf.ndim != 2 or xf.shape[1] != 4 or xl_next.shape != xf.shape:
+        raise ValueError(f"best_response expects xf and xl_next of shape (B, 4), got "
+                         f"{xf.shape} and {xl_next.shape}")
+    v, feasible = _best_speed(xf, xl_next, cost, world)
+    w = _best_turn(xf, xl_next, cost, world)
+    u = np.stack([v, w], axis=-1)
+    u[~feasible] = np.nan
+    return u, feasible
+
+
+def _best_speed(xf, xl_next, cost: FollowerCost, world: World):
+    """Exact minimiser of the v-part over the valid speeds. -> v (B,), feasible (B,)."""
+    p, e = xf[:, :2], world.dt * xf[:, 2:]  # p' = p + v e
+    q1, q2 = np.asarray(cost.q_leader), np.asarray(cost.q_target)
+    a = e**2 @ (q1 + q2) + cost.r[0]
+    b = 2.0 * (e * (q1 * (p - xl_next[:, :2]) + q2 * (p - np.asarray(world.target)))).sum(-1)
+
+    # (C, B): every candidate of the optimum, 0, v_max, the vertex, then the interval ends of
+    # World.ray_ends each moved into its valid side; non-finite ones are dropped below
+    m = len(world.obstacles)
+    cand = np.empty((5 + 2 * m, len(p)))
+    cand[0], cand[1] = 0.0, world.v_max
+    ends = world.ray_ends(p, e, out=cand[3:])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        np.copyto(cand[2], np.where(a > 0, -b / (2.0 * a), 0.0))
+        ends += _backoff(m) * (1 + np.abs(ends))  # x +- eps (1 + |x|)
+    np.copyto(cand, 0.0, where=~np.isfinite(cand))
+    np.clip(cand, 0.0, world.v_max, out=cand)
+    # Feasibility is judged by the same numeric check used everywhere else in the study.
+    valid = world.is_valid_xy(p[:, 0] + cand * e[:, 0], p[:, 1] + cand * e[:, 1])
+    j = np.where(valid, a * cand**2 + b * cand, np.inf)
+    best, cols = j.argmin(axis=0), np.arange(len(p))
+    return cand[best, cols], valid[best, cols]
+
+
+@functools.cache
+def _backoff(m: int) -> np.ndarray:
+    """(2 + 2M, 1): +-_BOUNDARY_BACKOFF, the sign that moves each row of World.ray_ends (box_lo,
+    box_hi, obs_lo x M, obs_hi x M) into its valid side. Read-only (shared)."""
+    side = np.repeat([1.0, -1.0, -1.0, 1.0], [1, 1, m, m])[:, None] * _BOUNDARY_BACKOFF
+    side.flags.writeable = False
+    return side
+
+
+def _best_turn(xf, xl_next, cost: FollowerCost, world: World) -> np.ndarray:
+    """Exact minimiser of f(w) = Q3 (alpha cos(w dt) + beta sin(w dt)) + R_w w^2. -> w (B,)."""
+    d, dl = xf[:, 2:], xl_next[:, 2:]
+    alpha = (dl * d).sum(-1)  # dL' . d
+    beta = dl[:, 1] * d[:, 0] - dl[:, 0] * d[:, 1]  # dL' . [-sin th, cos th]
+    turn = _TurnCost(cost.q_align, cost.r[1], world.dt)
+    breaks = turn.inflection_points(alpha, beta, -world.w_max, world.w_max)  # (B, P + 1)
+    f_breaks, df_breaks = turn.f_df(breaks, alpha[:, None], beta[:, None])
+    lo, hi = breaks[:, :-1], breaks[:, 1:]  # the P pieces on which f' is monotone
+    df_lo, df_hi = df_breaks[:, :-1], df_breaks[:, 1:]
+    change = (np.sign(df_lo) != np.sign(df_hi)) & (hi > lo)  # one stationary point inside
+    roots = np.full(lo.shape, np.nan)
+    f_roots = np.full(lo.shape, np.inf)
+    if change.any():
+        rows = change.nonzero()[0]  # the row of each bracket, in the order of lo[change]
+        a, b = alpha[rows], beta[rows]
+        x = turn.stationary_points(lo[change], hi[change], df_lo[change] < 0, a, b)
+        roots[change] = x
+        f_roots[change] = turn.f_df(x, a, b)[0]
+    cand = np.concatenate([breaks, roots], axis=1)
+    best = np.concatenate([f_breaks, f_roots], axis=1).argmin(axis=1)
+    return cand[np.arange(len(cand)), best]
+
+
+@dataclass(frozen=True)
+class _TurnCost:
+    """f(w) = q3 (alpha cos(w dt) + beta sin(w dt)) + rw w^2 and its derivatives (elementwise)."""
+
+    q3: float
+    rw: float
+    dt: float
+
+    def f_df(self, w, alpha, beta) -> tuple[np.ndarray, np.ndarray]:
+        """f(w) and f'(w), sharing cos(w dt) and sin(w dt)."""
+        phase = w * self.dt
+        c, s = np.cos(phase), np.sin(phase)
+        f = self.q3 * (alpha * c + beta * s) + self.rw * w * w
+        return f, self.q3 * self.dt * (beta * c - alpha * s) + 2.0 * self.rw * w
+
+    def inflection_points(self, alpha, beta, w_lo: float, w_hi: float) -> np.ndarray:
+        """Sorted [w_lo, zeros of f'' inside (w_lo, w_hi) ..., w_hi], padded with w_hi: (B, P + 1).
+
+        f''(w) = 2 rw - q3 dt^2 rho cos(w dt - psi), (rho, psi) the polar form of (alpha, beta),
+        vanishes where cos(w dt - psi) = kappa: w dt = psi +- arccos(kappa) + 2 pi k.
+        """
+        rho = np.hypot(alpha, beta)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kappa = 2.0 * self.rw / (self.q3 * self.dt**2 * rho)
+        has = np.isfinite(kappa) & (np.abs(kappa) <= 1.0)
+        phi_lo, phi_hi = w_lo * self.dt, w_hi * self.dt
+        per_branch = int(np.floor((phi_hi - phi_lo) / (2 * np.pi))) + 1  # zeros per branch
+        if has.any():
+            psi, acos = np.arctan2(beta, alpha), np.arccos(np.clip(kappa, -1.0, 1.0))
+            zeros = []
+            for branch in (psi + acos, psi - acos):
+                first = np.ceil((phi_lo - branch) / (2 * np.pi))  # first turn k at or above phi_lo
+                zeros.append(branch[:, None] + 2 * np.pi * (first[:, None] + np.arange(per_branch)))
+            w = np.concatenate(zeros, axis=1) / self.dt
+            w = np.where(has[:, None] & (w > w_lo) & (w < w_hi), w, w_hi)
+        else:  # f'' keeps its sign in every row (a convex or concave turn cost): only padding
+            w = np.full((len(alpha), 2 * per_branch), w_hi)
+        ends = np.ones((len(w), 1))
+        return np.sort(np.concatenate([w_lo * ends, w, w_hi * ends], axis=1), axis=1)
+
+    def stationary_points(self, lo, hi, rising, alpha, beta, max_iter: int = 100) -> np.ndarray:
+        """The root of f' in each bracket [lo, hi] where f' is monotone and changes sign.
+
+        All inputs (K,); ``rising``: f'(lo) < 0. Safeguarded Newton, a Newton step when it
+        stays strictly inside the bracket, else bisection, until the step is below
+        1e-15 (1 + |w|). Works on compact arrays of the brackets still moving, shrunk only
+        when one stops, so each bracket sees the same operations as an element-wise loop;
+        the last few brackets finish in ``_newton_one``.
+        """
+        neg = np.where(rising, lo, hi)  # f'(neg) <= 0 <= f'(pos)
+        pos = np.where(rising, hi, lo)
+        x = 0.5 * (neg + pos)
+        roots = np.empty(len(x))
+        piece = np.arange(len(x))  # which bracket each working element is
+        q3dt, q3dt2, rw2 = self.q3 * self.dt, self.q3 * self.dt**2, 2.0 * self.rw
+        done = 0  # iterations so far
+        with np.errstate(divide="ignore", invalid="ignore"):
+            while done < max_iter and len(piece) >= _SCALAR_BELOW:
+                done += 1
+                phase = x * self.dt
+                c, s = np.cos(phase), np.sin(phase)
+                fx = q3dt * (beta * c - alpha * s) + rw2 * x  # f'(x)
+                np.copyto(neg, x, where=fx < 0)
+                np.copyto(pos, x, where=fx > 0)
+                newton = x - fx / (rw2 - q3dt2 * (alpha * c + beta * s))  # fx / f''(x)
+                inside = (newton > np.minimum(neg, pos)) & (newton < np.maximum(neg, pos))
+                x_new = 0.5 * (neg + pos)
+                np.copyto(x_new, newton, where=inside)
+                np.copyto(x_new, x, where=fx == 0)
+                moving = np.abs(x_new - x) > 1e-15 * (1.0 + np.abs(x))
+                if np.count_nonzero(moving) < len(x):
+                    roots[piece[~moving]] = x_new[~moving]
+                    x_new, neg, pos = x_new[moving], neg[moving], pos[moving]
+                    alpha, beta, piece = alpha[moving], beta[moving], piece[moving]
+                x = x_new
+        for j, *state in zip(piece.tolist(), x.tolist(), neg.tolist(), pos.tolist(),
+                             alpha.tolist(), beta.tolist(), strict=True):
+            roots[j] = self._newton_one(*state, max_iter - done)
+        return roots
+
+    def _newton_one(self, x: float, neg: float, pos: float, alpha: float, beta: float,
+                    max_iter: int) -> float:
+        """``stationary_points``' iteration for one bracket, from iterate x, in Python floats:
+        the same IEEE operations in the same order (np.cos and np.sin as for arrays)."""
+        q3dt, q3dt2, rw2 = self.q3 * self.dt, self.q3 * self.dt**2, 2.0 * self.rw
+        for _ in range(max_iter):
+            phase = x * self.dt
+            c, s = float(np.cos(phase)), float(np.sin(phase))
+            fx = q3dt * (beta * c - alpha * s) + rw2 * x
+            if fx < 0:
+                neg = x
+            if fx > 0:
+                pos = x
+            d2f = rw2 - q3dt2 * (alpha * c + beta * s)
+            newton = x - fx / d2f if d2f != 0 else math.nan  # numpy's +-inf: never inside
+            if fx == 0:
+                x_new = x
+            elif min(neg, pos) < newton < max(neg, pos):
+                x_new = newton
+            else:
+                x_new = 0.5 * (neg + pos)
+            if not abs(x_new - x) > 1e-15 * (1.0 + abs(x)):
+                return x_new
+            x = x_new
+        return x

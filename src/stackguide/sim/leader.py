@@ -1,0 +1,170 @@
+"""Leader trajectory generators for the data stage: random feasible controls and goal-directed
+paths steered by one distance field computed from the (fixed) target. The same field, made
+continuous and smooth (``DistanceField.smooth_sym``), is the planners' optional geodesic
+target cost.
+
+Both keep every leader state valid: the speed is capped by the largest collision-free step along
+the heading (``World.max_free_step``), so each straight Euler step stays in the free space.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from stackguide.sim.world import World
+
+# Grid offsets of the 16-neighbourhood: the 8 king moves and the 8 knight moves; the knight moves
+# make the grid distance far closer to Euclidean than 8-connectivity alone.
+_OFFSETS = np.array([(1, 0), (0, 1), (1, 1), (1, -1), (1, 2), (2, 1), (2, -1), (1, -2)])
+
+
+@dataclass(frozen=True)
+class DistanceField:
+    """Shortest free-space path length to the target on a square grid.
+
+    ``values[i, j]`` is the distance at position ``(i h, j h)``; blocked or unreachable nodes
+    hold ``blocked_value`` so interpolation near obstacles rises steeply.
+    """
+
+    values: np.ndarray  # (G, G)
+    spacing: float
+    blocked_value: float
+
+    @classmethod
+    def compute(cls, world: World, spacing: float = 0.05, clearance: float = 0.15,
+                size: float = 10.0) -> DistanceField:
+        """One Dijkstra pass from the target over nodes with clearance >= ``clearance``."""
+        n = round(size / spacing) + 1
+        ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        pts = np.stack([ii, jj], axis=-1) * spacing
+        free = world.in_box(pts) & (world.min_clearance(pts) >= clearance)
+        flat_pts, flat_free = pts.reshape(-1, 2), free.ravel()
+        i, j = ii.ravel(), jj.ravel()
+        rows, cols, costs = [], [], []
+        for di, dj in _OFFSETS:
+            i2, j2 = i + di, j + dj
+            inside = (i2 >= 0) & (i2 < n) & (j2 >= 0) & (j2 < n)
+            a, b = (i * n + j)[inside], (i2 * n + j2)[inside]
+            ok = flat_free[a] & flat_free[b]
+            for frac in (0.25, 0.5, 0.75):  # the segment between the nodes must be free too
+                mid = flat_pts[a] + frac * (flat_pts[b] - flat_pts[a])
+                ok &= world.in_box(mid) & (world.min_clearance(mid) >= clearance)
+            rows.append(a[ok])
+            cols.append(b[ok])
+            costs.append(np.full(ok.sum(), spacing * np.hypot(di, dj)))
+        graph = coo_matrix((np.concatenate(costs), (np.concatenate(rows), np.concatenate(cols))),
+                           shape=(n * n, n * n)).tocsr()
+        tx, ty = (round(c / spacing) for c in world.target)
+        if not free[tx, ty]:
+            raise ValueError(f"target {world.target} is not in the free space of the grid")
+        dist = dijkstra(graph, directed=False, indices=tx * n + ty).reshape(n, n)
+        blocked = 2.0 * float(np.nanmax(np.where(np.isfinite(dist), dist, 0.0))) + 10.0
+        return cls(np.where(np.isfinite(dist), dist, blocked), spacing, blocked)
+
+    def __call__(self, p: np.ndarray) -> np.ndarray:
+        """Bilinear interpolation at positions p (..., 2) -> (...); outside the grid: blocked."""
+        g = p / self.spacing
+        n = self.values.shape[0]
+        i0 = np.clip(np.floor(g[..., 0]).astype(int), 0, n - 2)
+        j0 = np.clip(np.floor(g[..., 1]).astype(int), 0, n - 2)
+        fx, fy = g[..., 0] - i0, g[..., 1] - j0
+        v = self.values
+        out = ((1 - fx) * (1 - fy) * v[i0, j0] + fx * (1 - fy) * v[i0 + 1, j0]
+               + (1 - fx) * fy * v[i0, j0 + 1] + fx * fy * v[i0 + 1, j0 + 1])
+        outside = (g[..., 0] < 0) | (g[..., 0] > n - 1) | (g[..., 1] < 0) | (g[..., 1] > n - 1)
+        return np.where(outside, self.blocked_value, out)
+
+    def filled(self) -> np.ndarray:
+        """The values (G, G) with each blocked node set to the value of its nearest free node
+        plus the distance to that node: continuous everywhere, so an interpolant of it has no
+        cliff at the obstacles (which the planners keep clear of by constraints anyway)."""
+        from scipy import ndimage
+
+        blocked = self.values >= self.blocked_value
+        gap, (i, j) = ndimage.distance_transform_edt(blocked, return_distances=True,
+                                                     return_indices=True)
+        return np.where(blocked, self.values[i, j] + gap * self.spacing, self.values)
+
+    def smooth_sym(self):
+        """casadi Function p (2, 1) -> (1, 1): the cubic B-spline through ``filled()``, twice
+        continuously differentiable, for gradient-based planners."""
+        import casadi as ca
+
+        grid = list(np.arange(self.values.shape[0]) * self.spacing)
+        return ca.interpolant("geodesic", "bspline", [grid, grid],
+                              self.filled().ravel(order="F"))
+
+
+@dataclass(frozen=True)
+class LeaderGenerator:
+    """Batched leader controls: random feasible, or goal-directed along the distance field.
+
+    goal-directed leaders look ``lookahead`` ahead in ``n_directions`` directions, aim at the
+    one with the smallest distance-to-target (perturbed by ``heading_noise`` radians), turn
+    toward it with gain ``turn_gain`` and drive at a per-trajectory nominal speed drawn in
+    ``speed_range``, slowed when misaligned and capped by the free step and by the target.
+    """
+
+    world: World
+    field: DistanceField
+    lookahead: float = 0.4
+    n_directions: int = 36
+    turn_gain: float = 0.8
+    heading_noise: float = 0.2
+    speed_range: tuple[float, float] = (0.6, 2.0)
+
+    def nominal_speeds(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Per-trajectory cruise speeds (n,)."""
+        return rng.uniform(*self.speed_range, size=n)
+
+    def controls(self, x: np.ndarray, goal_directed: np.ndarray, cruise: np.ndarray,
+                 rng: np.random.Generator) -> np.ndarray:
+        """Controls (B, 2) for leaders at states x (B, 4); goal_directed, cruise: (B,)."""
+        w_world = self.world
+        v_free = w_world.max_free_step(x[:, :2], w_world.dt * x[:, 2:], w_world.v_max)
+        # random feasible controls (drawn for every row so the random stream is fixed)
+        v_rand = rng.uniform(0.0, 1.0, len(x)) * v_free
+        w_rand = rng.uniform(-w_world.w_max, w_world.w_max, len(x))
+        noise = rng.normal(0.0, self.heading_noise, len(x))
+        # goal-directed: the look-ahead direction that descends the distance field most
+        angles = np.linspace(-np.pi, np.pi, self.n_directions, endpoint=False)
+        dirs = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # (K, 2)
+        probe = x[:, None, :2] + self.lookahead * dirs[None]
+        best = np.argmin(self.field(probe), axis=1)
+        desired = angles[best] + noise
+        heading = np.arctan2(x[:, 3], x[:, 2])
+        err = np.angle(np.exp(1j * (desired - heading)))
+        w_goal = np.clip(self.turn_gain * err / w_world.dt, -w_world.w_max, w_world.w_max)
+        to_target = w_world.distance_to_target(x[:, :2])
+        v_goal = cruise * np.clip(np.cos(err), 0.0, None) ** 2
+        v_goal = np.minimum(np.minimum(v_goal, to_target / w_world.dt), v_free)
+        return np.where(goal_directed[:, None], np.stack([v_goal, w_goal], -1),
+                        np.stack([v_rand, w_rand], -1))
+
+
+def sample_valid_positions(world: World, n: int, rng: np.random.Generator,
+                           centre: np.ndarray | None = None, half_width: float | None = None,
+                           max_rounds: int = 1000) -> np.ndarray:
+    """n valid positions (n, 2), uniform over the box or over squares around ``centre`` (n, 2).
+
+    Rejection sampling in rounds over the rows still missing, so the result depends only on the
+    seed. Raises if some square holds no valid position after ``max_rounds`` rounds.
+    """
+    out = np.full((n, 2), np.nan)
+    todo = np.arange(n)
+    for _ in range(max_rounds):
+        if centre is None:
+            cand = rng.uniform(world.lower, world.upper, size=(len(todo), 2))
+        else:
+            cand = centre[todo] + rng.uniform(-half_width, half_width, size=(len(todo), 2))
+        ok = world.is_valid(cand)
+        out[todo[ok]] = cand[ok]
+        todo = todo[~ok]
+        if not len(todo):
+            return out
+    raise RuntimeError(f"{len(todo)} start squares hold no valid position after {max_rounds} "
+                       "rounds of rejection sampling")
