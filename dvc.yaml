@@ -248,12 +248,13 @@ stages:
   random_starts:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/random_starts.py starts.count=${study.starts}
+      python stages/study.py --config-name random_starts starts.count=${study.starts}
       spread.seeds=[${study.spread_seeds}] spread.starts=${study.spread_starts}
       models.dir=${profile.out}/models models.n=${guide.n} models.seed=${guide.seed}
       out=${profile.out}/runs/random_starts
     deps:
-      - stages/random_starts.py
+      - stages/study.py
+      - conf/study_base.yaml
       - src/stackguide/__init__.py
       - src/stackguide/base
       - src/stackguide/sim
@@ -295,11 +296,12 @@ stages:
   random_starts_geodesic:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/random_starts.py --config-name random_starts_geodesic
+      python stages/study.py --config-name random_starts_geodesic
       starts.count=${study.starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_geodesic
     deps:
-      - stages/random_starts.py
+      - stages/study.py
+      - conf/study_base.yaml
       - src/stackguide/__init__.py
       - src/stackguide/base
       - src/stackguide/sim
@@ -339,12 +341,13 @@ stages:
   random_starts_lead:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/random_starts.py --config-name random_starts_lead
+      python stages/study.py --config-name random_starts_lead
       starts.count=${study.starts} spread.seeds=[${study.spread_seeds}]
       spread.starts=${study.spread_starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_lead
     deps: &lead_study_deps
-      - stages/random_starts.py
+      - stages/study.py
+      - conf/study_base.yaml
       - src/stackguide/__init__.py
       - src/stackguide/base
       - src/stackguide/sim
@@ -387,7 +390,7 @@ stages:
   random_starts_lead_paper_like:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/random_starts.py --config-name random_starts_lead_paper_like
+      python stages/study.py --config-name random_starts_lead_paper_like
       starts.count=${study.starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_lead_paper_like
     deps: *lead_study_deps
@@ -411,10 +414,11 @@ stages:
   no_guidance:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/no_guidance.py starts.count=${study.starts}
+      python stages/study.py --config-name no_guidance starts.count=${study.starts}
       out=${profile.out}/runs/no_guidance
     deps:
-      - stages/no_guidance.py
+      - stages/study.py
+      - conf/study_base.yaml
       - src/stackguide/__init__.py
       - src/stackguide/base
       - src/stackguide/sim
@@ -447,11 +451,12 @@ stages:
   robustness:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/robustness.py starts.count=${study.robustness_starts}
+      python stages/study.py --config-name robustness starts.count=${study.robustness_starts}
       models.dir=${profile.out}/models models.n=${guide.n} models.seed=${guide.seed}
       out=${profile.out}/runs/robustness
     deps:
-      - stages/robustness.py
+      - stages/study.py
+      - conf/study_base.yaml
       - src/stackguide/__init__.py
       - src/stackguide/base
       - src/stackguide/sim
@@ -491,11 +496,12 @@ stages:
   robustness_lead:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/robustness.py --config-name robustness_lead
+      python stages/study.py --config-name robustness_lead
       starts.count=${study.robustness_starts} models.dir=${profile.out}/models
       models.n=${guide.n} models.seed=${guide.seed} out=${profile.out}/runs/robustness_lead
     deps:
-      - stages/robustness.py
+      - stages/study.py
+      - conf/study_base.yaml
       - src/stackguide/__init__.py
       - src/stackguide/base
       - src/stackguide/sim

@@ -3,11 +3,7 @@
 # start, or his position observed with Gaussian noise; the leader keeps the nominal models. The
 # draws are paired: every planner meets the same follower and noise seed on the same start.
 defaults:
-  - robustness_schema
-  - common
-  - world: paper
-  - follower: paper
-  - leader: paper
+  - study_base
   - planner@planners.koopman: koopman
   - planner@planners.model_based: model_based
   - _self_
@@ -18,14 +14,10 @@ name: robustness
 planners:
   model_based:
     solver: {name: ipopt, fallback: ""}
-starts: {kind: hard, count: 50, seed: 0, leader_radius: 2.0, min_goal_distance: 2.0}
+starts: {count: 50}
 conditions:
   - {name: nominal}            # the same 50 starts with the nominal follower, for comparison
   - {name: weights, weight_range: [0.7, 1.3]}
   - {name: noise_0.02, noise: 0.02}
   - {name: noise_0.05, noise: 0.05}
-models: {dir: models, n: 10000, seed: 0}
-guidance: {max_steps: 150, reach_radius: 0.5}
-seed: 0
-workers: 2
 out: runs/robustness

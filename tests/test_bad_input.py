@@ -12,7 +12,6 @@ import json
 import os
 import pickle
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +30,7 @@ from stackguide.models.base import ModelFileError
 from stackguide.pipeline import cli, training
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World
+from stages import stage_argv
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMAS = {"generate": GenerateConfig, "evaluate": EvaluateConfig, "guide": GuideConfig,
@@ -277,7 +277,7 @@ def test_a_pickle_as_model_weights_is_refused_and_never_unpickled(model_dir, tmp
 # ---------------------------------------------------------------- through the stages
 def stage(name, *overrides, cwd):
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    return subprocess.run([sys.executable, str(ROOT / "stages" / f"{name}.py"), *overrides],
+    return subprocess.run([*stage_argv(name), *overrides],
                           cwd=cwd, capture_output=True, text=True, env=env, timeout=300)
 
 

@@ -9,7 +9,6 @@ import json
 import math
 import os
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -36,6 +35,7 @@ from stackguide.control.planners import FixedControls, LeaderSpec
 from stackguide.pipeline.studies import run_stage
 from stackguide.sim.config import ObstacleConfig, WorldConfig
 from stackguide.sim.world import World, heading_state
+from stages import stage_argv
 
 ROOT = Path(__file__).resolve().parents[1]
 W = World()
@@ -175,8 +175,8 @@ def test_the_stage_stops_an_impossible_draw_on_one_line(tmp_path):
     stage: exit status 2, one line, nothing written, no tracked run."""
     out = tmp_path / "runs" / "no_guidance"
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    res = subprocess.run([sys.executable, str(ROOT / "stages" / "no_guidance.py"),
-                          "starts.min_goal_distance=12.55", "starts.count=10", f"out={out}"],
+    res = subprocess.run([*stage_argv("no_guidance"), "starts.min_goal_distance=12.55",
+                          "starts.count=10", f"out={out}"],
                          cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 2, res.stderr
     assert res.stderr.strip() == (

@@ -19,6 +19,7 @@ import pytest
 from stackguide.base import interrupts
 from stackguide.base import io as sio
 from stackguide.control.ocp import HorizonNLP, HorizonSolver, SolverSpec
+from stages import stage_argv
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -127,7 +128,7 @@ def test_generate_fails_cleanly_on_unwritable_outputs(tmp_path, out, message):
 def start_stage(name, tmp_path, *overrides):
     """A stage in its own process group (its joblib workers too), stderr piped."""
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    return subprocess.Popen([sys.executable, str(ROOT / "stages" / f"{name}.py"), *overrides],
+    return subprocess.Popen([*stage_argv(name), *overrides],
                             cwd=tmp_path, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL,
                             text=True, env=env, start_new_session=True)
 

@@ -45,6 +45,7 @@ def schemas():
     training.register_configs()
     for name, schema in SCHEMAS.items():
         ConfigStore.instance().store(name=f"{name}_schema", node=schema)
+    ConfigStore.instance().store(name="study_schema", node=StudyConfig)  # as stages/study.py
 
 
 def state(folder: Path) -> dict[str, object]:

@@ -48,43 +48,65 @@ EXIT_TERMINATED = 143
 USER_ERRORS = (ConfigError, StageError, OutputError, DataFileError, SplitError, ModelFileError)
 
 
-def stage_main(name: str, schema: type, task: Callable[[Any], Any]) -> Callable[[], Any]:
-    """Entry point running ``task(validated_config)`` for the primary config ``conf/<name>.yaml``.
+def stage_main(name: str, schema: type, task: Callable[[Any], Any],
+               config: str | None = None) -> Callable[[], Any]:
+    """Entry point running ``task(validated_config)`` for the primary config ``conf/<config>.yaml``
+    (``config`` defaults to ``name``; Hydra's ``--config-name`` chooses another).
 
-    ``schema`` is the dataclass of the whole config; ``task`` receives an instance of it.
+    ``schema`` is the dataclass of the whole config, stored as ``<name>_schema`` for the YAML
+    defaults lists; ``task`` receives an instance of it.
     """
+    default = config or name
     ConfigStore.instance().store(name=f"{name}_schema", node=schema)
 
-    @hydra.main(config_path=str(CONF_DIR), config_name=name, version_base="1.3")
+    @hydra.main(config_path=str(CONF_DIR), config_name=default, version_base="1.3")
     def _hydra_entry(cfg: DictConfig) -> Any:
         install_signal_handlers()  # again: a launcher's worker process runs only this
         try:
             return task(to_validated(cfg, schema))
         except Exception as err:
             if isinstance(err, USER_ERRORS):  # e.g. a damaged model file, in any stage
-                fail(name, err)
+                fail(config_name(sys.argv[1:], default)[0], err)
             raise
 
     def entry() -> Any:
         args = sys.argv[1:]
+        config, rest = config_name(args, default)
         install_signal_handlers()
         try:
-            if not any(a.startswith("-") and a not in ("-m", "--multirun") for a in args):
+            if not any(a.startswith("-") and a not in ("-m", "--multirun") for a in rest):
                 try:
-                    preflight(name, schema, [a for a in args if a not in ("-m", "--multirun")])
+                    preflight(config, schema, [a for a in rest if a not in ("-m", "--multirun")])
                 except USER_ERRORS as err:
-                    fail(name, err)
+                    fail(config, err)
             if "-m" in args or "--multirun" in args:
                 ensure_store()  # before parallel jobs (joblib, submitit) race to create it
             return _hydra_entry()
         except KeyboardInterrupt:
-            print(f"error: {name}: interrupted; outputs not written", file=sys.stderr)
+            print(f"error: {config}: interrupted; outputs not written", file=sys.stderr)
             sys.exit(EXIT_INTERRUPTED)
         except Terminated:
-            print(f"error: {name}: terminated; outputs not written", file=sys.stderr)
+            print(f"error: {config}: terminated; outputs not written", file=sys.stderr)
             sys.exit(EXIT_TERMINATED)
 
     return entry
+
+
+def config_name(args: list[str], default: str) -> tuple[str, list[str]]:
+    """The primary config that Hydra's ``--config-name X`` (``-cn X``, ``--config-name=X``)
+    selects, else ``default``, and the other arguments. Stages report errors under it."""
+    rest, name, i = [], default, 0
+    while i < len(args):
+        a = args[i]
+        if a in ("--config-name", "-cn") and i + 1 < len(args):
+            name, i = args[i + 1], i + 2
+            continue
+        if a.startswith("--config-name="):
+            name = a.split("=", 1)[1]
+        else:
+            rest.append(a)
+        i += 1
+    return name, rest
 
 
 def fail(stage: str, err: BaseException) -> None:
