@@ -10,13 +10,15 @@ from stackguide.world import World, heading_state
 
 @pytest.fixture(autouse=True)
 def isolated_mlflow(tmp_path, monkeypatch):
-    """Point MLflow at a per-test SQLite file and artifact folder; never the project's store."""
+    """Point MLflow at a per-test SQLite file and artifact folder, never the project's store;
+    the jit cache at a per-test folder."""
     import mlflow
 
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
     monkeypatch.setenv("STACKGUIDE_ARTIFACT_ROOT", str(tmp_path / "mlartifacts"))
     monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setenv("STACKGUIDE_JIT_CACHE", str(tmp_path / "jit-cache"))  # not ~/.cache
     # mlflow.set_tracking_uri (called by in-process helpers) outlives the environment
     # variable: without this, a later test's fluent calls would read an earlier test's store
     mlflow.set_tracking_uri(uri)

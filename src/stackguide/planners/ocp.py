@@ -31,7 +31,6 @@ import functools
 import logging
 import os
 import sys
-import tempfile
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -42,6 +41,7 @@ import casadi as ca
 import numpy as np
 
 from stackguide.interrupts import raise_if_interrupted
+from stackguide.planners import jit_cache
 from stackguide.planners.shapes import smooth_clearance_sym
 from stackguide.world import World
 
@@ -264,22 +264,24 @@ def solver_options(spec: SolverSpec, nlp: HorizonNLP) -> tuple[str, dict]:
 
 
 class HorizonSolver:
-    """An NLP compiled once; called with parameters and a warm start."""
+    """An NLP built once; called with parameters and a warm start. With ``spec.jit`` the
+    compiled solver comes from the jit cache (``planners.jit_cache``) when it holds the problem
+    (``cache_hit``), else it is compiled and stored there."""
 
     def __init__(self, nlp: HorizonNLP, spec: SolverSpec, name: str):
         plugin, opts = solver_options(spec, nlp)
+        problem = {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}
         start = time.perf_counter()
-        # qpOASES prints its licence banner on construction; jit writes C sources and
-        # libraries to the working folder: build in a scratch folder deleted afterwards (the
-        # compiled library is loaded by then)
-        with _c_stdout_silenced(), tempfile.TemporaryDirectory(prefix="stackguide-jit-") as tmp, \
-                contextlib.chdir(tmp):
-            self._solver = ca.nlpsol(name, plugin,
-                                     {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
+        with _c_stdout_silenced():  # qpOASES prints its licence banner on construction
+            if spec.jit:
+                self._solver, self.cache_hit = jit_cache.nlpsol(name, plugin, problem, opts,
+                                                                jit_cache.cache_dir())
+            else:
+                self._solver, self.cache_hit = ca.nlpsol(name, plugin, problem, opts), False
         self.build_seconds = time.perf_counter() - start
         self.nlp, self.spec = nlp, spec
-        log.debug("built %s with %s (jit %s) in %.2f s", name, spec.name, spec.jit,
-                  self.build_seconds)
+        log.debug("built %s with %s (jit %s, cached %s) in %.2f s", name, spec.name, spec.jit,
+                  self.cache_hit, self.build_seconds)
 
     def __call__(self, p: np.ndarray, x0: np.ndarray, lam_x0: np.ndarray,
                  lam_g0: np.ndarray) -> SolveResult:

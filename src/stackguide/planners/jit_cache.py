@@ -1,0 +1,116 @@
+"""casadi's jit, compiled once per problem: jit-compiled NLP solvers cached on disk.
+
+An entry is two files in the cache folder (``cache_dir()``): ``jit_<key>_<token>.so``, the shared
+library casadi's jit compiled from the solver's generated C code, and ``<key>.casadi``, the
+solver serialized with ``jit_serialize="link"``, which names that library by its absolute path.
+A hit is one ``casadi.Function.load`` (casadi dlopens the library; no compiler runs). The key
+hashes everything the compiled code and the solver depend on: the NLP's expressions (the
+serialized casadi Function of x, p -> f, g), the solver plugin, its name and options (compiler
+flags included; Function-valued options serialized), the casadi version and the machine.
+
+A miss compiles into a library of its own (random token), then writes the entry's ``.casadi``
+under a temporary name and renames it into place (``os.replace``): processes that compile the
+same key at once each leave a complete entry, the last rename wins. An entry that fails to load
+(truncated, its library gone) is compiled again and replaced. An unwritable cache folder
+compiles in a scratch folder, as without a cache. Clear the cache by deleting the folder.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import logging
+import os
+import platform
+import secrets
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+log = logging.getLogger(__name__)
+
+CACHE_ENV = "STACKGUIDE_JIT_CACHE"
+FORMAT = "1"  # bump when the entry layout changes
+
+
+def cache_dir() -> Path:
+    """``$STACKGUIDE_JIT_CACHE``, else ``$XDG_CACHE_HOME/stackguide/casadi-jit`` (default
+    ``~/.cache``); absolute, since an entry names its library by its path."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV]).expanduser().resolve()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base).expanduser().resolve() / "stackguide" / "casadi-jit"
+
+
+def problem_key(name: str, plugin: str, problem: dict, opts: dict) -> str:
+    """Hex digest (32) of what determines the compiled solver; ``problem`` holds x, p, f, g."""
+    nlp = ca.Function("nlp", [problem["x"], problem["p"]], [problem["f"], problem["g"]])
+    digest = hashlib.sha256()
+    for part in (FORMAT, ca.__version__, platform.machine(), name, plugin,
+                 json.dumps(opts, sort_keys=True, default=_serialized), nlp.serialize()):
+        digest.update(part.encode())
+        digest.update(b"\0")
+    return digest.hexdigest()[:32]
+
+
+def _serialized(value):
+    if isinstance(value, ca.Function):
+        return value.serialize()
+    raise TypeError(f"cannot hash option value {value!r}")
+
+
+def nlpsol(name: str, plugin: str, problem: dict, opts: dict,
+           cache: Path | None) -> tuple[ca.Function, bool]:
+    """``casadi.nlpsol(name, plugin, problem, opts)`` with jit options in ``opts``, from
+    ``cache`` when it holds the problem, else compiled (and stored there unless ``cache`` is
+    None). Returns the solver and whether it came from the cache."""
+    if cache is None:
+        return _compile(name, plugin, problem, opts), False
+    key = problem_key(name, plugin, problem, opts)
+    entry = cache / f"{key}.casadi"
+    if entry.exists():
+        try:
+            with _scratch():  # loading writes an empty jit_tmp*.c to the working folder
+                return ca.Function.load(str(entry)), True
+        except RuntimeError as err:
+            log.warning("jit cache: %s does not load (%s); compiling again", entry,
+                        str(err).splitlines()[0])
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        writable = os.access(cache, os.W_OK | os.X_OK)
+    except OSError:
+        writable = False
+    if not writable:
+        log.warning("jit cache: %s is not writable; compiling without it", cache)
+        return _compile(name, plugin, problem, opts), False
+    token = f"jit_{key}_{secrets.token_hex(4)}"  # jit_name: a C identifier
+    library = {"directory": f"{cache}{os.sep}", "name": token, "temp_suffix": False,
+               "cleanup": False}
+    solver = _compile(name, plugin, problem, opts | {
+        "jit_name": token, "jit_temp_suffix": False, "jit_serialize": "link",
+        "jit_options": opts.get("jit_options", {}) | library})
+    (cache / f"{token}.o").unlink(missing_ok=True)
+    partial = cache / f"{token}.casadi.tmp"
+    try:
+        solver.save(str(partial))
+        os.replace(partial, entry)
+    except (OSError, RuntimeError) as err:
+        log.warning("jit cache: %s not stored (%s)", entry, str(err).splitlines()[0])
+        partial.unlink(missing_ok=True)
+        return solver, False
+    log.info("jit cache: compiled %s into %s", name, entry)
+    return solver, False
+
+
+def _compile(name: str, plugin: str, problem: dict, opts: dict) -> ca.Function:
+    with _scratch():  # jit writes its C sources to the working folder
+        return ca.nlpsol(name, plugin, problem, opts)
+
+
+@contextlib.contextmanager
+def _scratch():
+    """Run the block in a temporary working folder, deleted afterwards."""
+    with tempfile.TemporaryDirectory(prefix="stackguide-jit-") as tmp, contextlib.chdir(tmp):
+        yield
