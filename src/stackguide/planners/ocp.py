@@ -20,7 +20,9 @@ meets them to solver tolerance is valid under the exact clearance.
 
 Each problem is built once as a parametric casadi NLP (decision variables laid out step by
 step, see :class:`HorizonNLP`) and solved at every step warm-started from the previous solution
-shifted by one step, primal and dual. Solver candidates are named in ``SOLVERS``.
+shifted by one step, primal and dual. Solver candidates are named in ``SOLVERS``. A solver
+compiled with casadi's jit is compiled once per problem and loaded from the jit cache
+afterwards (``planners.jit_cache``).
 """
 
 from __future__ import annotations
