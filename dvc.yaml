@@ -25,69 +25,42 @@ stages:
     outs:
       - ${profile.out}/data/interactions.npz
 
-  # One cell per learner x N; its seeds run as one Hydra multirun (2 parallel jobs of one
-  # torch thread). A cell depends on its own learner's config and module only, so editing
-  # conf/learner/nn.yaml reruns the nn cells and nothing else.
+  # One cell per learner: its data sizes and seeds run as one Hydra multirun (2 parallel jobs
+  # of one torch thread each), into models/<learner>/n<N>/s<seed>. koopman_paper is the authors'
+  # Koopman protocol (1000 epochs), the reference for the fast preset, at one size. A cell
+  # depends on its own learner's config only, so editing conf/learner/nn.yaml reruns the nn cell.
   train:
-    wdir: ${profile.wdir}
-    matrix:
-      learner: ${train.learners}
-      n: ${train.sizes}
-    cmd: >-
-      python stages/train.py -m hydra/launcher=joblib learner=${item.learner}
-      train.n=${item.n} seed=${train.seeds} models_dir=${profile.out}/models
-      data.path=${profile.out}/data/interactions.npz
-    deps:
-      - stages/train.py
-      - src/stackguide/__init__.py
-      - src/stackguide/base
-      - src/stackguide/sim
-      - src/stackguide/data
-      - src/stackguide/models
-      - src/stackguide/pipeline/__init__.py
-      - src/stackguide/pipeline/cli.py
-      - src/stackguide/pipeline/tracking.py
-      - src/stackguide/pipeline/training.py
-      - conf/train.yaml
-      - conf/common.yaml
-      - conf/hydra
-      - conf/learner/${item.learner}.yaml
-      - ${profile.out}/data/interactions.npz
-    params:
-      - ${profile.params}:
-          - train.seeds
-    outs:
-      - ${profile.out}/models/${item.learner}/n${item.n}
-
-  # The authors' Koopman protocol at full size, as the reference for the fast preset.
-  train_koopman_paper:
-    wdir: ${profile.wdir}
-    cmd: >-
-      python stages/train.py -m hydra/launcher=joblib learner=koopman_paper
-      train.n=${train.ablation_n} seed=${train.ablation_seeds} models_dir=${profile.out}/models
-      data.path=${profile.out}/data/interactions.npz
-    deps:
-      - stages/train.py
-      - src/stackguide/__init__.py
-      - src/stackguide/base
-      - src/stackguide/sim
-      - src/stackguide/data
-      - src/stackguide/models
-      - src/stackguide/pipeline/__init__.py
-      - src/stackguide/pipeline/cli.py
-      - src/stackguide/pipeline/tracking.py
-      - src/stackguide/pipeline/training.py
-      - conf/train.yaml
-      - conf/common.yaml
-      - conf/hydra
-      - conf/learner/koopman_paper.yaml
-      - ${profile.out}/data/interactions.npz
-    params:
-      - ${profile.params}:
-          - train.ablation_seeds
-          - train.ablation_n
-    outs:
-      - ${profile.out}/models/koopman_paper/n${train.ablation_n}
+    foreach:
+      koopman: {learner: koopman, sizes: "${train.sizes}", seeds: "${train.seeds}"}
+      nn: {learner: nn, sizes: "${train.sizes}", seeds: "${train.seeds}"}
+      dmd: {learner: dmd, sizes: "${train.sizes}", seeds: "${train.seeds}"}
+      edmdc: {learner: edmdc, sizes: "${train.sizes}", seeds: "${train.seeds}"}
+      koopman_paper: {learner: koopman_paper, sizes: "${train.ablation_n}",
+                      seeds: "${train.ablation_seeds}"}
+    do:
+      wdir: ${profile.wdir}
+      cmd: >-
+        python stages/train.py -m hydra/launcher=joblib learner=${item.learner}
+        train.n=${item.sizes} seed=${item.seeds} models_dir=${profile.out}/models
+        data.path=${profile.out}/data/interactions.npz
+      deps:
+        - stages/train.py
+        - src/stackguide/__init__.py
+        - src/stackguide/base
+        - src/stackguide/sim
+        - src/stackguide/data
+        - src/stackguide/models
+        - src/stackguide/pipeline/__init__.py
+        - src/stackguide/pipeline/cli.py
+        - src/stackguide/pipeline/tracking.py
+        - src/stackguide/pipeline/training.py
+        - conf/train.yaml
+        - conf/common.yaml
+        - conf/hydra
+        - conf/learner/${item.learner}.yaml
+        - ${profile.out}/data/interactions.npz
+      outs:
+        - ${profile.out}/models/${item.learner}
 
   table1:
     wdir: ${profile.wdir}
@@ -110,22 +83,22 @@ stages:
       - ${profile.out}/reports/tables/spectrum.csv:
           cache: false
 
-  # Guidance of the true follower: one cell per planner, start and leader problem (`paper`;
+  # Guidance of the true follower: one cell per planner and leader problem (`paper`;
   # `geodesic`: ours, the target term measured along the shortest free path; `lead`: ours, the
-  # search over lead policies scored by the follower's progress). The learned
-  # planners and the model-based baseline are two matrix stages only because their
-  # dependencies differ (the learned ones depend on their trained models; DVC cannot vary a
-  # dependency list by item).
+  # search over lead policies scored by the follower's progress), its starts A, B, C run one
+  # after the other as one Hydra multirun (so planning times are measured on a quiet core),
+  # into runs/guide/<leader>/<planner>/<start>. The learned planners and the model-based
+  # baseline are two matrix stages only because their dependencies differ (the learned ones
+  # depend on their trained models; DVC cannot vary a dependency list by item).
   guide:
     wdir: ${profile.wdir}
     matrix:
       planner: ${guide.learned}
-      start: ${guide.starts}
       leader: ${guide.leaders}
     cmd: >-
-      python stages/guide.py planner=${item.planner} start=${item.start} leader=${item.leader}
-      model.path=${profile.out}/models/${item.planner}/n${guide.n}/s${guide.seed}
-      out=${profile.out}/runs/guide/${item.leader}/${item.planner}/${item.start}
+      python stages/guide.py -m planner=${item.planner} leader=${item.leader}
+      start=${guide.starts} model.path=${profile.out}/models/${item.planner}/n${guide.n}/s${guide.seed}
+      'out=${profile.out}/runs/guide/${item.leader}/${item.planner}/\${start.name}'
     deps:
       - stages/guide.py
       - src/stackguide/__init__.py
@@ -139,26 +112,27 @@ stages:
       - src/stackguide/pipeline/cli.py
       - src/stackguide/pipeline/tracking.py
       - conf/guide.yaml
+      - conf/common.yaml
       - conf/world
       - conf/follower
       - conf/leader
       - conf/planner/${item.planner}.yaml
-      - conf/start/${item.start}.yaml
+      - conf/start
       - ${profile.out}/models/${item.planner}/n${guide.n}
     params:
       - ${profile.params}:
           - guide.n
           - guide.seed
+          - guide.starts
     outs:
-      - ${profile.out}/runs/guide/${item.leader}/${item.planner}/${item.start}
+      - ${profile.out}/runs/guide/${item.leader}/${item.planner}
   guide_model_based:
     wdir: ${profile.wdir}
     matrix:
-      start: ${guide.starts}
       leader: ${guide.leaders}
     cmd: >-
-      python stages/guide.py planner=model_based start=${item.start} leader=${item.leader}
-      out=${profile.out}/runs/guide/${item.leader}/model_based/${item.start}
+      python stages/guide.py -m planner=model_based leader=${item.leader} start=${guide.starts}
+      'out=${profile.out}/runs/guide/${item.leader}/model_based/\${start.name}'
     deps:
       - stages/guide.py
       - src/stackguide/__init__.py
@@ -172,13 +146,17 @@ stages:
       - src/stackguide/pipeline/cli.py
       - src/stackguide/pipeline/tracking.py
       - conf/guide.yaml
+      - conf/common.yaml
       - conf/world
       - conf/follower
       - conf/leader
       - conf/planner/model_based.yaml
-      - conf/start/${item.start}.yaml
+      - conf/start
+    params:
+      - ${profile.params}:
+          - guide.starts
     outs:
-      - ${profile.out}/runs/guide/${item.leader}/model_based/${item.start}
+      - ${profile.out}/runs/guide/${item.leader}/model_based
   # Open-loop prediction errors of every trained model on the fixed held-out 20%.
   evaluate:
     wdir: ${profile.wdir}

@@ -11,8 +11,8 @@ data:
   length: 30      # steps per trajectory (S)
   seed: 0
 train:
-  learners: [koopman, nn, dmd, edmdc]   # one DVC cell per learner x size
-  sizes: [2500, 5000, 7500, 10000]      # data size N (trains on 0.8 N, tests on the fixed 20%)
+  sizes: 2500,5000,7500,10000           # data sizes N, a Hydra sweep in each learner's cell
+                                        # (trains on 0.8 N, tests on the fixed 20%)
   seeds: 0,1,2,3,4,5,6,7,8,9            # a Hydra sweep: the seeds of one cell, in one process
   ablation_n: 10000                     # koopman_paper (the authors' protocol) at this N,
   ablation_seeds: 0                     # with these seeds: one 1000-epoch run (~7 min) in the
@@ -20,7 +20,7 @@ train:
                                         # setting 0,1,2) for a spread (docs/results.md)
 guide:
   learned: [koopman, nn, dmd, edmdc]   # planners with a learned model: models/<learner>/n<n>/s<seed>
-  starts: [A, B, C]                   # conf/start/<name>.yaml
+  starts: A,B,C                       # conf/start/<name>.yaml, a Hydra sweep: one process
   leaders: [paper, geodesic, lead]    # conf/leader/<name>.yaml: the paper's problem, and two of ours
   n: 10000
   seed: 0

@@ -11,14 +11,13 @@ data:
   length: 30
   seed: 0
 train:
-  learners: [koopman, nn, dmd, edmdc]
-  sizes: [1000]
+  sizes: 1000
   seeds: 0,1
   ablation_n: 1000
   ablation_seeds: 0
 guide:
   learned: [koopman, nn, dmd, edmdc]
-  starts: [A, B, C]
+  starts: A,B,C
   leaders: [paper, geodesic, lead]
   n: 1000
   seed: 0

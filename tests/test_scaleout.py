@@ -258,13 +258,13 @@ def tracked_runs() -> dict[str, int]:
             for e in client.search_experiments() if e.name != "Default"}
 
 
-def shrink_study(params: Path, learners=("dmd",)) -> None:
+def shrink_study(params: Path) -> None:
     """params.yaml of a clone at toy scale: 60 trajectories, cells of one seed at N = 40."""
     import yaml
 
     p = yaml.safe_load(params.read_text())
     p["data"].update(n=60, length=10)
-    p["train"].update(learners=list(learners), sizes=[40], seeds="0")
+    p["train"].update(sizes="40", seeds="0")
     params.write_text(yaml.safe_dump(p, sort_keys=False))
 
 
@@ -274,7 +274,7 @@ def test_a_second_clone_pulls_data_and_models_from_a_dvc_remote_instead_of_recom
     # Only the top-level pipeline's generate and one train cell: quick/dvc.yaml's outputs (its
     # dvc.lock is committed) are in no remote, so a bare `dvc pull` would fail on them.
     a, b, remote = tmp_path / "a", tmp_path / "b", tmp_path / "remote"
-    targets = "generate train@dmd-40"
+    targets = "generate train@dmd"
     sh(f"git clone -q {ROOT} {a}", tmp_path)
     sh("git config user.email t@t && git config user.name t", a)
     shrink_study(a / "params.yaml")
@@ -303,8 +303,8 @@ def test_a_second_clone_pulls_data_and_models_from_a_dvc_remote_instead_of_recom
 def test_a_killed_repro_resumes_without_redoing_finished_cells(tmp_path):
     a = tmp_path / "a"
     sh(f"git clone -q {ROOT} {a}", tmp_path)
-    shrink_study(a / "params.yaml", learners=("dmd", "edmdc"))
-    targets = "generate train@dmd-40 train@edmdc-40"
+    shrink_study(a / "params.yaml")
+    targets = "generate train@dmd train@edmdc"
     env = {**os.environ, "PATH": f"{BIN}:{os.environ['PATH']}", "PYTHONPATH": str(a / "src"),
            "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen([str(BIN / "dvc"), "repro", *targets.split()], cwd=a, env=env,
@@ -315,10 +315,10 @@ def test_a_killed_repro_resumes_without_redoing_finished_cells(tmp_path):
         line = proc.stdout.readline()
         assert line, seen
         seen += line
-        started += re.findall(r"Running stage '(train@\w+-40)'", line)
+        started += re.findall(r"Running stage '(train@\w+)'", line)
     os.killpg(proc.pid, signal.SIGKILL)  # dvc and the stage it runs, at once
     proc.wait(timeout=30)  # reaped: dvc's lock names a PID that no longer exists
-    done, killed = (s.split("@")[1].split("-")[0] for s in started)
+    done, killed = (s.split("@")[1] for s in started)
     model = a / "models" / done / "n40" / "s0" / "model.safetensors"
     first = model.read_bytes()
     assert not (a / "models" / killed / "n40" / "s0").exists()
