@@ -15,7 +15,8 @@ LAYERS = ("base", "sim", "data", "models", "control", "analysis", "plots", "repo
 def stages() -> list[tuple[str, str, list[str]]]:
     """(stage name, command, deps) for every stage of dvc.yaml."""
     spec = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
-    return [(name, s["cmd"], s.get("deps", [])) for name, s in spec.items()]
+    bodies = {name: s.get("do", s) for name, s in spec.items()}  # foreach stages: in `do`
+    return [(name, s["cmd"], s.get("deps", [])) for name, s in bodies.items()]
 
 
 def covered(path: Path, deps: list[str]) -> bool:
