@@ -117,6 +117,7 @@ stages:
       - conf/follower
       - conf/leader
       - conf/planner/${item.planner}.yaml
+      - conf/planner_base
       - conf/start
       - ${profile.out}/models/${item.planner}/n${guide.n}
     params:
@@ -249,6 +250,7 @@ stages:
       - conf/follower
       - conf/leader
       - conf/planner
+      - conf/planner_base
       - ${profile.out}/models/koopman/n${guide.n}
       - ${profile.out}/models/nn/n${guide.n}
       - ${profile.out}/models/dmd/n${guide.n}
@@ -296,6 +298,7 @@ stages:
       - conf/follower
       - conf/leader
       - conf/planner
+      - conf/planner_base
       - ${profile.out}/models/koopman/n${guide.n}
     params:
       - ${profile.params}:
@@ -344,6 +347,7 @@ stages:
       - conf/follower
       - conf/leader
       - conf/planner
+      - conf/planner_base
       - ${profile.out}/models/koopman/n${guide.n}
       - ${profile.out}/models/nn/n${guide.n}
       - ${profile.out}/models/dmd/n${guide.n}

@@ -1,10 +1,6 @@
 # Learned-model planner (paper eq. 10) with the dmd model at model.path.
+defaults:
+  - /planner_base/learned@_here_
+  - _self_
 name: dmd
-kind: learned
 learner: dmd
-solver:
-  name: sqp_qpoases     # chosen by benchmarks/bench_planners.py (docs/results.md)
-  jit: true
-  max_iter: 100
-  tol: 1.0e-6
-  fallback: ipopt       # retries a failed solve from the same warm start (not jitted)
