@@ -113,16 +113,17 @@ class LeaderConfig:
 
     name: str = "paper"
     problem: str = "horizon"
-    horizon: int = 5
-    q_follower: list[float] = field(default_factory=lambda: [2.0, 2.0])
-    r: list[float] = field(default_factory=lambda: [2.0, 1.0])
-    q_target_near: list[float] = field(default_factory=lambda: [1.0, 1.0])
-    q_target_far: list[float] = field(default_factory=lambda: [0.1, 0.1])
-    switch_distance: float = 1.0
-    stand_in_order: int = 16
-    safety_margin: float = 1e-3
-    target_cost: str = "euclidean"
-    field_spacing: float = 0.1
+    # the problem's defaults are LeaderSpec's (one place); lists here, as Hydra sets them
+    horizon: int = LeaderSpec.horizon
+    q_follower: list[float] = field(default_factory=lambda: list(LeaderSpec.q_follower))
+    r: list[float] = field(default_factory=lambda: list(LeaderSpec.r))
+    q_target_near: list[float] = field(default_factory=lambda: list(LeaderSpec.q_target_near))
+    q_target_far: list[float] = field(default_factory=lambda: list(LeaderSpec.q_target_far))
+    switch_distance: float = LeaderSpec.switch_distance
+    stand_in_order: int = LeaderSpec.stand_in_order
+    safety_margin: float = LeaderSpec.safety_margin
+    target_cost: str = LeaderSpec.target_cost
+    field_spacing: float = LeaderSpec.field_spacing
     lead: LeadConfig = field(default_factory=LeadConfig)
 
     def build(self, key: str = "leader") -> LeaderSpec:
@@ -154,11 +155,13 @@ class LeaderConfig:
 
 @dataclass
 class SolverConfig:
-    name: str = "sqp_qpoases"
-    jit: bool = True
-    max_iter: int = 100
-    tol: float = 1e-6
-    fallback: str = "ipopt"
+    """SolverSpec as Hydra sets it; its defaults are SolverSpec's (conf/planner/ sets each)."""
+
+    name: str = SolverSpec.name
+    jit: bool = SolverSpec.jit
+    max_iter: int = SolverSpec.max_iter
+    tol: float = SolverSpec.tol
+    fallback: str = SolverSpec.fallback
 
     def build(self, key: str) -> SolverSpec:
         require(self.name in SOLVERS, f"{key}.name", self.name, f"one of {', '.join(SOLVERS)}")
@@ -174,9 +177,9 @@ class SolverConfig:
 class BarrierConfig:
     """The model-based planner's model of the follower: his cost plus -mu sum log(g)."""
 
-    mu: float = 1.0
-    relax: float = 0.01
-    stand_in_order: int = 16
+    mu: float = BarrierSpec.mu  # defaults: BarrierSpec's
+    relax: float = BarrierSpec.relax
+    stand_in_order: int = BarrierSpec.stand_in_order
 
     def build(self, key: str) -> BarrierSpec:
         require(np.isfinite(self.mu) and self.mu > 0, f"{key}.mu", self.mu, "a positive number")

@@ -11,7 +11,7 @@ import numpy as np
 
 from stackguide.base.errors import require
 from stackguide.sim.follower import FollowerCost
-from stackguide.sim.world import Obstacle, World
+from stackguide.sim.world import Obstacle, World, paper_obstacles
 
 
 def pair(key: str, value, positive: bool = False) -> tuple[float, float]:
@@ -29,19 +29,27 @@ class ObstacleConfig:
     centre: list[float] = field(default_factory=lambda: [5.0, 5.0])
     radius: float = 1.0
     norm: str = "l2"
-    scale: list[float] = field(default_factory=lambda: [1.0, 1.0])
+    scale: list[float] = field(default_factory=lambda: list(Obstacle.scale))
+
+    @classmethod
+    def of(cls, ob: Obstacle) -> ObstacleConfig:
+        """The config of an existing obstacle."""
+        return cls(list(ob.centre), ob.radius, ob.norm, list(ob.scale))
 
 
 @dataclass
 class WorldConfig:
-    obstacles: list[ObstacleConfig] = field(default_factory=list)
-    margin: float = 0.1
-    lower: float = 0.1
-    upper: float = 9.9
-    target: list[float] = field(default_factory=lambda: [9.0, 9.0])
-    dt: float = 0.2
-    v_max: float = 2.0
-    w_max: float = 2.0
+    """The World's fields as Hydra sets them (lists); its defaults are World's (the paper's)."""
+
+    obstacles: list[ObstacleConfig] = field(
+        default_factory=lambda: [ObstacleConfig.of(ob) for ob in paper_obstacles()])
+    margin: float = World.margin
+    lower: float = World.lower
+    upper: float = World.upper
+    target: list[float] = field(default_factory=lambda: list(World.target))
+    dt: float = World.dt
+    v_max: float = World.v_max
+    w_max: float = World.w_max
 
     def build(self, key: str = "world") -> World:
         """Validate and return the World."""
@@ -79,10 +87,12 @@ def check_valid_position(world: World, p, key: str) -> None:
 
 @dataclass
 class FollowerConfig:
-    q_leader: list[float] = field(default_factory=lambda: [10.0, 10.0])
-    q_target: list[float] = field(default_factory=lambda: [0.1, 0.1])
-    q_align: float = -1.0
-    r: list[float] = field(default_factory=lambda: [2.0, 0.05])
+    """FollowerCost's weights as Hydra sets them (lists); its defaults are FollowerCost's."""
+
+    q_leader: list[float] = field(default_factory=lambda: list(FollowerCost.q_leader))
+    q_target: list[float] = field(default_factory=lambda: list(FollowerCost.q_target))
+    q_align: float = FollowerCost.q_align
+    r: list[float] = field(default_factory=lambda: list(FollowerCost.r))
 
     def build(self, key: str = "follower") -> FollowerCost:
         require(np.isfinite(self.q_align), f"{key}.q_align", self.q_align, "a finite number")
