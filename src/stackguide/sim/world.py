@@ -135,7 +135,9 @@ class World:
         """Largest t in [0, t_max] such that ``p + s d`` is valid for every s in [0, t].
 
         p must be valid. p, d: (B, 2) -> (B,). The returned t is backed off by a relative 1e-9
-        from the first boundary so the end point is valid in floating point too.
+        from the first boundary, and halved where the end point still fails ``is_valid`` (the
+        entry root of a ray that grazes an obstacle is ill-conditioned: off by more than that
+        back-off), so the end point is valid in floating point too.
         """
         _, box_hi, obs_lo, obs_hi = self.ray_free_intervals(p, d)
         t = np.minimum(np.full(p.shape[0], float(t_max)), box_hi)
@@ -143,6 +145,13 @@ class World:
         ahead = (obs_lo < obs_hi) & (obs_lo >= 0.0)
         t = np.minimum(t, np.where(ahead, obs_lo, np.inf).min(axis=-1))
         t = np.clip(t * (1.0 - 1e-9) - 1e-12, 0.0, None)
+        bad = np.flatnonzero(~self.is_valid(p + t[:, None] * d))
+        for _ in range(64):  # 2^-64 of any step is below the position's resolution
+            if bad.size == 0:
+                break
+            t[bad] *= 0.5
+            bad = bad[~self.is_valid(p[bad] + t[bad, None] * d[bad])]
+        t[bad] = 0.0
         return t
 
     # ------------------------------------------------------------------ casadi, symbolic
