@@ -1,5 +1,6 @@
 """The follower's best response is the global optimum: checked against brute force."""
 
+import casadi as ca
 import numpy as np
 import pytest
 from brute import brute_force
@@ -57,6 +58,35 @@ def hard_states(world: World, n_per_kind: int, rng: np.random.Generator):
     xs.append(x)
     xls.append(leader_near(x[:, :2] - rng.uniform(0.3, 2.0, (len(x), 1)) * x[:, 2:], 0.2))
     return np.concatenate(xs), np.concatenate(xls)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_cost_is_its_definition_in_numpy_and_casadi(world, seed):
+    # J^F from the module docstring with heading angles (<dL', d'> = cos(th' - thL')), for
+    # the default weights and random ones (zeros and negative Q3 included)
+    rng = np.random.default_rng(seed)
+    cost = FollowerCost() if seed == 0 else random_cost(rng)
+    xf, xl = varied_states(world, 3000, rng)
+    keep = np.isfinite(xf).all(1) & np.isfinite(xl).all(1)
+    xf, xl = xf[keep], xl[keep]
+    u = np.column_stack([rng.uniform(0, 2, len(xf)), rng.uniform(-2, 2, len(xf))])
+    th = np.arctan2(xf[:, 3], xf[:, 2]) + world.dt * u[:, 1]
+    p = xf[:, :2] + world.dt * u[:, :1] * xf[:, 2:]
+    want = (((p - xl[:, :2]) ** 2) @ np.asarray(cost.q_leader)
+            + ((p - np.asarray(world.target)) ** 2) @ np.asarray(cost.q_target)
+            + cost.q_align * np.cos(th - np.arctan2(xl[:, 3], xl[:, 2]))
+            + u**2 @ np.asarray(cost.r))
+    got = cost.evaluate(world, xf, xl, u)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-10)
+    # batched over two leading axes, row by row the same bits
+    n = len(xf) // 10 * 10
+    grid = cost.evaluate(world, *(a[:n].reshape(10, -1, a.shape[1]) for a in (xf, xl, u)))
+    assert same_bits(grid.ravel(), got[:n])
+    # casadi: the same formula on symbols
+    us, xs, xls = ca.SX.sym("u", 2), ca.SX.sym("x", 4), ca.SX.sym("xl", 4)
+    f = ca.Function("j", [xs, xls, us], [cost.evaluate_sym(world, xs, xls, us)]).map(len(xf))
+    np.testing.assert_allclose(np.asarray(f(xf.T, xl.T, u.T)).ravel(), got, rtol=1e-14,
+                               atol=1e-13)
 
 
 def assert_global_optimum(world, cost, xf, xl):

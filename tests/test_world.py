@@ -69,17 +69,25 @@ def test_unicycle_keeps_unit_heading_and_moves_along_old_heading(seed):
     np.testing.assert_allclose(np.arctan2(x1[3], x1[2]), 0.3 + 1.5 * 0.2, atol=1e-14)
 
 
-def test_numpy_and_casadi_agree(world):
+@pytest.mark.parametrize("w", [World(), *other_worlds()], ids=["paper", "scaled", "empty"])
+def test_numpy_and_casadi_agree(w):
+    # one formula, two backends: the clearance (+ - * / sqrt abs max, correctly rounded in
+    # both) to the bit; the step to rounding (numpy's cos and sin need not be the C library's)
     rng = np.random.default_rng(2)
     xs, us = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
-    step = ca.Function("step", [xs, us], [world.step_sym(xs, us)])
-    clear = ca.Function("clear", [xs], [world.clearance_sym(xs[:2])])
+    step = ca.Function("step", [xs, us], [w.step_sym(xs, us)])
+    clear = ca.Function("clear", [xs], [w.clearance_sym(xs[:2])])
     x = heading_state(*rng.uniform(-1, 11, (2, 2000)), rng.uniform(-np.pi, np.pi, 2000))
     u = np.column_stack([rng.uniform(0, 2, 2000), rng.uniform(-2, 2, 2000)])
     step_map, clear_map = step.map(2000), clear.map(2000)
-    np.testing.assert_allclose(np.asarray(step_map(x.T, u.T)).T, world.step(x, u), atol=1e-13)
-    np.testing.assert_allclose(np.asarray(clear_map(x.T)).T, world.clearance(x[:, :2]),
-                               atol=1e-13)
+    np.testing.assert_allclose(np.asarray(step_map(x.T, u.T)).T, w.step(x, u), rtol=1e-15,
+                               atol=1e-15)
+    if w.obstacles:
+        assert same_bits(np.asarray(clear_map(x.T)).T, w.clearance(x[:, :2]))
+    # and both are the definition: position along the old heading, heading angle + w dt
+    theta = np.arctan2(x[:, 3], x[:, 2]) + w.dt * u[:, 1]
+    np.testing.assert_allclose(w.step(x, u), np.column_stack(
+        [x[:, :2] + w.dt * u[:, :1] * x[:, 2:], np.cos(theta), np.sin(theta)]), atol=1e-14)
 
 
 def test_ray_intervals_match_dense_sampling(world):

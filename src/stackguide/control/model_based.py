@@ -74,13 +74,9 @@ def follower_constraints_sym(world: World, barrier: BarrierSpec, u, xf):
 def barrier_cost_sym(world: World, cost: FollowerCost, barrier: BarrierSpec, u, xf, xl_next):
     """J~ of the follower's control u (2, 1) from xf (4, 1) against the leader's next state
     xl_next (4, 1): his cost J^F plus the barrier (casadi scalar)."""
-    xn = world.step_sym(xf, u)
-    d_l = xn[:2] - xl_next[:2]
-    d_t = xn[:2] - ca.DM(world.target)
-    j = (ca.dot(ca.DM(cost.q_leader) * d_l, d_l) + ca.dot(ca.DM(cost.q_target) * d_t, d_t)
-         + cost.q_align * ca.dot(xl_next[2:], xn[2:]) + ca.dot(ca.DM(cost.r) * u, u))
     g = follower_constraints_sym(world, barrier, u, xf)
-    return j - barrier.mu * ca.sum1(relaxed_log(g, barrier.relax))
+    return (cost.evaluate_sym(world, xf, xl_next, u)
+            - barrier.mu * ca.sum1(relaxed_log(g, barrier.relax)))
 
 
 class ModelBasedPlanner(HorizonPlanner):

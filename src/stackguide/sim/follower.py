@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stackguide.sim.world import World
+from stackguide.sim.backend import CASADI, NUMPY, Backend
+from stackguide.sim.world import World, unicycle
 
 # Candidates that lie on a constraint boundary are moved this far (in v units, relative) into the
 # valid side, so the returned next position is valid in floating point; it costs < 1e-7 in J^F.
@@ -49,16 +50,26 @@ class FollowerCost:
 
     def evaluate(self, world: World, xf: np.ndarray, xl_next: np.ndarray,
                  u: np.ndarray) -> np.ndarray:
-        """J^F of controls u (B, 2) from states xf (B, 4) against leader's next xl_next (B, 4)."""
-        xn = world.step(xf, u)
-        dp_l = xn[..., :2] - xl_next[..., :2]
-        dp_t = xn[..., :2] - np.asarray(world.target)
-        return (
-            np.einsum("...i,i,...i->...", dp_l, np.asarray(self.q_leader), dp_l)
-            + np.einsum("...i,i,...i->...", dp_t, np.asarray(self.q_target), dp_t)
-            + self.q_align * np.einsum("...i,...i->...", xl_next[..., 2:], xn[..., 2:])
-            + np.einsum("...i,i,...i->...", u, np.asarray(self.r), u)
-        )
+        """J^F of controls u (..., 2) from states xf (..., 4) against the leader's next states
+        xl_next (..., 4): (...)."""
+        b = NUMPY
+        return self.formula(world, b.split(xf), b.split(xl_next), b.split(u), b)
+
+    def evaluate_sym(self, world: World, xf, xl_next, u):
+        """The same in casadi: xf (4, 1), xl_next (4, 1), u (2, 1) -> scalar."""
+        b = CASADI
+        return self.formula(world, b.split(xf), b.split(xl_next), b.split(u), b)
+
+    def formula(self, world: World, xf: list, xl_next: list, u: list, b: Backend):
+        """J^F on vector components (``sim.backend``), for numpy and casadi alike."""
+        px, py, c, s = unicycle(xf, u, world.dt, b)
+        (q1x, q1y), (q2x, q2y), (rv, rw) = self.q_leader, self.q_target, self.r
+        dlx, dly = px - xl_next[0], py - xl_next[1]
+        dtx, dty = px - world.target[0], py - world.target[1]
+        return ((dlx * q1x * dlx + dly * q1y * dly)
+                + (dtx * q2x * dtx + dty * q2y * dty)
+                + self.q_align * (xl_next[2] * c + xl_next[3] * s)
+                + (u[0] * rv * u[0] + u[1] * rw * u[1]))
 
 
 def best_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None = None,

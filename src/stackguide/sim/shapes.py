@@ -28,6 +28,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
+from stackguide.sim.backend import CASADI, NUMPY, Backend
 from stackguide.sim.world import Obstacle, World
 
 Side = Literal["outer", "inner"]
@@ -44,24 +45,24 @@ def smooth_clearance(world: World, p: np.ndarray, order: int, side: Side) -> np.
     """Smooth clearance of positions p (..., 2) to every obstacle: (..., M), margin included."""
     _check(order, side)
     p = np.asarray(p, dtype=float)
-    return np.stack([_clearance(p[..., 0], p[..., 1], ob, world.margin, order, side, np.sqrt)
+    return np.stack([_clearance(p[..., 0], p[..., 1], ob, world.margin, order, side, NUMPY)
                      for ob in world.obstacles], -1)
 
 
 def smooth_clearance_sym(world: World, p, order: int, side: Side):
     """The same in casadi: p (2, 1) -> (M, 1)."""
     _check(order, side)
-    return ca.vertcat(*[_clearance(p[0], p[1], ob, world.margin, order, side, ca.sqrt)
+    return ca.vertcat(*[_clearance(p[0], p[1], ob, world.margin, order, side, CASADI)
                         for ob in world.obstacles])
 
 
-def _clearance(px, py, ob: Obstacle, margin: float, order: int, side: str, sqrt):
-    """One expression for numpy arrays and casadi symbols alike (only + - * / ** and sqrt)."""
+def _clearance(px, py, ob: Obstacle, margin: float, order: int, side: str, b: Backend):
+    """One expression for numpy arrays and casadi symbols alike (only + - * / ** and b.sqrt)."""
     z1 = (px - ob.centre[0]) / ob.scale[0]
     z2 = (py - ob.centre[1]) / ob.scale[1]
     big = ob.radius + margin
     if ob.norm == "l2":
-        return sqrt(z1 * z1 + z2 * z2) - big
+        return b.sqrt(z1 * z1 + z2 * z2) - big
     if ob.norm == "l1":
         z1, z2 = z1 + z2, z1 - z2
     norm = (z1**order + z2**order) ** (1.0 / order)

@@ -11,7 +11,9 @@ Conventions (all lengths in workspace units, time in seconds):
 * A position is valid when it lies in the closed box ``[lower, upper]^2`` and is collision-free.
 
 Numpy functions are batched over leading axes. ``*_sym`` functions build the same expressions in
-casadi for the planners (one state, column vectors); ``tests/test_world.py`` checks that both agree.
+casadi for the planners (one state, column vectors): each formula is written once, over vector
+components and a ``sim.backend.Backend`` (``unicycle``, ``obstacle_clearance``);
+``tests/test_world.py`` checks that both backends agree.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from typing import Literal
 
 import casadi as ca
 import numpy as np
+
+from stackguide.sim.backend import CASADI, NUMPY, Backend
 
 Norm = Literal["l1", "l2", "linf"]
 
@@ -75,7 +79,7 @@ class World:
         p = np.asarray(p, dtype=float)
         out = np.empty((*p.shape[:-1], len(self.obstacles)))
         for j, ob in enumerate(self.obstacles):
-            out[..., j] = _clearance(p[..., 0], p[..., 1], ob, self.margin)
+            out[..., j] = obstacle_clearance(p[..., 0], p[..., 1], ob, self.margin, NUMPY)
         return out
 
     def min_clearance(self, p: np.ndarray) -> np.ndarray:
@@ -98,7 +102,7 @@ class World:
             py <= self.upper)
         for ob in self.obstacles:
             # n - big >= 0 exactly when n >= big: a difference of distinct floats is nonzero
-            ok &= _scaled_norm(px, py, ob) >= ob.radius + self.margin
+            ok &= scaled_norm(px, py, ob, NUMPY) >= ob.radius + self.margin
         return ok
 
     def distance_to_target(self, p: np.ndarray) -> np.ndarray:
@@ -148,17 +152,12 @@ class World:
     # ------------------------------------------------------------------ casadi, symbolic
     def step_sym(self, x, u):
         """Symbolic Euler step: x (4, 1), u (2, 1) casadi expressions -> (4, 1)."""
-        c, s = ca.cos(u[1] * self.dt), ca.sin(u[1] * self.dt)
-        return ca.vertcat(
-            x[0] + self.dt * u[0] * x[2],
-            x[1] + self.dt * u[0] * x[3],
-            c * x[2] - s * x[3],
-            s * x[2] + c * x[3],
-        )
+        return CASADI.stack(unicycle(CASADI.split(x), CASADI.split(u), self.dt, CASADI))
 
     def clearance_sym(self, p):
         """Exact (non-smooth) symbolic clearance of a position p (2, 1): (M, 1)."""
-        return ca.vertcat(*[_clearance_sym(p, ob, self.margin) for ob in self.obstacles])
+        return ca.vertcat(*[obstacle_clearance(p[0], p[1], ob, self.margin, CASADI)
+                            for ob in self.obstacles])
 
 
 def heading_state(px, py, theta) -> np.ndarray:
@@ -169,22 +168,23 @@ def heading_state(px, py, theta) -> np.ndarray:
 
 def unicycle_step(x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
     """Euler unicycle step with the heading rotated exactly. x (..., 4), u (..., 2) -> (..., 4)."""
-    v, w = u[..., 0], u[..., 1]
-    c, s = np.cos(w * dt), np.sin(w * dt)
-    return np.stack(
-        [
-            x[..., 0] + dt * v * x[..., 2],
-            x[..., 1] + dt * v * x[..., 3],
-            c * x[..., 2] - s * x[..., 3],
-            s * x[..., 2] + c * x[..., 3],
-        ],
-        axis=-1,
-    )
+    return NUMPY.stack(unicycle(NUMPY.split(x), NUMPY.split(u), dt, NUMPY))
+
+
+def unicycle(x: list, u: list, dt: float, b: Backend) -> list:
+    """The Euler unicycle step on components: x = [px, py, cos th, sin th], u = [v, w] -> x'.
+
+    The position moves along the old heading; the heading is rotated by w dt exactly."""
+    px, py, c0, s0 = x
+    v, w = u
+    c, s = b.cos(w * dt), b.sin(w * dt)
+    return [px + dt * v * c0, py + dt * v * s0, c * c0 - s * s0, s * c0 + c * s0]
 
 
 # ---------------------------------------------------------------------- per-obstacle geometry
-def _scaled_norm(px: np.ndarray, py: np.ndarray, ob: Obstacle) -> np.ndarray:
-    """||diag(1/scale)(p - centre)||_norm for coordinate arrays px, py of one shape.
+def scaled_norm(px, py, ob: Obstacle, b: Backend):
+    """||diag(1/scale)(p - centre)||_norm for coordinates px, py (arrays of one shape, or
+    casadi scalars).
 
     Skips what cannot change a bit: dividing by a unit scale, and |z| before squaring."""
     zx, zy = px - ob.centre[0], py - ob.centre[1]
@@ -193,25 +193,14 @@ def _scaled_norm(px: np.ndarray, py: np.ndarray, ob: Obstacle) -> np.ndarray:
     if ob.scale[1] != 1.0:
         zy = zy / ob.scale[1]
     if ob.norm == "l2":
-        return np.sqrt(zx * zx + zy * zy)
-    zx, zy = np.abs(zx), np.abs(zy)
-    return zx + zy if ob.norm == "l1" else np.maximum(zx, zy)
+        return b.sqrt(zx * zx + zy * zy)
+    zx, zy = b.abs(zx), b.abs(zy)
+    return zx + zy if ob.norm == "l1" else b.maximum(zx, zy)
 
 
-def _clearance(px: np.ndarray, py: np.ndarray, ob: Obstacle, margin: float) -> np.ndarray:
-    return _scaled_norm(px, py, ob) - (ob.radius + margin)
-
-
-def _clearance_sym(p, ob: Obstacle, margin: float):
-    z1 = (p[0] - ob.centre[0]) / ob.scale[0]
-    z2 = (p[1] - ob.centre[1]) / ob.scale[1]
-    if ob.norm == "l1":
-        n = ca.fabs(z1) + ca.fabs(z2)
-    elif ob.norm == "l2":
-        n = ca.sqrt(z1**2 + z2**2)
-    else:
-        n = ca.fmax(ca.fabs(z1), ca.fabs(z2))
-    return n - ob.radius - margin
+def obstacle_clearance(px, py, ob: Obstacle, margin: float, b: Backend):
+    """Exact clearance of positions px, py to one obstacle, margin included (shape of px)."""
+    return scaled_norm(px, py, ob, b) - (ob.radius + margin)
 
 
 # Outward normals of the faces of the l1 and l_inf unit balls in scaled coordinates: the ball of
