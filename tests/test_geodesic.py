@@ -65,7 +65,7 @@ def test_geodesic_leader_problem_equals_its_definition(world):
     q2 = np.array([1.0, 0.5])  # the geodesic term weighs d^2 by mean(Q2) = 0.75
     xl_traj = rollout(world, xl, ul)
     pf = planner.model.rollout(xf[None], xl_traj[None, :-1], ul[None])[0, :, :2]
-    want = (spec.control_cost(ul).sum()
+    want = (np.sum(np.asarray(spec.r) * ul**2)
             + sum(2.0 * np.sum((xl_traj[t, :2] - pf[t - 1]) ** 2)
                   + 0.75 * float(d(xl_traj[t, :2])) ** 2 for t in range(1, spec.horizon + 1)))
     f = ca.Function("f", [planner.nlp.x, planner.nlp.p], [planner.nlp.f])

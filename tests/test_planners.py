@@ -79,10 +79,24 @@ def random_situation(rng, world):
 def leader_terms(world, xl, ul, pf, q2):
     """The leader's objective and safety rows from their definitions, in numpy."""
     pl = rollout(world, xl, ul)[1:, :2]
-    cost = (LEADER.control_cost(ul).sum() + np.sum(np.asarray(LEADER.q_follower) * (pl - pf) ** 2)
+    cost = (np.sum(np.asarray(LEADER.r) * ul**2)
+            + np.sum(np.asarray(LEADER.q_follower) * (pl - pf) ** 2)
             + np.sum(q2 * (pl - np.asarray(world.target)) ** 2))
     rows = np.concatenate([smooth_clearance(world, pl, LEADER.stand_in_order, "outer"), pl], 1)
     return cost, rows
+
+
+@pytest.mark.parametrize("r", [(2.0, 1.0), (0.3, 1.7), (3.0, 0.0)])
+def test_leader_control_cost_is_u_r_u(r):
+    # the numpy cost of the summaries and the NLP's control residual are one formula
+    spec, rng = LeaderSpec(r=r), np.random.default_rng(4)
+    ul = rng.uniform([-0.5, -2.5], [2.5, 2.5], (6, 50, 2))
+    want = np.einsum("...i,ij,...j->...", ul, np.diag(r), ul)
+    np.testing.assert_allclose(spec.control_cost(ul), want, rtol=1e-15, atol=0)
+    us = ca.SX.sym("u", 2)
+    res = ca.Function("r", [us], [ca.sumsqr(ca.vertcat(*spec.control_residual([us[0], us[1]])))])
+    np.testing.assert_allclose(np.asarray(res.map(300)(ul.reshape(-1, 2).T)).ravel(),
+                               want.ravel(), rtol=1e-15, atol=0)
 
 
 def evaluate(planner, x, p):

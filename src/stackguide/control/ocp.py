@@ -29,6 +29,7 @@ import contextlib
 import dataclasses
 import functools
 import logging
+import math
 import os
 import sys
 import tempfile
@@ -42,6 +43,7 @@ import casadi as ca
 import numpy as np
 
 from stackguide.base.interrupts import raise_if_interrupted
+from stackguide.sim.backend import CASADI, NUMPY
 from stackguide.sim.shapes import smooth_clearance_sym
 from stackguide.sim.world import World
 
@@ -85,8 +87,15 @@ class LeaderSpec:
         return np.asarray(self.q_target_near if near else self.q_target_far, dtype=float)
 
     def control_cost(self, ul: np.ndarray) -> np.ndarray:
-        """u^T R u of leader controls (..., 2) -> (...)."""
-        return np.einsum("...i,i,...i->...", ul, np.asarray(self.r), ul)
+        """u^T R u of leader controls (..., 2) -> (...), as the horizon NLP has it: the squared
+        norm of ``control_residual``."""
+        rv, rw = self.control_residual(NUMPY.split(np.asarray(ul, dtype=float)))
+        return rv * rv + rw * rw
+
+    def control_residual(self, u: list) -> list:
+        """sqrt(R) u on the components [v, w] of a control (numpy arrays or casadi scalars):
+        u^T R u = ||sqrt(R) u||^2, the objective's control block (``LeaderHorizon.residuals``)."""
+        return [math.sqrt(self.r[0]) * u[0], math.sqrt(self.r[1]) * u[1]]
 
 
 @dataclass(frozen=True)
@@ -134,14 +143,15 @@ class LeaderHorizon:
         r = [sqrt(R) u_t; sqrt(Q1) (p^L_t - p^F_t); sqrt(Q2) (p^L_t - target)], the last block
         sqrt(mean(Q2)) d(p^L_t) for the geodesic target cost."""
         s = self.spec
-        sqrt_r, sqrt_q1 = ca.sqrt(ca.DM(s.r)), ca.sqrt(ca.DM(s.q_follower))
+        sqrt_q1 = ca.sqrt(ca.DM(s.q_follower))
         geodesic = s.target_cost == "geodesic"
         if geodesic:
             distance = geodesic_distance_sym(self.world, s.field_spacing)
             sqrt_q2 = ca.sqrt(ca.sum1(q_target) / 2)
         else:
             sqrt_q2, target = ca.sqrt(q_target), ca.DM(self.world.target)
-        r = [sqrt_r * self.control(t) for t in range(s.horizon)]
+        r = [CASADI.stack(s.control_residual(CASADI.split(self.control(t))))
+             for t in range(s.horizon)]
         for t in range(1, s.horizon + 1):
             pl = self.states[t][:2]
             r += [sqrt_q1 * (pl - pf[t - 1]),
