@@ -1,7 +1,8 @@
 """Study building blocks: start pairs, Wilson intervals, perturbed and leaderless followers."""
 
 import numpy as np
-from hypothesis import given
+import pytest
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stackguide.analysis.sampling import perturbed_cost, sample_start_pairs, wilson_interval
@@ -17,20 +18,37 @@ def test_start_pairs_meet_their_definition(world):
     np.testing.assert_array_equal(again[0], leader)
 
 
+Z = 1.959963984540054  # the 97.5% normal quantile
+
+
+@settings(deadline=None)  # the first call imports scipy.stats
 @given(st.integers(0, 200), st.integers(1, 200))
 def test_wilson_interval_contains_the_estimate_and_matches_closed_form(k, n):
     k = min(k, n)
     lo, hi = wilson_interval(k, n)
     assert 0.0 <= lo <= k / n <= hi <= 1.0
-    z2 = 1.959964**2
-    if k == 0:  # closed form of the upper end at zero successes
-        assert np.isclose(hi, z2 / (n + z2)) and lo == 0.0
+    # Wilson (1927): the roots in p of (k/n - p)^2 = z^2 p (1 - p) / n
+    p, z2 = k / n, Z * Z
+    centre, half = (p + z2 / (2 * n)) / (1 + z2 / n), (
+        Z * np.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n))
+    assert np.isclose(lo, 0.0 if k == 0 else centre - half, rtol=1e-12, atol=1e-14)
+    assert np.isclose(hi, 1.0 if k == n else centre + half, rtol=1e-12, atol=1e-14)
 
 
-def test_wilson_interval_known_value():
-    # 50/100 -> [0.4038, 0.5962] (Wilson 1927; standard tables)
-    lo, hi = wilson_interval(50, 100)
-    assert np.isclose(lo, 0.40383, atol=1e-5) and np.isclose(hi, 0.59617, atol=1e-5)
+def test_wilson_interval_known_values():
+    # published values: 7/10 -> [0.3968, 0.8922], 50/100 -> [0.4038, 0.5962] (Newcombe 1998,
+    # Table I; standard tables)
+    for (k, n), want in {(7, 10): (0.3968, 0.8922), (50, 100): (0.4038, 0.5962)}.items():
+        np.testing.assert_allclose(wilson_interval(k, n), want, atol=5e-5)
+    # the ends: at 0/n and n/n one end is exact, the other z^2 / (n + z^2) from it
+    z2 = Z * Z
+    for n in (1, 10, 200):
+        assert wilson_interval(0, n) == (0.0, pytest.approx(z2 / (n + z2), rel=1e-12))
+        assert wilson_interval(n, n) == (pytest.approx(n / (n + z2), rel=1e-12), 1.0)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+    # a wider confidence level gives a wider interval
+    lo90, hi90 = wilson_interval(7, 10, confidence=0.90)
+    assert 0.3968 < lo90 and hi90 < 0.8922
 
 
 def test_perturbed_cost_scales_each_weight_in_range():

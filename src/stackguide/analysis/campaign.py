@@ -34,6 +34,7 @@ from stackguide.analysis.sampling import (
     perturbed_cost,
     sample_paper_like_pairs,
     sample_start_pairs,
+    wilson_interval,
     without_leader,
 )
 from stackguide.base.errors import ConfigError, require
@@ -397,8 +398,6 @@ def summarize_runs(rows: list[dict]) -> list[dict]:
     included), the success rate within 0.5 and 1.0 (``success_rate_r<r>`` with its interval
     ``success_r<r>_lo/hi``) and the median ``min_distance``. Error rows count as runs that did
     not succeed; the medians and solver counts are over the other runs (NaN when none)."""
-    from stackguide.analysis.sampling import wilson_interval
-
     cells: dict[tuple, list[dict]] = defaultdict(list)
     for r in rows:
         cells[(r["condition"], r["planner"], r["model_seed"])].append(r)

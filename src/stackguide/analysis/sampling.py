@@ -133,16 +133,17 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
-def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (95% by default): (low, high)."""
+def wilson_interval(successes: int, trials: int,
+                    confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion: (low, high), scipy's
+    ``binomtest(k, n).proportion_ci(method="wilson")``; (0, 1) without trials."""
+    # scipy.stats costs ~0.8 s to import, and only the campaigns' summaries need it
+    from scipy.stats import binomtest
+
     if trials == 0:
         return 0.0, 1.0
-    p = successes / trials
-    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
-    half = z * np.sqrt(p * (1 - p) / trials + z * z / (4 * trials**2)) / (1 + z * z / trials)
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == trials else min(1.0, centre + half)
-    return float(low), float(high)
+    ci = binomtest(successes, trials).proportion_ci(confidence, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def perturbed_cost(cost: FollowerCost, rng: np.random.Generator, low: float = 0.7,

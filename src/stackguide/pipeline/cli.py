@@ -191,8 +191,3 @@ def describe_composition_error(err: BaseException) -> str:
                 return f"unknown config key '{key}'" if key else _first_line(e)
             return f"{key}: {_first_line(e)}" if key else _first_line(e)
     return _first_line(err)
-
-
-def setup_logging() -> None:
-    """INFO logs to stderr for scripts that do not run through Hydra."""
-    logging.basicConfig(level=logging.INFO, format="[%(asctime)s %(name)s] %(message)s")

@@ -12,7 +12,6 @@ import contextlib
 import logging
 import os
 import subprocess
-import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
@@ -132,13 +131,3 @@ def flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[key] = v
     return out
-
-
-def log_artifact_bytes(name: str, data: bytes, artifact_path: str | None = None) -> None:
-    """Log in-memory bytes as an artifact file called ``name``."""
-    import mlflow
-
-    with tempfile.TemporaryDirectory() as tmp:
-        f = Path(tmp) / name
-        f.write_bytes(data)
-        mlflow.log_artifact(str(f), artifact_path=artifact_path)
