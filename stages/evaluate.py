@@ -47,7 +47,7 @@ def run(cfg: prediction.EvaluateConfig) -> None:
         per_model = result["per_model"]
         if per_model.empty:
             raise StageError(f"models={cfg.models!r}: no saved models of {cfg.learners}")
-        steps = prediction.summarise(per_model, cfg.horizon)
+        steps = prediction.summarize(per_model, cfg.horizon)
         summary = prediction.metrics_summary(per_model, steps)
         tables = {"prediction_steps.csv": steps, "prediction_models.csv": per_model,
                   "prediction_single.csv": result["single"],

@@ -52,10 +52,13 @@ def test_mean_interval_is_the_t_interval():
     half = stats.t.ppf(0.975, 3) * np.std(v, ddof=1) / 2
     assert np.isclose(mean, 3.5) and np.isclose(std, np.std(v, ddof=1))
     assert np.isclose(lo, 3.5 - half) and np.isclose(hi, 3.5 + half)
-    assert prediction.mean_interval(np.array([2.0]))[1:] == (0.0, 2.0, 2.0)
+    # one seed: the mean, and no spread or interval (analysis.spread), not a spread of 0
+    mean, *rest = prediction.mean_interval(np.array([[2.0, 3.0]]))
+    np.testing.assert_array_equal(mean, [2.0, 3.0])
+    assert all(np.isnan(r).all() and r.shape == (2,) for r in rest)
 
 
-def test_evaluate_stage_summarises_every_model(small_data, tmp_path):
+def test_evaluate_stage_summarizes_every_model(small_data, tmp_path):
     path, d = small_data
     _, test_idx = datamod.split(d, d.n, 0)
     test = d.subset(test_idx)

@@ -33,3 +33,24 @@ def test_table1_is_mean_and_std_over_seeds_of_the_saved_metrics(tmp_path):
     spectra = tables.spectra(records)
     assert len(spectra) == 12 and isinstance(spectra, pd.DataFrame)
     assert (spectra["modulus"] > 0).all()
+
+
+def test_one_seed_has_no_spread_in_table1_the_ablation_and_the_report():
+    # the convention of analysis.spread: NaN for one seed (never 0), the mean shown alone
+    from stackguide.report.study import mean_std
+
+    metrics = {"train_loss_final": 1.0, "test_loss_final": 2.0, "train_seconds": 3.0,
+               "lifted_train": 0.5, "lifted_test": 0.25, "err_pos_1": 0.1, "err_pos_10": 0.2,
+               "err_pos_30": 0.3, "err_head_10": 0.4, "spectral_radius": 0.9, "h_scale": 1.5}
+    records = [{"learner": name, "label": name, "n": 10, "seed": 0, **metrics}
+               for name in ("koopman", "koopman_paper")]
+    (row,) = tables.table1(records[:1]).to_dict("records")
+    assert row["err_pos_10_mean"] == 0.2 and np.isnan(row["err_pos_10_std"])
+    assert "| 0.200 |" in tables.markdown(tables.table1(records[:1]))
+    ab = tables.ablation(records, ["koopman", "koopman_paper"], 10, [0])
+    assert (ab.err_pos_10_mean == 0.2).all() and ab.filter(like="_std").isna().all().all()
+    assert mean_std(0.2, float("nan")) == "0.2" and mean_std(0.2, 0.01) == "0.2 (0.01)"
+    # two seeds: the sample std
+    two = [records[0], {**records[0], "seed": 1, "err_pos_10": 0.4}]
+    (row,) = tables.table1(two).to_dict("records")
+    assert row["err_pos_10_std"] == np.std([0.2, 0.4], ddof=1)

@@ -19,6 +19,7 @@ import pandas as pd
 from scipy import stats
 
 from stackguide import models
+from stackguide.analysis.spread import seed_std
 from stackguide.base.errors import require
 from stackguide.base.io import check_output
 from stackguide.data.config import DataFileConfig
@@ -72,14 +73,12 @@ def open_loop_errors(model: models.FollowerModel, test: Interactions, horizon: i
 def mean_interval(values: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray,
                                                                np.ndarray, np.ndarray]:
     """Mean, sample std and the 95% t-interval of the mean over ``axis``: (mean, std, lo, hi).
-    With one value the std is 0 and the interval collapses to it."""
+    With one value std, lo and hi are NaN (``analysis.spread``)."""
     values = np.asarray(values, dtype=float)
     n = values.shape[axis]
-    mean = values.mean(axis)
+    mean, std = values.mean(axis), seed_std(values, axis)
     if n < 2:
-        zero = np.zeros_like(mean)
-        return mean, zero, mean, mean
-    std = values.std(axis, ddof=1)
+        return mean, std, std.copy(), std.copy()
     half = stats.t.ppf(0.975, n - 1) * std / np.sqrt(n)
     return mean, std, mean - half, mean + half
 
@@ -94,7 +93,7 @@ def model_folders(root: str | Path, learner: str) -> list[tuple[int, int, Path]]
     return sorted(found)
 
 
-def summarise(per_model: pd.DataFrame, horizon: int) -> pd.DataFrame:
+def summarize(per_model: pd.DataFrame, horizon: int) -> pd.DataFrame:
     """Per (learner, n, k): mean / std / 95% interval over seeds of the test-set mean errors.
 
     per_model has one row per (learner, n, seed) with columns pos_<k>, head_<k> (k = 1..K).

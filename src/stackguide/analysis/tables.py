@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from stackguide.analysis.spread import seed_std
 from stackguide.base.errors import require
 
 # The loss each learner optimises, as Table 1 names it
@@ -57,8 +58,9 @@ def collect(models_dir: str | Path) -> list[dict]:
 
 
 def table1(records: list[dict]) -> pd.DataFrame:
-    """Per label (learner) and N: the number of seeds and mean / std (ddof 1) over seeds of
-    each column of ``COLUMNS`` (NaN where a learner has no such metric)."""
+    """Per label (learner) and N: the number of seeds and mean / std over seeds
+    (``analysis.spread``: NaN for one seed) of each column of ``COLUMNS`` (NaN where a learner
+    has no such metric)."""
     df = pd.DataFrame(records)
     rows = []
     for (label, n), group in df.groupby(["label", "n"]):
@@ -69,7 +71,7 @@ def table1(records: list[dict]) -> pd.DataFrame:
             values = group[key].to_numpy(dtype=float) if key in group else np.full(len(group),
                                                                                    np.nan)
             row[f"{col}_mean"] = float(np.mean(values))
-            row[f"{col}_std"] = float(np.std(values, ddof=1)) if len(values) > 1 else np.nan
+            row[f"{col}_std"] = float(seed_std(values))
         rows.append(row)
     table = pd.DataFrame(rows)
     table["rank"] = table["learner"].map({name: i for i, name in enumerate(ORDER)}).fillna(
@@ -134,9 +136,10 @@ ABLATION_METRICS = ("err_pos_1", "err_pos_10", "err_pos_30", "err_head_10", "lif
 
 
 def ablation(records: list[dict], learners: list[str], n: int, seeds: list[int]) -> pd.DataFrame:
-    """Per learner: its models at size n with the given seeds, mean and std of each of
-    ``ABLATION_METRICS`` (held-out errors, the lifted loss, train time, spectral radius, the
-    collapse measure). Raises ValueError naming what is missing."""
+    """Per learner: its models at size n with the given seeds, mean and std over seeds
+    (``analysis.spread``: NaN for one seed) of each of ``ABLATION_METRICS`` (held-out errors,
+    the lifted loss, train time, spectral radius, the collapse measure). Raises ValueError
+    naming what is missing."""
     df = pd.DataFrame(records)
     rows = []
     for learner in learners:
@@ -148,6 +151,6 @@ def ablation(records: list[dict], learners: list[str], n: int, seeds: list[int])
         for key in ABLATION_METRICS:
             v = g[key].to_numpy(dtype=float) if key in g else np.full(len(g), np.nan)
             row[f"{key}_mean"] = float(np.mean(v))
-            row[f"{key}_std"] = float(np.std(v, ddof=1)) if len(v) > 1 else 0.0
+            row[f"{key}_std"] = float(seed_std(v))
         rows.append(row)
     return pd.DataFrame(rows)

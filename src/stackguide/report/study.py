@@ -96,7 +96,13 @@ def num(x: float, digits: int = 3) -> str:
 
 
 def mean_std(mean: float, std: float, digits: int = 3) -> str:
-    return f"{num(mean, digits)} ({num(std, 2)})"
+    """'mean (std)'; the mean alone when the std is NaN (one seed, ``analysis.spread``)."""
+    return num(mean, digits) if math.isnan(std) else f"{num(mean, digits)} ({num(std, 2)})"
+
+
+def mean_ci(mean: float, lo: float, hi: float) -> str:
+    """'mean [lo, hi]'; the mean alone when the interval is NaN (one seed)."""
+    return num(mean) if math.isnan(lo) else f"{num(mean)} [{num(lo)}, {num(hi)}]"
 
 
 def pct(lo: float, hi: float) -> str:
@@ -817,8 +823,8 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
     for learner in LEARNERS:
         s = st[st.learner == learner].set_index("k")
         if len(s):
-            rows.append([learner] + [f"{num(s.pos_mean[k])} [{num(s.pos_lo[k])}, "
-                                     f"{num(s.pos_hi[k])}]" for k in ks])
+            rows.append([learner] + [mean_ci(s.pos_mean[k], s.pos_lo[k], s.pos_hi[k])
+                                     for k in ks])
             numbers.setdefault("prediction", {})[learner] = {
                 f"pos_{k}": float(s.pos_mean[k]) for k in ks}
     doc.add(Table(["learner", *(f"k = {k}" for k in ks)], rows,
