@@ -96,6 +96,9 @@ stages:
       - stages/table1.py
       - src/stackguide/__init__.py
       - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/models
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
@@ -225,6 +228,9 @@ stages:
       - stages/ablation.py
       - src/stackguide/__init__.py
       - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/models
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py

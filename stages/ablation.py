@@ -11,7 +11,7 @@ from pathlib import Path
 
 from stackguide.analysis import tables
 from stackguide.base.errors import StageError
-from stackguide.base.io import atomic_path, write_json
+from stackguide.base.io import atomic_files, write_json
 from stackguide.pipeline.cli import stage_main
 
 log = logging.getLogger("stackguide.ablation")
@@ -24,9 +24,10 @@ def run(cfg: tables.AblationConfig) -> None:
     except ValueError as err:
         raise StageError(f"models={cfg.models!r}: {err}") from err
     out = Path(cfg.out)
-    with atomic_path(out / "ablation.csv") as tmp:
-        table.to_csv(tmp, index=False, float_format="%.6g")
-    write_json(out / "ablation.json", {r["learner"]: r for r in table.to_dict(orient="records")})
+    with atomic_files(out) as tmp:  # both files or none
+        table.to_csv(tmp / "ablation.csv", index=False, float_format="%.6g")
+        write_json(tmp / "ablation.json",
+                   {r["learner"]: r for r in table.to_dict(orient="records")})
     log.info("ablation of %s at n%d, seeds %s -> %s", list(cfg.learners), cfg.n,
              list(cfg.seeds), out)
 

@@ -17,7 +17,7 @@ import mlflow
 
 from stackguide.analysis import prediction
 from stackguide.base.errors import StageError, require
-from stackguide.base.io import atomic_path, md5, write_json
+from stackguide.base.io import atomic_files, md5, write_json
 from stackguide.data import trajectories as datamod
 from stackguide.pipeline.cli import stage_main
 from stackguide.pipeline.tracking import tracked_run
@@ -53,10 +53,10 @@ def run(cfg: prediction.EvaluateConfig) -> None:
                   "prediction_single.csv": result["single"],
                   "prediction_paper.csv": per_model[["learner", "n", "seed", "paper_state",
                                                      "paper_pos", "paper_head"]]}
-        for name, table in tables.items():
-            with atomic_path(out / name) as tmp:
-                table.to_csv(tmp, index=False, float_format="%.6g")
-        write_json(out / "prediction.json", summary)
+        with atomic_files(out) as tmp:  # all five files or none
+            for name, table in tables.items():
+                table.to_csv(tmp / name, index=False, float_format="%.6g")
+            write_json(tmp / "prediction.json", summary)
         seconds = time.perf_counter() - start
         mlflow.log_metrics({"models": len(per_model), "evaluate_seconds": seconds})
         mlflow.log_artifacts(str(out), artifact_path="metrics")

@@ -10,7 +10,7 @@ import logging
 from pathlib import Path
 
 from stackguide.base.errors import StageError
-from stackguide.base.io import write_text
+from stackguide.base.io import atomic_files, write_text
 from stackguide.pipeline.cli import stage_main
 from stackguide.report.study import Inputs, ReportConfig, build
 
@@ -24,10 +24,11 @@ def run(cfg: ReportConfig) -> None:
         raise StageError(f"missing input {err.filename}: run the stages before the report "
                          "(dvc repro)") from err
     out = Path(cfg.out)
-    doc, numbers = build(cfg, inputs, out)
-    write_text(out / "study.md", doc.to_markdown())
-    write_text(out / "study.html", doc.to_html(out))
-    write_text(out / "numbers.json", json.dumps(numbers, indent=2, sort_keys=True) + "\n")
+    with atomic_files(out) as tmp:  # the pages, their numbers and figures: all or none
+        doc, numbers = build(cfg, inputs, tmp)
+        write_text(tmp / "study.md", doc.to_markdown())
+        write_text(tmp / "study.html", doc.to_html(tmp))
+        write_text(tmp / "numbers.json", json.dumps(numbers, indent=2, sort_keys=True) + "\n")
     verdicts = list(numbers["claims"].values())
     log.info("report -> %s: %d claims, %d reproduced, %d partly", out / "study.md",
              len(verdicts), verdicts.count("reproduced"), verdicts.count("partly reproduced"))

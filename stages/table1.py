@@ -11,7 +11,7 @@ from pathlib import Path
 
 from stackguide.analysis import tables
 from stackguide.base.errors import StageError
-from stackguide.base.io import atomic_path, write_text
+from stackguide.base.io import atomic_files, write_text
 from stackguide.pipeline.cli import stage_main
 
 log = logging.getLogger("stackguide.table1")
@@ -23,11 +23,10 @@ def run(cfg: tables.Table1Config) -> None:
         raise StageError(f"models={cfg.models!r}: no saved models (*/n*/s*/model.json)")
     out = Path(cfg.out)
     table = tables.table1(records)
-    with atomic_path(out / "table1.csv") as tmp:
-        table.to_csv(tmp, index=False, float_format="%.6g")
-    write_text(out / "table1.md", tables.markdown(table))
-    with atomic_path(out / "spectrum.csv") as tmp:
-        tables.spectra(records).to_csv(tmp, index=False, float_format="%.6g")
+    with atomic_files(out) as tmp:  # all three files or none
+        table.to_csv(tmp / "table1.csv", index=False, float_format="%.6g")
+        write_text(tmp / "table1.md", tables.markdown(table))
+        tables.spectra(records).to_csv(tmp / "spectrum.csv", index=False, float_format="%.6g")
     log.info("table 1 of %d models (%d cells) -> %s", len(records), len(table), out)
 
 

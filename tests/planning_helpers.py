@@ -72,3 +72,8 @@ def relaxed_log(g: np.ndarray, tau: float) -> np.ndarray:
     g = np.asarray(g, dtype=float)
     below = np.log(tau) + (g - tau) / tau - (g - tau) ** 2 / (2 * tau**2)
     return np.where(g >= tau, np.log(np.maximum(g, tau)), below)
+
+
+# what save records of the data behind a model fit in memory (the train stage records the
+# data file's dt and md5)
+FIT_DATA = {"dt": World().dt, "data_md5": "0123456789abcdef0123456789abcdef"}

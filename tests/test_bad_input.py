@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from hydra.core.config_store import ConfigStore
-from planning_helpers import dmd_model
+from planning_helpers import FIT_DATA, dmd_model
 
 from stackguide import models
 from stackguide.analysis.prediction import EvaluateConfig
@@ -218,7 +218,7 @@ def test_data_of_another_world_breaks_its_dynamics(data_file):
 @pytest.fixture()
 def model_dir(tmp_path):
     folder = tmp_path / "model"
-    dmd_model().save(folder, meta={"note": "test"})
+    dmd_model().save(folder, meta={"note": "test"}, **FIT_DATA)
     return folder
 
 
@@ -236,11 +236,11 @@ def _set_tensor(folder, name, value):
 MODEL_CASES = [
     ("truncated weights", lambda f: (f / "model.safetensors").write_bytes(
         (f / "model.safetensors").read_bytes()[:40]),
-     "{f}/model.safetensors: not a readable safetensors file (Error while deserializing "
-     "header: invalid header length)"),
+     "{f}/model.safetensors: not a readable safetensors file (Error while deserializing"
+     ": invalid header length)"),
     ("empty weights", lambda f: (f / "model.safetensors").write_bytes(b""),
-     "{f}/model.safetensors: not a readable safetensors file (Error while deserializing "
-     "header: header too small)"),
+     "{f}/model.safetensors: not a readable safetensors file (Error while deserializing"
+     ": header too small)"),
     ("NaN in a tensor", lambda f: _set_tensor(f, "theta", lambda t: t * np.nan),
      "{f}/model.safetensors: tensor theta holds non-finite values"),
     ("a missing tensor", lambda f: _set_tensor(f, "theta", None),
@@ -302,7 +302,7 @@ def test_guide_on_a_truncated_model_fails_on_one_line_and_keeps_the_old_run(tmp_
     res = stage("guide", "planner=dmd", "start=B", f"model.path={model_dir}", f"out={out}",
                 cwd=tmp_path)
     assert_one_line(res, "guide", f"{weights}: not a readable safetensors file (Error while "
-                    "deserializing header: invalid header length)")
+                    "deserializing: invalid header length)")
     assert snapshot(tmp_path / "runs") == before
     assert not (tmp_path / "mlflow.db").exists()  # stopped before any tracked run
 

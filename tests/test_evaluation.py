@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from planning_helpers import FIT_DATA
 from scipy import stats
 
 from stackguide import models
@@ -64,7 +65,7 @@ def test_evaluate_stage_summarises_every_model(small_data, tmp_path):
             train_idx, _ = datamod.split(d, n, seed)
             m = models.create("dmd", {})
             m.fit(d.subset(train_idx), test, seed, progress=False)
-            m.save(tmp_path / "models" / "dmd" / f"n{n}" / f"s{seed}")
+            m.save(tmp_path / "models" / "dmd" / f"n{n}" / f"s{seed}", **FIT_DATA)
     out = tmp_path / "metrics"
     res = subprocess.run([sys.executable, str(ROOT / "stages" / "evaluate.py"), f"data.path={path}",
                           f"models={tmp_path / 'models'}", "learners=[dmd]", f"out={out}"],

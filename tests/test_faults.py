@@ -350,11 +350,11 @@ def test_a_folder_that_cannot_be_created_fails_the_write_cleanly(tmp_path, targe
 
 def test_a_full_disk_while_saving_a_model_keeps_the_old_one(tmp_path, monkeypatch):
     import safetensors.numpy
-    from planning_helpers import dmd_model
+    from planning_helpers import FIT_DATA, dmd_model
 
     model = dmd_model()
     folder = tmp_path / "m"
-    model.save(folder, meta={"generation": "old"})
+    model.save(folder, meta={"generation": "old"}, **FIT_DATA)
     before = snapshot(folder)
 
     def disk_full(*args, **kwargs):
@@ -362,6 +362,6 @@ def test_a_full_disk_while_saving_a_model_keeps_the_old_one(tmp_path, monkeypatc
 
     monkeypatch.setattr(safetensors.numpy, "save_file", disk_full)
     with pytest.raises(sio.OutputError, match=rf"^cannot write {folder}: No space left on device$"):
-        model.save(folder, meta={"generation": "new"})
+        model.save(folder, meta={"generation": "new"}, **FIT_DATA)
     assert snapshot(folder) == before
     assert [p.name for p in tmp_path.iterdir()] == ["m"]  # no temporary folder left

@@ -9,7 +9,7 @@ from pathlib import Path
 import mlflow
 import numpy as np
 import pytest
-from planning_helpers import dmd_model
+from planning_helpers import FIT_DATA, dmd_model
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,7 +22,7 @@ def run_guide(*overrides, cwd):
 @pytest.fixture()
 def model_dir(tmp_path):
     path = tmp_path / "models" / "dmd"
-    dmd_model().save(path, meta={"note": "test"})
+    dmd_model().save(path, meta={"note": "test"}, **FIT_DATA)
     return path
 
 

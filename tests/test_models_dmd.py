@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from planning_helpers import FIT_DATA
 
 from stackguide import models
 from stackguide.data.trajectories import Interactions, split
@@ -57,7 +58,7 @@ def test_rollout_shapes_and_save_load_round_trip(tmp_path):
     m.fit(data, data, seed=0, progress=False)
     pred = m.rollout(data.xf[:, 0], data.xl[:, :10], data.ul[:, :10])
     assert pred.shape == (50, 10, 4)
-    m.save(tmp_path / "m", meta={"mlflow_run_id": "abc", "data_md5": "123"})
+    m.save(tmp_path / "m", meta={"mlflow_run_id": "abc", "data_md5": "123"}, **FIT_DATA)
     back = models.load(tmp_path / "m")
     assert back.learner == "dmd" and back.meta["mlflow_run_id"] == "abc"
     np.testing.assert_array_equal(back.rollout(data.xf[:, 0], data.xl[:, :10], data.ul[:, :10]),
@@ -68,7 +69,7 @@ def test_loading_rejects_bad_model_folders(tmp_path):
     data, _ = linear_system_data(n=20)
     m = models.create("dmd", {})
     m.fit(data, data, seed=0, progress=False)
-    m.save(tmp_path / "m")
+    m.save(tmp_path / "m", **FIT_DATA)
     meta = json.loads((tmp_path / "m" / "model.json").read_text())
     with pytest.raises(ModelFileError, match="not a model folder"):
         models.load(tmp_path / "nothing")

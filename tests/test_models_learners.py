@@ -5,6 +5,7 @@ import casadi as ca
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
+from planning_helpers import FIT_DATA
 
 from stackguide import models
 from stackguide.base.errors import ConfigError
@@ -188,7 +189,7 @@ def test_save_load_round_trip_gives_identical_predictions(fitted, small_real, tm
                                                           learner):
     _, test = small_real
     m = fitted[learner]
-    m.save(tmp_path / learner, meta={"mlflow_run_id": "r1"})
+    m.save(tmp_path / learner, meta={"mlflow_run_id": "r1"}, **FIT_DATA)
     back = models.load(tmp_path / learner)
     assert type(back) is type(m) and back.config == m.config
     args = (test.xf[:, 0], test.xl[:, :12], test.ul[:, :12])

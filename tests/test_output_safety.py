@@ -19,7 +19,7 @@ import test_bad_input as bad
 from hydra.core.config_store import ConfigStore
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from planning_helpers import dmd_model
+from planning_helpers import FIT_DATA, dmd_model
 
 from stackguide.analysis.campaign import StudyConfig
 from stackguide.base import io as sio
@@ -194,7 +194,7 @@ def test_train_with_out_the_folder_of_its_data_keeps_the_data(tmp_path, data_fil
 
 def test_an_output_of_another_stage_is_refused(tmp_path, data_file):
     model = tmp_path / "model"
-    dmd_model().save(model)  # a model folder: an output of train
+    dmd_model().save(model, **FIT_DATA)  # a model folder: an output of train
     run = tmp_path / "run"
     with sio.atomic_dir(run, stage="guide") as tmp:
         (tmp / "summary.json").write_text("{}\n")
@@ -275,7 +275,7 @@ def test_a_study_rerun_replaces_its_own_output(tmp_path):
 def test_a_model_folder_is_byte_deterministic(tmp_path):
     """DVC hashes model folders: the marker adds a fixed file, nothing run-specific."""
     for name in ("a", "b"):
-        dmd_model().save(tmp_path / name, meta={"note": "same"})
+        dmd_model().save(tmp_path / name, meta={"note": "same"}, **FIT_DATA)
     assert state(tmp_path / "a") == state(tmp_path / "b")
     assert (tmp_path / "a" / MARKER).read_bytes() == b'{\n  "stage": "train"\n}\n'
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pandas as pd
+from planning_helpers import FIT_DATA
 from test_models_dmd import linear_system_data
 
 from stackguide import models
@@ -19,7 +20,7 @@ def test_table1_is_mean_and_std_over_seeds_of_the_saved_metrics(tmp_path):
                    "train_seconds": fit.seconds, **fit.extras, **rollout_errors(m, data)}
         m.save(tmp_path / "dmd" / "n75" / f"s{seed}", meta={
             "n": 75, "seed": seed, "metrics": metrics,
-            "spectrum": [[z.real, z.imag] for z in m.spectrum()]})
+            "spectrum": [[z.real, z.imag] for z in m.spectrum()]}, **FIT_DATA)
         saved.append(metrics)
     records = tables.collect(tmp_path)
     table = tables.table1(records)

@@ -38,7 +38,7 @@ from stackguide.analysis.sampling import (
 )
 from stackguide.base.errors import ConfigError, require
 from stackguide.base.io import check_output_dir
-from stackguide.control.config import GuidanceConfig, LeaderConfig, PlannerConfig
+from stackguide.control.config import GuidanceConfig, LeaderConfig, PlannerConfig, check_model
 from stackguide.control.guidance import (
     FAILURES,
     SUCCESS_RADII,
@@ -184,9 +184,10 @@ class StudyConfig:
             if planner.kind == "learned":
                 for seed in {self.models.seed, *self.spread.seeds}:
                     path = model_path(self, planner, seed)
-                    if not (path / "model.json").is_file():
+                    if not (path / "model.json").exists():
                         raise ConfigError(f"models.dir={self.models.dir!r}: no model at {path} "
                                           f"for planner {name}; train it first")
+                    check_model(path, planner, world)
         for i, c in enumerate(self.conditions):
             key = f"conditions[{i}]"
             require(c.noise >= 0, f"{key}.noise", c.noise, "a standard deviation >= 0")

@@ -86,12 +86,8 @@ def mean_interval(values: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.nda
 
 def model_folders(root: str | Path, learner: str) -> list[tuple[int, int, Path]]:
     """(N, seed, folder) of every saved model of ``learner`` under root/<learner>/n<N>/s<seed>,
-    sorted by N then seed."""
-    found = []
-    for folder in Path(root, learner).glob("n*/s*"):
-        if (folder / models.base.META_FILE).is_file():
-            found.append((int(folder.parent.name[1:]), int(folder.name[1:]), folder))
-    return sorted(found)
+    sorted by N then seed (stray folders skipped with a warning, ``models.model_folders``)."""
+    return [(n, seed, folder) for _, n, seed, folder in models.model_folders(root, learner)]
 
 
 def summarise(per_model: pd.DataFrame, horizon: int) -> pd.DataFrame:
@@ -123,6 +119,10 @@ def evaluate(cfg: EvaluateConfig, data: Interactions, test: Interactions) -> dic
     for learner in cfg.learners:
         for n, seed, folder in model_folders(cfg.models, learner):
             model = models.load(folder)
+            if model.learner != learner:
+                raise models.ModelFileError(
+                    f"{folder / models.base.META_FILE}: a model of learner {model.learner} in "
+                    f"the folder of learner {learner}")
             err = open_loop_errors(model, test, cfg.horizon)
             row = {"learner": learner, "n": n, "seed": seed, "folder": str(folder)}
             row.update({f"pos_{k + 1}": float(v) for k, v in enumerate(err.position.mean(0))})

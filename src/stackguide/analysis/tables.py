@@ -10,13 +10,13 @@ variant of a sweep) labels its own rows.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from stackguide import models
 from stackguide.base.errors import require
 
 # The loss each learner optimises, as Table 1 names it
@@ -43,16 +43,19 @@ class Table1Config:
 
 
 def collect(models_dir: str | Path) -> list[dict]:
-    """One record per saved model: label (folder), learner, n, seed, its metrics and A's
-    spectrum (if any)."""
+    """One record per saved model (``models.model_folders``; each model.json checked by
+    ``models.header``): label (folder), learner, n, seed, its metrics and A's spectrum (if
+    any). ModelFileError if a model.json names another N or seed than its folder."""
     out = []
-    for meta_file in sorted(Path(models_dir).glob("*/n*/s*/model.json")):
-        record = json.loads(meta_file.read_text())
-        meta = record["meta"]
-        out.append({"label": meta_file.parents[2].name, "learner": record["learner"],
-                    "n": int(meta["n"]),
-                    "seed": int(meta["seed"]), **meta["metrics"],
-                    "spectrum": meta.get("spectrum")})
+    for label, n, seed, folder in models.model_folders(models_dir):
+        head = models.header(folder)
+        for key, value in (("n", n), ("seed", seed)):
+            if head.meta.get(key, value) != value:
+                raise models.ModelFileError(
+                    f"{folder / models.base.META_FILE}: field meta.{key}="
+                    f"{head.meta[key]!r}, but its folder says {value}")
+        out.append({"label": label, "learner": head.learner, "n": n, "seed": seed,
+                    **head.meta.get("metrics", {}), "spectrum": head.meta.get("spectrum")})
     return out
 
 

@@ -20,10 +20,12 @@ import io
 import json
 import os
 import shutil
+import stat
 import tempfile
 import zipfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -101,6 +103,57 @@ def atomic_dir(path: str | os.PathLike, *, stage: str) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+@contextlib.contextmanager
+def atomic_files(folder: str | os.PathLike) -> Iterator[Path]:
+    """Write a set of files into ``folder`` all or none: yield an empty staging folder; when
+    the block succeeds, each file written there (subfolders too) replaces the file of the same
+    relative path under ``folder``, only once all are complete.
+
+    For stages whose files share a folder with other stages' (metrics/ holds evaluate's and
+    ablation's): files of ``folder`` outside the set are left alone. On any exception in the
+    block nothing under ``folder`` changes; the replacing moves each old file aside first and
+    puts every one back if a rename fails. The staging folder is hidden inside ``folder`` (one
+    file system, so every move is a rename) and removed in all cases.
+    """
+    folder = Path(folder)
+    _refuse_file_ancestor(folder / "x")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=".staging-", dir=folder))
+    except OSError as err:
+        raise OutputError(f"cannot write {folder}: {err.strerror or err}") from err
+    new, old = staging / "new", staging / "old"
+    try:
+        new.mkdir()
+        yield new
+        files = sorted(p.relative_to(new) for p in new.rglob("*") if not p.is_dir())
+        for rel in files:
+            _refuse_special(folder / rel)
+        moved: list[tuple[Path, Path | None]] = []
+        try:
+            for rel in files:
+                dest, backup = folder / rel, None
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                if dest.exists():
+                    backup = old / rel
+                    backup.parent.mkdir(parents=True, exist_ok=True)
+                    os.replace(dest, backup)
+                moved.append((dest, backup))
+                os.chmod(new / rel, 0o666 & ~_UMASK)
+                os.replace(new / rel, dest)
+        except BaseException:
+            for dest, backup in reversed(moved):
+                if backup is not None:
+                    os.replace(backup, dest)
+                else:
+                    dest.unlink(missing_ok=True)
+            raise
+    except OSError as err:
+        raise OutputError(f"cannot write {folder}: {err.strerror or err}") from err
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 MARKER = ".stackguide-output.json"  # in every folder output: {"stage": <the stage that wrote it>}
@@ -270,6 +323,68 @@ def write_text(path: str | os.PathLike, text: str) -> None:
     """Write text atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"),
+          (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+          (stat.S_ISSOCK, "a socket"))
+
+
+def open_input(path: str | os.PathLike, max_bytes: int, error: type[Exception],
+               what: str = "file") -> BinaryIO:
+    """Open ``path`` for reading in binary if it is a regular file of at most ``max_bytes``;
+    else raise ``error("<path>: ...")`` at once, before a byte is read.
+
+    The one gate of every loader: opened non-blocking (a FIFO without a writer does not hang
+    the open) and checked with fstat on the open descriptor (no race between check and read),
+    so a FIFO, a device such as /dev/zero or a folder is refused by kind, and a regular file
+    by its size. ``what`` names the input in the messages ("data file", ...).
+    """
+    path = Path(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise error(f"{path}: no such {what}") from None
+    except OSError as err:
+        raise error(f"{path}: cannot read the {what} ({err.strerror or err})") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = next((name for test, name in _KINDS if test(info.st_mode)), "a special file")
+            raise error(f"{path}: {kind}, not a regular file; a {what} must be one")
+        if info.st_size > max_bytes:
+            raise error(f"{path}: {info.st_size} bytes, more than the {max_bytes} a {what} "
+                        "can hold")
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def read_input(path: str | os.PathLike, max_bytes: int, error: type[Exception],
+               what: str = "file") -> bytes:
+    """The bytes of ``path`` through ``open_input``; a file grown past ``max_bytes`` since the
+    check is refused too."""
+    with open_input(path, max_bytes, error, what) as f:
+        data = f.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise error(f"{path}: more than the {max_bytes} bytes a {what} can hold")
+    return data
+
+
+def json_floats(node, prefix: str = "") -> Iterator[tuple[str, float]]:
+    """(field, value) of every float in a parsed JSON tree, fields as dotted paths
+    (``config.world.dt``, ``spectrum[0][1]``): for checking that all are finite, since JSON as
+    Python reads it admits NaN and Infinity."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield from json_floats(v, f"{prefix}.{k}" if prefix else str(k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from json_floats(v, f"{prefix}[{i}]")
+    elif isinstance(node, float):
+        yield prefix, node
 
 
 def md5(path: str | os.PathLike) -> str:

@@ -280,6 +280,15 @@ class GuideConfig:
         check_output_dir(self.out, "out", "guide")
         if self.planner.kind == "learned":
             path = Path(self.model.path)
-            if not (path / "model.json").is_file():
+            if not (path / "model.json").exists():
                 raise ConfigError(f"model.path={self.model.path!r}: expected a saved model "
                                   f"folder (with model.json); train it first or choose another")
+            check_model(path, self.planner, world)
+
+
+def check_model(folder: Path, planner: PlannerConfig, world: World) -> None:
+    """ModelFileError naming the file unless the model folder's model.json is sound and of the
+    planner's learner and the world's dt (read before any work; the tensors are read later)."""
+    from stackguide import models
+
+    models.header(folder).check_fits(planner.learner, world.dt, f"planner {planner.name}")

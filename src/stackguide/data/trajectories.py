@@ -18,8 +18,9 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from stackguide.base.errors import DataFileError, SplitError
-from stackguide.base.io import save_npz
+from stackguide.base.errors import ConfigError, DataFileError, SplitError
+from stackguide.base.io import json_floats, open_input, save_npz
+from stackguide.sim.config import WorldConfig
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.leader import DistanceField, LeaderGenerator, sample_valid_positions
 from stackguide.sim.world import World, heading_state
@@ -123,6 +124,22 @@ def save(path: str | Path, data: Interactions) -> None:
     save_npz(path, {**data.arrays(), "meta": np.array(json.dumps(data.meta, sort_keys=True))})
 
 
+# The largest data file the schema allows: N x S transitions, 20x the paper's 10^4 x 30 x 100
+# (a study far beyond it is a change of this bound, not an accident). A transition takes at
+# most 20 float64 (S = 1: two states and one control per robot), so a file of that size is at
+# most 160 bytes a transition, plus the meta entry and the zip's headers.
+MAX_TRANSITIONS = 2 * 10**7
+MAX_META_BYTES = 1 << 20
+MAX_FILE_BYTES = 160 * MAX_TRANSITIONS + MAX_META_BYTES + (1 << 16)
+WHAT = "data file"
+
+
+def open_data_file(path: str | Path):
+    """The data file at ``path`` opened for reading, if it is a regular file within
+    ``MAX_FILE_BYTES`` (``io.open_input``); else DataFileError naming it."""
+    return open_input(path, MAX_FILE_BYTES, DataFileError, WHAT)
+
+
 def data_file_problem(path: str | Path) -> str | None:
     """Why the existing file ``path`` is not a data file of this project, or None if it is.
 
@@ -130,12 +147,14 @@ def data_file_problem(path: str | Path) -> str | None:
     whether an output path may be replaced, not for validating the data (that is ``load``).
     """
     try:
-        with zipfile.ZipFile(path) as zf:
+        with open_data_file(path) as raw, zipfile.ZipFile(raw) as zf:
             info = zf.getinfo("meta.npy")
-            if info.file_size > 1 << 20:
+            if info.file_size > MAX_META_BYTES:
                 return "its meta entry is larger than a data file's"
             with zf.open(info) as f:
                 meta = json.loads(str(np.lib.format.read_array(f, allow_pickle=False)))
+    except DataFileError as err:
+        return str(err).removeprefix(f"{path}: ")
     except KeyError:
         return "it has no meta entry"
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
@@ -149,19 +168,27 @@ def data_file_problem(path: str | Path) -> str | None:
 def load(path: str | Path, world: World | None = None) -> Interactions:
     """Read and validate a data file.
 
-    Checks: the arrays and meta are present, shapes agree with (N, S+1, 4) / (N, S, 2), float64,
-    finite, ``meta.schema_version`` is known, headings are unit vectors and every transition of
-    both robots obeys the unicycle step of ``world`` (the file's dt by default) to 1e-9.
+    Checks: a regular file within ``MAX_FILE_BYTES`` whose entries unpack to no more; the
+    arrays and meta are present, shapes agree with (N, S+1, 4) / (N, S, 2), float64, finite;
+    every meta field (``check_meta``: types, finite numbers, counts that match the arrays,
+    the world it names); every position lies in the workspace of ``world`` (the file's world
+    by default: in the box, clear of the obstacles); headings are unit vectors and every
+    transition of both robots obeys the unicycle step of ``world`` to 1e-9.
     Raises DataFileError naming the file and the first problem found.
     """
     path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            contents = {k: npz[k] for k in npz.files}
-    except FileNotFoundError as err:
-        raise DataFileError(f"{path}: no such data file") from err
-    except Exception as err:  # zipfile, format and decoding errors of a damaged file
-        raise DataFileError(f"{path}: not a readable .npz data file ({err})") from err
+    with open_data_file(path) as raw:
+        try:
+            with np.load(raw, allow_pickle=False) as npz:
+                unpacked = sum(info.file_size for info in npz.zip.infolist())
+                if unpacked > MAX_FILE_BYTES:
+                    raise DataFileError(f"{path}: its entries unpack to {unpacked} bytes, more "
+                                        f"than the {MAX_FILE_BYTES} a {WHAT} can hold")
+                contents = {k: npz[k] for k in npz.files}
+        except DataFileError:
+            raise
+        except Exception as err:  # zipfile, format and decoding errors of a damaged file
+            raise DataFileError(f"{path}: not a readable .npz data file ({err})") from err
     missing = [k for k in (*_ARRAYS, "meta") if k not in contents]
     if missing:
         raise DataFileError(f"{path}: missing arrays {missing}")
@@ -191,14 +218,82 @@ def load(path: str | Path, world: World | None = None) -> Interactions:
         if arrays[k].shape != shape:
             raise DataFileError(f"{path}: array {k} has shape {arrays[k].shape}, expected "
                                 f"{shape} to match xf {arrays['xf'].shape}")
+    file_world = check_meta(path, meta, n, s1 - 1)
     data = Interactions(**arrays, meta=meta)
-    _check_dynamics(path, data, world or _world_of(meta))
+    world = world or file_world
+    _check_workspace(path, data, world)
+    _check_dynamics(path, data, world)
     return data
 
 
-def _world_of(meta: dict) -> World:
-    dt = meta.get("config", {}).get("world", {}).get("dt", World().dt)
-    return World(dt=float(dt))
+def check_meta(path: Path, meta: dict, n: int, length: int) -> World:
+    """Check every field of a file's meta (see the module docstring); returns the world it
+    names (``World()`` when ``config.world`` is absent, as in files of the library API).
+
+    Every number anywhere in meta must be finite (JSON admits NaN: a NaN dt once turned the
+    dynamics check off, since every comparison with NaN is false). Raises DataFileError
+    naming the file and the field.
+    """
+    def bad(field: str, value, expected: str):
+        return DataFileError(f"{path}: meta field {field}={value!r}: expected {expected}")
+
+    for field, value in json_floats(meta):
+        if not np.isfinite(value):
+            raise bad(field, value, "a finite number")
+    for field, expected in (("seed", None), ("n", n), ("length", length)):
+        value = meta.get(field)
+        if value is None and field != "seed":
+            continue  # written by generate; files built in memory may omit the counts
+        if not _is_int(value) or value < 0 or (expected is not None and value != expected):
+            what = "an integer >= 0" if expected is None else f"{expected}, as in the arrays"
+            raise bad(field, value, what)
+    dropped = meta.get("dropped", {})
+    if not isinstance(dropped, dict) or not all(_is_int(v) and v >= 0
+                                                for v in dropped.values()):
+        raise bad("dropped", dropped, "a mapping of reasons to counts >= 0")
+    config = meta.get("config", {})
+    if not isinstance(config, dict):
+        raise bad("config", config, "a mapping (the generating config)")
+    for key, value in config.items():
+        if not isinstance(value, dict):
+            raise bad(f"config.{key}", value, "a mapping")
+    if "world" not in config:
+        return World()
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(WorldConfig),
+                                                  config["world"]))
+        return cfg.build("config.world")
+    except OmegaConfBaseException as err:
+        where = getattr(err, "full_key", None) or getattr(err, "key", None) or ""
+        first = str(err).strip().splitlines()[0]
+        raise DataFileError(f"{path}: meta field config.world.{where}: {first}") from None
+    except ConfigError as err:
+        raise DataFileError(f"{path}: meta field {err}") from None
+
+
+def dt_of(data: Interactions) -> float:
+    """The time step [s] of the world of a loaded file (checked by ``check_meta``)."""
+    world = data.meta.get("config", {}).get("world")
+    return float(world.get("dt", WorldConfig.dt)) if world is not None else World().dt
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _check_workspace(path: Path, data: Interactions, world: World) -> None:
+    """Every position of both robots in the box and clear of the obstacles."""
+    for robot in ("f", "l"):
+        x = getattr(data, f"x{robot}")
+        ok = world.is_valid_xy(x[..., 0], x[..., 1])
+        if not ok.all():
+            i, k = np.argwhere(~ok)[0]
+            raise DataFileError(f"{path}: x{robot}[{i}, {k}] at position "
+                                f"{x[i, k, :2].round(6).tolist()} lies outside the workspace "
+                                "(out of the box or inside an obstacle with its margin)")
 
 
 def _check_dynamics(path: Path, data: Interactions, world: World) -> None:
@@ -217,6 +312,7 @@ def _check_dynamics(path: Path, data: Interactions, world: World) -> None:
 
 
 TEST_FRACTION = 0.2
+MIN_TRAJECTORIES = 3  # the fewest whose test set, round(0.2 N), is not empty
 
 
 def split(data: Interactions, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -224,13 +320,18 @@ def split(data: Interactions, n: int, seed: int) -> tuple[np.ndarray, np.ndarray
 
     The test set is the same for every model: 20% of the file's trajectories chosen by the
     file's own seed. A model "at n" trains on round(0.8 n) trajectories drawn by ``seed`` from
-    the other 80% (all of them when n is the file's size). Raises SplitError if n exceeds it.
+    the other 80% (all of them when n is the file's size). Raises SplitError if n exceeds it
+    or the test set is empty (fewer than ``MIN_TRAJECTORIES``).
     """
     total = data.n
     if not 0 < n <= total:
         raise SplitError(f"train.n={n}: expected 1..{total}, the trajectories in the data file")
-    order = np.random.default_rng([int(data.meta.get("seed", 0)), 2024]).permutation(total)
     n_test = round(TEST_FRACTION * total)
+    if n_test == 0:
+        raise SplitError(f"the data file holds {total} trajectories: its test set (20%) is "
+                         f"empty, nothing to measure a model on; it needs at least "
+                         f"{MIN_TRAJECTORIES}")
+    order = np.random.default_rng([int(data.meta.get("seed", 0)), 2024]).permutation(total)
     test, pool = np.sort(order[:n_test]), order[n_test:]
     n_train = min(round((1 - TEST_FRACTION) * n), len(pool))
     if n_train == len(pool):

@@ -4,7 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from stackguide.models.base import FitResult, FollowerModel, LinearLift, ModelFileError, read_model
+from stackguide.models.base import (
+    FitResult,
+    FollowerModel,
+    LinearLift,
+    ModelFileError,
+    ModelHeader,
+    model_folders,
+    read_header,
+    read_model,
+)
 from stackguide.models.dmd import DMD
 from stackguide.models.edmdc import EDMDc
 from stackguide.models.koopman import Koopman, KoopmanPaper
@@ -26,5 +35,10 @@ def load(folder: str | Path) -> FollowerModel:
     return read_model(folder, REGISTRY)
 
 
-__all__ = ["REGISTRY", "FitResult", "FollowerModel", "LinearLift", "ModelFileError", "create",
-           "load"]
+def header(folder: str | Path) -> ModelHeader:
+    """The checked model.json of a saved model, without its tensors."""
+    return read_header(folder, REGISTRY)
+
+
+__all__ = ["REGISTRY", "FitResult", "FollowerModel", "LinearLift", "ModelFileError",
+           "ModelHeader", "create", "header", "load", "model_folders"]

@@ -8,13 +8,18 @@ EDMDc, z = x^F for the NN and DMD):
 ``rollout`` runs that open-loop; ``step_sym`` is the same step in casadi for the planners, and
 models that are linear in z, x^L and u^L expose their matrices through ``linear()`` so planners
 can condense the prediction. A model is saved as ``model.safetensors`` (tensors only) plus
-``model.json`` (schema_version, learner, config, metadata such as the MLflow run id and the md5
-of the training data); loading never executes code and checks every tensor's shape.
+``model.json``: schema_version, learner, config, the time step ``dt`` [s] of the data it was
+fit on, the state ``layout`` and the data file's ``data_md5``, and ``meta`` (the MLflow run id,
+the metrics, ...). Loading never executes code, reads regular files of bounded size only, and
+checks every field of model.json (``read_header``) and every tensor's shape and finiteness; a
+planner refuses a loaded model of another learner or dt (``ModelHeader.check_fits``).
 """
 
 from __future__ import annotations
 
 import json
+import logging
+import re
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,14 +28,46 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from stackguide.base.errors import ModelFileError
-from stackguide.base.io import atomic_dir
+from stackguide.base.errors import ConfigError, ModelFileError
+from stackguide.base.io import atomic_dir, json_floats, read_input
 from stackguide.data.trajectories import Interactions
 
-SCHEMA_VERSION = 1
+log = logging.getLogger(__name__)
+
+SCHEMA_VERSION = 2  # 2: dt, layout and data_md5 recorded
 STAGE = "train"  # model folders are outputs of the train stage (their marker names it)
 WEIGHTS_FILE = "model.safetensors"
 META_FILE = "model.json"
+# What x^F, x^L and u^L hold, in order; a model of another layout cannot be planned with.
+LAYOUT = {"state": ["px", "py", "cos", "sin"], "control": ["v", "w"]}
+# Bounds of the files read: model.json holds configs, metrics and nz eigenvalues (kilobytes);
+# 1 GiB of weights is 1.3e8 float64 parameters, 10^4 times the study's largest model.
+MAX_META_BYTES = 16 << 20
+MAX_WEIGHTS_BYTES = 1 << 30
+_MD5 = re.compile(r"[0-9a-f]{32}")
+
+
+@dataclass(frozen=True)
+class ModelHeader:
+    """The checked contents of a model folder's model.json."""
+
+    folder: Path
+    learner: str
+    dt: float  # [s], of the data the model was fit on
+    data_md5: str
+    config: dict[str, Any]
+    meta: dict[str, Any]
+
+    def check_fits(self, learner: str, dt: float, who: str) -> None:
+        """ModelFileError naming the file unless the model is of ``learner`` and time step
+        ``dt`` [s]; ``who`` names the planner in the message."""
+        where = self.folder / META_FILE
+        if self.learner != learner:
+            raise ModelFileError(f"{where}: a model of learner {self.learner}, but {who} plans "
+                                 f"with {learner} models; give it a {learner} model folder")
+        if abs(self.dt - dt) > 1e-12 * max(1.0, abs(dt)):
+            raise ModelFileError(f"{where}: a model of dt {self.dt:g} s, but {who} steps the "
+                                 f"world with dt {dt:g} s")
 
 
 @dataclass(frozen=True)
@@ -62,6 +99,7 @@ class FollowerModel(ABC):
     """Common interface of all learners (see the module docstring)."""
 
     learner: ClassVar[str]
+    header: ModelHeader | None = None  # set when loaded from a folder
 
     def __init__(self, config: dict[str, Any]):
         self.config = dict(config)
@@ -126,49 +164,121 @@ class FollowerModel(ABC):
     def load_tensors(self, tensors: dict[str, np.ndarray]) -> None:
         """Set the parameters from tensors already checked against ``expected_shapes``."""
 
-    def save(self, folder: str | Path, meta: dict[str, Any] | None = None) -> None:
+    def save(self, folder: str | Path, meta: dict[str, Any] | None = None, *, dt: float,
+             data_md5: str) -> None:
         """Write model.safetensors + model.json into folder, atomically as a whole (an existing
-        folder only if it is an earlier model folder or empty, see ``io.atomic_dir``)."""
+        folder only if it is an earlier model folder or empty, see ``io.atomic_dir``); ``dt``
+        [s] and ``data_md5`` describe the data it was fit on.
+
+        A model with a non-finite parameter or meta number is useless: ModelFileError naming
+        it, and nothing is written.
+        """
         from safetensors.numpy import save_file
 
+        folder = Path(folder)
         tensors = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in self.tensors().items()}
+        for name, t in tensors.items():
+            if not np.isfinite(t).all():
+                raise ModelFileError(f"{folder}: not saved: tensor {name} holds non-finite "
+                                     "values (training gave no usable model)")
         record = {"schema_version": SCHEMA_VERSION, "learner": self.learner,
-                  "config": self.config, "meta": meta or {}}
+                  "config": self.config, "dt": float(dt), "layout": LAYOUT,
+                  "data_md5": data_md5, "meta": meta or {}}
+        problem = _record_problem(record)
+        if problem is not None:
+            raise ModelFileError(f"{folder}: not saved: {problem}")
         with atomic_dir(folder, stage=STAGE) as tmp:
             save_file(tensors, str(tmp / WEIGHTS_FILE))
             (tmp / META_FILE).write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
 
 
-def read_model(folder: str | Path, registry: dict[str, type[FollowerModel]]) -> FollowerModel:
-    """Open a saved model of any registered learner, checking kind, schema and shapes."""
-    from safetensors import SafetensorError
-    from safetensors.numpy import load_file
+def _record_problem(record: Any) -> str | None:
+    """Why a parsed model.json breaks the schema (the field and what it should be), or None.
+    Leaves the learner's config to its schema (``models.config.from_dict``)."""
+    if not isinstance(record, dict):
+        return f"the record is {type(record).__name__}, expected a mapping"
+    for key, value in json_floats(record):
+        if not np.isfinite(value):
+            return f"field {key}={value!r}: expected a finite number"
+    dt = record.get("dt")
+    if not isinstance(dt, int | float) or isinstance(dt, bool) or not dt > 0:
+        return f"field dt={dt!r}: expected the time step of its data, a positive number [s]"
+    if record.get("layout") != LAYOUT:
+        return f"field layout={record.get('layout')!r}: expected {LAYOUT}"
+    md5 = record.get("data_md5")
+    if not isinstance(md5, str) or not _MD5.fullmatch(md5):
+        return f"field data_md5={md5!r}: expected the md5 of its data file, 32 hex digits"
+    for key in ("config", "meta"):
+        if not isinstance(record.get(key), dict):
+            return f"field {key}={record.get(key)!r}: expected a mapping"
+    meta = record["meta"]
+    for key in ("n", "seed", "n_train", "n_test"):
+        value = meta.get(key, 0)
+        if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+            return f"field meta.{key}={value!r}: expected an integer >= 0"
+    metrics = meta.get("metrics", {})
+    if not isinstance(metrics, dict) or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in metrics.values()):
+        return f"field meta.metrics={metrics!r}: expected a mapping of names to numbers"
+    spectrum = meta.get("spectrum", [])
+    if not isinstance(spectrum, list) or not all(
+            isinstance(z, list) and len(z) == 2 and all(isinstance(v, int | float) for v in z)
+            for z in spectrum):
+        return f"field meta.spectrum={spectrum!r}: expected a list of [real, imag] pairs"
+    return None
 
+
+def read_header(folder: str | Path, registry: dict[str, type[FollowerModel]]) -> ModelHeader:
+    """The checked model.json of a model folder (every field, see ``_record_problem``), read
+    as a regular file of at most ``MAX_META_BYTES``; ModelFileError naming the file."""
     folder = Path(folder)
-    meta_path, weights_path = folder / META_FILE, folder / WEIGHTS_FILE
-    if not meta_path.is_file() or not weights_path.is_file():
+    meta_path = folder / META_FILE
+    if not folder.is_dir() or not meta_path.exists():
         raise ModelFileError(f"{folder}: not a model folder (needs {META_FILE} and {WEIGHTS_FILE})")
+    text = read_input(meta_path, MAX_META_BYTES, ModelFileError, "model.json")
     try:
-        record = json.loads(meta_path.read_text())
+        record = json.loads(text)
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         raise ModelFileError(f"{meta_path}: not valid JSON ({err})") from err
     if not isinstance(record, dict) or record.get("schema_version") != SCHEMA_VERSION:
         version = record.get("schema_version") if isinstance(record, dict) else None
         raise ModelFileError(f"{meta_path}: schema_version {version!r}, expected "
-                             f"{SCHEMA_VERSION}")
+                             f"{SCHEMA_VERSION}" + (" (an older model folder: retrain it)"
+                                                    if version == 1 else ""))
     learner = record.get("learner")
-    if learner not in registry:
+    if not isinstance(learner, str) or learner not in registry:
         raise ModelFileError(f"{meta_path}: unknown learner {learner!r}, expected one of "
                              f"{sorted(registry)}")
-    model = registry[learner](record.get("config") or {})
+    problem = _record_problem(record)
+    if problem is not None:
+        raise ModelFileError(f"{meta_path}: {problem}")
+    return ModelHeader(folder, learner, float(record["dt"]), record["data_md5"],
+                       record["config"], record["meta"])
+
+
+def read_model(folder: str | Path, registry: dict[str, type[FollowerModel]]) -> FollowerModel:
+    """Open a saved model of any registered learner, checking every field, schema and shapes."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load
+
+    header = read_header(folder, registry)
+    weights_path = header.folder / WEIGHTS_FILE
+    if not weights_path.exists():
+        raise ModelFileError(f"{header.folder}: not a model folder (needs {META_FILE} and "
+                             f"{WEIGHTS_FILE})")
     try:
-        tensors = load_file(str(weights_path))
+        model = registry[header.learner](header.config)
+    except ConfigError as err:
+        raise ModelFileError(f"{header.folder / META_FILE}: config {err}") from None
+    blob = read_input(weights_path, MAX_WEIGHTS_BYTES, ModelFileError, WEIGHTS_FILE)
+    try:
+        tensors = load(blob)
     except (SafetensorError, OSError, ValueError) as err:
         raise ModelFileError(f"{weights_path}: not a readable safetensors file ({err})") from err
     expected = model.expected_shapes()
     if set(tensors) != set(expected):
         raise ModelFileError(f"{weights_path}: tensors {sorted(tensors)}, expected "
-                             f"{sorted(expected)} for learner {learner}")
+                             f"{sorted(expected)} for learner {header.learner}")
     for name, shape in expected.items():
         if tuple(tensors[name].shape) != tuple(shape):
             raise ModelFileError(f"{weights_path}: tensor {name} has shape "
@@ -176,8 +286,27 @@ def read_model(folder: str | Path, registry: dict[str, type[FollowerModel]]) -> 
         if not np.isfinite(tensors[name]).all():
             raise ModelFileError(f"{weights_path}: tensor {name} holds non-finite values")
     model.load_tensors({k: np.asarray(v, dtype=np.float64) for k, v in tensors.items()})
-    model.meta = record.get("meta") or {}
+    model.header, model.meta = header, header.meta
     return model
+
+
+_N, _SEED = re.compile(r"n(\d+)"), re.compile(r"s(\d+)")
+
+
+def model_folders(root: str | Path, label: str = "*") -> list[tuple[str, int, int, Path]]:
+    """(label, N, seed, folder) of every model folder root/<label>/n<N>/s<seed> (one holding
+    model.json), sorted; any other folder there (``s0.bak``, ``n10k/s0``) is skipped with a
+    warning naming it, never taken for a model."""
+    found = []
+    for folder in sorted(Path(root).glob(f"{label}/n*/s*")):
+        if not folder.is_dir():
+            continue
+        n, seed = _N.fullmatch(folder.parent.name), _SEED.fullmatch(folder.name)
+        if n is None or seed is None:
+            log.warning("skipping %s: not a model folder name (<learner>/n<N>/s<seed>)", folder)
+        elif (folder / META_FILE).exists():
+            found.append((folder.parents[1].name, int(n[1]), int(seed[1]), folder))
+    return sorted(found)
 
 
 def discount_weights(length: int, gamma: float) -> np.ndarray:

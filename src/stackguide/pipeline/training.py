@@ -70,7 +70,12 @@ class TrainConfig:
         require(self.seed >= 0, "seed", self.seed, "a seed >= 0")
         require(self.train.threads >= 1, "train.threads", self.train.threads, "at least 1")
         check_output_dir(self.out, "out", STAGE, "model folder")
+        from stackguide.data.trajectories import MIN_TRAJECTORIES
+
         total = count_trajectories(self.data.path)
+        require(total >= MIN_TRAJECTORIES, "data.path", self.data.path,
+                f"a data file of at least {MIN_TRAJECTORIES} trajectories (it holds {total}: "
+                "its 20% test set would be empty)")
         require(1 <= self.train.n <= total, "train.n", self.train.n,
                 f"1..{total}, the trajectories in {self.data.path}")
 
@@ -91,14 +96,16 @@ def count_trajectories(path: str) -> int:
     Raises ConfigError naming ``data.path`` if the file is missing or not a data file; the
     full validation happens when the stage loads it.
     """
+    from stackguide.data.trajectories import DataFileError, open_data_file
+
     try:
-        with zipfile.ZipFile(path) as zf, zf.open("xf.npy") as f:
+        with open_data_file(path) as raw, zipfile.ZipFile(raw) as zf, zf.open("xf.npy") as f:
             version = np.lib.format.read_magic(f)
             read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
                            else np.lib.format.read_array_header_2_0)
             shape, _, _ = read_header(f)
-    except FileNotFoundError:
-        raise ConfigError(f"data.path={path!r}: no such data file") from None
+    except DataFileError as err:
+        raise ConfigError(f"data.path={path!r}: {str(err).removeprefix(f'{path}: ')}") from None
     except (OSError, KeyError, ValueError, zipfile.BadZipFile) as err:
         raise ConfigError(f"data.path={path!r}: not a data file ({err})") from None
     return int(shape[0])
@@ -149,12 +156,19 @@ def run(cfg: TrainConfig) -> dict[str, float]:
         metrics = {"train_loss_final": fit.train_loss, "test_loss_final": fit.test_loss,
                    "train_seconds": fit.seconds, **fit.extras, **errors,
                    "eval_seconds": time.perf_counter() - start}
+        useless = sorted(k for k, v in metrics.items() if not np.isfinite(v))
+        if useless:  # nothing useless is saved: the run fails, no model folder is written
+            raise StageError(f"{name} on {cfg.data.path}: metrics {useless} are not finite; "
+                             f"no model saved to {cfg.out}")
         meta: dict[str, Any] = {"mlflow_run_id": run_id, "data_md5": digest, "n": n,
                                 "seed": seed, "n_train": len(train_idx),
                                 "n_test": len(test_idx), "metrics": metrics}
         if isinstance(model, LiftedLinear):
             meta["spectrum"] = [[float(z.real), float(z.imag)] for z in model.spectrum()]
-        model.save(cfg.out, meta)
+        try:
+            model.save(cfg.out, meta, dt=datamod.dt_of(data), data_md5=digest)
+        except models.ModelFileError as err:
+            raise StageError(str(err)) from err
         mlflow.log_metrics(metrics)
         mlflow.log_artifacts(cfg.out, artifact_path="model")
     log.info("%s n=%d seed=%d: %.1f s, loss %.4g/%.4g, 10-step position error %.3f m -> %s",
