@@ -125,6 +125,7 @@ def atomic_files(folder: str | os.PathLike) -> Iterator[Path]:
     except OSError as err:
         raise OutputError(f"cannot write {folder}: {err.strerror or err}") from err
     new, old = staging / "new", staging / "old"
+    keep = False
     try:
         new.mkdir()
         yield new
@@ -145,15 +146,20 @@ def atomic_files(folder: str | os.PathLike) -> Iterator[Path]:
                 os.replace(new / rel, dest)
         except BaseException:
             for dest, backup in reversed(moved):
-                if backup is not None:
-                    os.replace(backup, dest)
-                else:
-                    dest.unlink(missing_ok=True)
+                try:  # put back as many as the disk allows
+                    if backup is not None:
+                        os.replace(backup, dest)
+                    else:
+                        dest.unlink(missing_ok=True)
+                except OSError:
+                    keep = True  # an old file is only in the staging folder: never remove it
             raise
     except OSError as err:
-        raise OutputError(f"cannot write {folder}: {err.strerror or err}") from err
+        where = f" (old files left in {old})" if keep else ""
+        raise OutputError(f"cannot write {folder}: {err.strerror or err}{where}") from err
     finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        if not keep:
+            shutil.rmtree(staging, ignore_errors=True)
 
 
 MARKER = ".stackguide-output.json"  # in every folder output: {"stage": <the stage that wrote it>}

@@ -124,7 +124,7 @@ def save(path: str | Path, data: Interactions) -> None:
     save_npz(path, {**data.arrays(), "meta": np.array(json.dumps(data.meta, sort_keys=True))})
 
 
-# The largest data file the schema allows: N x S transitions, 20x the paper's 10^4 x 30 x 100
+# The largest data file the schema allows: N x S transitions, 67 times the paper's 10^4 x 30
 # (a study far beyond it is a change of this bound, not an accident). A transition takes at
 # most 20 float64 (S = 1: two states and one control per robot), so a file of that size is at
 # most 160 bytes a transition, plus the meta entry and the zip's headers.

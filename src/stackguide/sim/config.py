@@ -71,6 +71,8 @@ def check_valid_position(world: World, p, key: str) -> None:
     require(bool(world.in_box(p)), key, p.tolist(),
             f"a position inside the box [{world.lower}, {world.upper}]^2")
     clear = world.clearance(p)
+    if clear.size == 0:  # a world without obstacles
+        return
     j = int(np.argmin(clear))
     require(bool(clear[j] >= 0), key, p.tolist(),
             f"a collision-free position (it lies inside obstacle {j + 1} with its margin, "
