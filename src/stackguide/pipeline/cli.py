@@ -25,11 +25,12 @@ from stackguide.base.errors import (
     ModelFileError,
     SplitError,
     StageError,
+    first_line,
 )
 from stackguide.base.interrupts import Terminated, install_signal_handlers
 from stackguide.base.io import OutputError
 from stackguide.base.paths import CONF_DIR
-from stackguide.pipeline.tracking import ensure_store
+from stackguide.pipeline.tracking import check_tracking, ensure_store
 
 log = logging.getLogger("stackguide")
 
@@ -74,8 +75,12 @@ def stage_main(name: str, schema: type, task: Callable[[Any], Any]) -> Callable[
                     preflight(name, schema, [a for a in args if a not in ("-m", "--multirun")])
                 except USER_ERRORS as err:
                     fail(name, err)
-            if "-m" in args or "--multirun" in args:
-                ensure_store()  # before parallel jobs (joblib, submitit) race to create it
+            try:
+                check_tracking()  # before any work: a bad URI or a silent server
+                if "-m" in args or "--multirun" in args:
+                    ensure_store()
+            except ConfigError as err:
+                fail(name, err)
             return _hydra_entry()
         except KeyboardInterrupt:
             print(f"error: {name}: interrupted; outputs not written", file=sys.stderr)
@@ -149,7 +154,7 @@ def preflight(name: str, schema: type, args: list[str]) -> None:
     try:
         parsed = OverridesParser.create().parse_overrides(args)
     except Exception as err:
-        raise ConfigError(f"cannot parse overrides {args}: {_first_line(err)}") from None
+        raise ConfigError(f"cannot parse overrides {args}: {first_line(err)}") from None
     plain = [o for o in parsed if not o.get_key_element().startswith("hydra")]
     base = [_first_value(o) for o in plain]
     variants = [base]
@@ -165,10 +170,6 @@ def _first_value(o) -> str:
     if o.is_sweep_override():
         return f"{o.get_key_element()}={next(iter(o.sweep_string_iterator()))}"
     return o.input_line
-
-
-def _first_line(err: BaseException) -> str:
-    return str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
 
 
 def describe_composition_error(err: BaseException) -> str:
@@ -188,9 +189,9 @@ def describe_composition_error(err: BaseException) -> str:
         if isinstance(e, OmegaConfBaseException):
             key = getattr(e, "full_key", None) or getattr(e, "key", None)
             if isinstance(e, ConfigKeyError | ConfigAttributeError):
-                return f"unknown config key '{key}'" if key else _first_line(e)
-            return f"{key}: {_first_line(e)}" if key else _first_line(e)
-    return _first_line(err)
+                return f"unknown config key '{key}'" if key else first_line(e)
+            return f"{key}: {first_line(e)}" if key else first_line(e)
+    return first_line(err)
 
 
 def setup_logging() -> None:

@@ -1,27 +1,48 @@
 """MLflow helpers: one experiment per stage kind, runs that never stay RUNNING.
 
 Tracking URI: ``MLFLOW_TRACKING_URI`` if set, else a SQLite store ``mlflow.db`` in the working
-folder with artifacts in ``mlartifacts/`` beside it. Every run carries the tag
-``stackguide.cell`` naming what it produced; a new run of the same cell first marks any stale
-RUNNING run of that cell (left by a killed process) as KILLED.
+folder with artifacts in ``mlartifacts/`` beside it. :func:`check_tracking` checks the URI and
+probes a server before a stage does any work, and bounds MLflow's HTTP timeouts and retries; a
+SQLite store is created under a file lock beside it, so parallel stages can start on a fresh
+store. Every run carries the tag ``stackguide.cell`` naming what it produced, and the project's
+git commit; a new run of the same cell first marks any stale RUNNING run of that cell (left by a
+killed process) as KILLED. Experiments are tagged as model development, the view MLflow 3's UI
+opens them in.
 """
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
+import functools
+import http.client
 import logging
 import os
 import subprocess
 import tempfile
+import time
+import urllib.error
+import urllib.parse
+import urllib.request
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from stackguide.base.errors import ConfigError, first_line
 from stackguide.base.interrupts import Terminated
+from stackguide.base.paths import CONF_DIR
 
 log = logging.getLogger(__name__)
 
 CELL_TAG = "stackguide.cell"
+GIT_COMMIT_TAG = "mlflow.source.git.commit"  # MLflow's own: the UI links the run to it
+EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
+PROBE_SECONDS = 5.0  # a tracking server that does not answer /health in this time is refused
+# MLflow's defaults (120 s timeout, 7 retries with backoff factor 2) stall a stage for minutes
+# on a server that stopped answering; each is only a default, an exported value wins
+HTTP_BOUNDS = {"MLFLOW_HTTP_REQUEST_TIMEOUT": "10", "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2",
+               "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "0.5"}
+LOCK_SECONDS = 120.0  # waiting for another process to create the SQLite store
 
 
 def tracking_uri() -> str:
@@ -33,46 +54,163 @@ def _is_local_store(uri: str) -> bool:
     return uri.startswith("sqlite:") or uri.startswith("file:") or "://" not in uri
 
 
+def check_tracking() -> None:
+    """Refuse a tracking URI MLflow cannot use, or a server that does not answer, with a
+    ConfigError naming ``MLFLOW_TRACKING_URI``; bound MLflow's HTTP timeouts and retries
+    (:data:`HTTP_BOUNDS`, where not set) for this process and the jobs it starts."""
+    from mlflow.exceptions import MlflowException
+    from mlflow.tracking._tracking_service.utils import _tracking_store_registry as stores
+
+    uri = tracking_uri()
+    where = f"MLFLOW_TRACKING_URI={uri!r}"
+    try:
+        parts = urllib.parse.urlsplit(uri)
+        stores.get_store_builder(uri)
+    except ValueError as err:
+        raise ConfigError(f"{where}: not a URI ({err})") from None
+    except MlflowException:
+        known = ", ".join(sorted(s for s in stores._registry if s))
+        raise ConfigError(f"{where}: unknown scheme {parts.scheme!r}, expected one of "
+                          f"{known}") from None
+    if parts.scheme == "sqlite":
+        _check_sqlite(where, uri)
+    elif parts.scheme in ("http", "https"):
+        if not parts.hostname:
+            raise ConfigError(f"{where}: expected a server as http(s)://host[:port]")
+        for key, value in HTTP_BOUNDS.items():
+            os.environ.setdefault(key, value)
+        _probe(where, uri)
+
+
+def _sqlite_path(uri: str) -> Path | None:
+    """The database file of a ``sqlite:///<path>`` URI; None for an in-memory store."""
+    path = uri[len("sqlite://"):]
+    return Path(path[1:]) if path.startswith("/") and len(path) > 1 else None
+
+
+def _check_sqlite(where: str, uri: str) -> None:
+    db = _sqlite_path(uri)
+    if db is None:
+        return
+    if db.exists() and not db.is_file():
+        raise ConfigError(f"{where}: {db} exists and is not a file")
+    if not db.parent.is_dir():
+        raise ConfigError(f"{where}: no folder {db.parent} for the store")
+    if not os.access(db if db.exists() else db.parent, os.W_OK):
+        raise ConfigError(f"{where}: {db if db.exists() else db.parent} is not writable")
+
+
+def _probe(where: str, uri: str) -> None:
+    """GET <server>/health within PROBE_SECONDS; any answer below 500 counts as alive."""
+    url = uri.rstrip("/") + "/health"
+    try:
+        with urllib.request.urlopen(url, timeout=PROBE_SECONDS):
+            return
+    except urllib.error.HTTPError as err:
+        if err.code < 500:
+            return
+        reason = f"{url} answered {err.code} {err.reason}"
+    except (TimeoutError, http.client.HTTPException, OSError) as err:
+        cause = getattr(err, "reason", err)
+        reason = (f"no answer from {url} within {PROBE_SECONDS:g} s"
+                  if isinstance(cause, TimeoutError) else f"{url}: {cause}")
+    raise ConfigError(f"{where}: the tracking server does not answer ({reason})")
+
+
 def ensure_store() -> None:
-    """Create (and migrate) the tracking store now, e.g. before parallel jobs start: two
-    processes that both create a new SQLite store at once collide in its migrations."""
+    """Create (and migrate) the tracking store now, e.g. before a sweep's jobs start (its
+    parent run is created in a Hydra callback, outside the stage's error boundary)."""
+    _open_store(tracking_uri())
+
+
+@functools.cache
+def _open_store(uri: str) -> None:
+    """Create (and migrate) the store at ``uri`` once per process. A SQLite store is created
+    under an exclusive lock on ``<db>.lock``: two processes that create it at once collide in
+    its migrations (``table _alembic_tmp_experiments already exists``)."""
     import mlflow
 
-    mlflow.MlflowClient(tracking_uri()).search_experiments(max_results=1)
+    db = _sqlite_path(uri) if uri.startswith("sqlite:") else None
+    try:
+        with _locked(db.with_name(db.name + ".lock")) if db else contextlib.nullcontext():
+            mlflow.MlflowClient(uri).search_experiments(max_results=1)
+    except ConfigError:
+        raise
+    except Exception as err:  # whatever the store's driver raises: the store is unusable
+        raise ConfigError(f"MLFLOW_TRACKING_URI={uri!r}: cannot open the tracking store "
+                          f"({first_line(err)})") from None
+
+
+@contextlib.contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    """Hold an exclusive flock on ``path`` (created, never removed), waiting up to
+    LOCK_SECONDS for another holder."""
+    with open(path, "a") as f:
+        deadline = time.monotonic() + LOCK_SECONDS
+        while True:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise ConfigError(f"{path}: held by another process for over "
+                                      f"{LOCK_SECONDS:g} s") from None
+                time.sleep(0.05)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def experiment_id(name: str) -> str:
-    """Point MLflow at the tracking URI and return the id of experiment ``name`` (created once)."""
+    """Point MLflow at the tracking URI and return the id of experiment ``name`` (created once,
+    tagged as model development)."""
     import mlflow
 
     uri = tracking_uri()
+    _open_store(uri)
     mlflow.set_tracking_uri(uri)
     exp = mlflow.get_experiment_by_name(name)
-    if exp is not None:
-        return exp.experiment_id
-    location = None
-    if _is_local_store(uri):
-        root = os.environ.get("STACKGUIDE_ARTIFACT_ROOT") or str(Path.cwd() / "mlartifacts")
-        location = (Path(root) / name).resolve().as_uri()
-    try:
-        return mlflow.create_experiment(name, artifact_location=location)
-    except Exception:  # created meanwhile by a parallel job
-        exp = mlflow.get_experiment_by_name(name)
-        if exp is None:
-            raise
-        return exp.experiment_id
+    if exp is None:
+        location = None
+        if _is_local_store(uri):
+            root = os.environ.get("STACKGUIDE_ARTIFACT_ROOT") or str(Path.cwd() / "mlartifacts")
+            location = (Path(root) / name).resolve().as_uri()
+        try:
+            return mlflow.create_experiment(name, artifact_location=location,
+                                            tags=dict([EXPERIMENT_KIND]))
+        except Exception:  # created meanwhile by a parallel job
+            exp = mlflow.get_experiment_by_name(name)
+            if exp is None:
+                raise
+    key, kind = EXPERIMENT_KIND
+    if exp.tags.get(key) != kind:  # an experiment of an earlier version of this project
+        mlflow.MlflowClient().set_experiment_tag(exp.experiment_id, key, kind)
+    return exp.experiment_id
 
 
 def git_sha() -> str:
-    """HEAD's commit, with ``-dirty`` when the work tree has changes; 'unknown' outside git."""
+    """The project checkout's HEAD commit, with ``-dirty`` when its work tree has changes;
+    'unknown' outside git."""
+    def git(*args: str) -> str:
+        return subprocess.run(["git", *args], cwd=CONF_DIR.parent, capture_output=True,
+                              text=True, check=True).stdout.strip()
+
     try:
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                             check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True).stdout.strip()
-        return sha + ("-dirty" if dirty else "")
+        sha = git("rev-parse", "HEAD")
+        return sha + ("-dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+
+
+def run_tags() -> dict[str, str]:
+    """The commit tags of every run: ``git_sha`` (``-dirty`` when the checkout has changes)
+    and MLflow's own ``mlflow.source.git.commit`` (the bare commit, as MLflow records it)."""
+    sha = git_sha()
+    tags = {"git_sha": sha}
+    if sha != "unknown":
+        tags[GIT_COMMIT_TAG] = sha.removesuffix("-dirty")
+    return tags
 
 
 def kill_stale_runs(exp_id: str, cell: str) -> int:
@@ -97,12 +235,9 @@ def tracked_run(experiment: str, cell: str, run_name: str | None = None,
 
     exp_id = experiment_id(experiment)
     kill_stale_runs(exp_id, cell)
-    all_tags = {CELL_TAG: cell, "git_sha": git_sha(), **{k: str(v) for k, v in
-                                                          (tags or {}).items()}}
-    if parent_run_id:
-        all_tags["mlflow.parentRunId"] = parent_run_id
+    all_tags = {CELL_TAG: cell, **run_tags(), **{k: str(v) for k, v in (tags or {}).items()}}
     run = mlflow.start_run(experiment_id=exp_id, run_name=run_name, tags=all_tags,
-                           nested=parent_run_id is not None)
+                           parent_run_id=parent_run_id)
     try:
         if params:
             mlflow.log_params({k: _param(v) for k, v in params.items()})
