@@ -9,15 +9,26 @@ measured) and writes <out>/ablation.csv and <out>/ablation.json.
 import logging
 from pathlib import Path
 
+import mlflow
+
 from stackguide.analysis import tables
 from stackguide.base.errors import StageError
 from stackguide.base.io import atomic_path, write_json
 from stackguide.pipeline.cli import stage_main
+from stackguide.pipeline.tracking import tracked_run
 
 log = logging.getLogger("stackguide.ablation")
 
 
 def run(cfg: tables.AblationConfig) -> None:
+    with tracked_run("ablation", cell=f"ablation:{Path(cfg.out).resolve()}", run_name="ablation",
+                     tags={"models": cfg.models, "out": cfg.out},
+                     params={"learners": list(cfg.learners), "n": cfg.n,
+                             "seeds": list(cfg.seeds)}):
+        write(cfg)
+
+
+def write(cfg: tables.AblationConfig) -> None:
     try:
         table = tables.ablation(tables.collect(cfg.models), list(cfg.learners), cfg.n,
                                  list(cfg.seeds))
@@ -27,6 +38,11 @@ def run(cfg: tables.AblationConfig) -> None:
     with atomic_path(out / "ablation.csv") as tmp:
         table.to_csv(tmp, index=False, float_format="%.6g")
     write_json(out / "ablation.json", {r["learner"]: r for r in table.to_dict(orient="records")})
+    mlflow.log_metrics({f"{r['learner']}.{key}": r[f"{key}_mean"]
+                        for r in table.to_dict(orient="records")
+                        for key in ("err_pos_10", "train_seconds")})
+    for name in ("ablation.csv", "ablation.json"):
+        mlflow.log_artifact(str(out / name))
     log.info("ablation of %s at n%d, seeds %s -> %s", list(cfg.learners), cfg.n,
              list(cfg.seeds), out)
 

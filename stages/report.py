@@ -9,15 +9,24 @@ import json
 import logging
 from pathlib import Path
 
+import mlflow
+
 from stackguide.base.errors import StageError
 from stackguide.base.io import write_text
 from stackguide.pipeline.cli import stage_main
+from stackguide.pipeline.tracking import tracked_run
 from stackguide.report.study import Inputs, ReportConfig, build
 
 log = logging.getLogger("stackguide.report.document")
 
 
 def run(cfg: ReportConfig) -> None:
+    with tracked_run("report", cell=f"report:{Path(cfg.out).resolve()}", run_name="report",
+                     tags={"profile": cfg.profile, "out": cfg.out}):
+        write(cfg)
+
+
+def write(cfg: ReportConfig) -> None:
     try:
         inputs = Inputs.load(cfg)
     except FileNotFoundError as err:
@@ -29,6 +38,10 @@ def run(cfg: ReportConfig) -> None:
     write_text(out / "study.html", doc.to_html(out))
     write_text(out / "numbers.json", json.dumps(numbers, indent=2, sort_keys=True) + "\n")
     verdicts = list(numbers["claims"].values())
+    mlflow.log_metrics({"claims": len(verdicts), "reproduced": verdicts.count("reproduced"),
+                        "partly_reproduced": verdicts.count("partly reproduced")})
+    for name in ("study.md", "study.html", "numbers.json"):
+        mlflow.log_artifact(str(out / name))
     log.info("report -> %s: %d claims, %d reproduced, %d partly", out / "study.md",
              len(verdicts), verdicts.count("reproduced"), verdicts.count("partly reproduced"))
 

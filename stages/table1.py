@@ -9,15 +9,24 @@ the models' model.json only; see stackguide.summary.
 import logging
 from pathlib import Path
 
+import mlflow
+
 from stackguide.analysis import tables
 from stackguide.base.errors import StageError
 from stackguide.base.io import atomic_path, write_text
 from stackguide.pipeline.cli import stage_main
+from stackguide.pipeline.tracking import tracked_run
 
 log = logging.getLogger("stackguide.table1")
 
 
 def run(cfg: tables.Table1Config) -> None:
+    with tracked_run("table1", cell=f"table1:{Path(cfg.out).resolve()}", run_name="table1",
+                     tags={"models": cfg.models, "out": cfg.out}):
+        write(cfg)
+
+
+def write(cfg: tables.Table1Config) -> None:
     records = tables.collect(cfg.models)
     if not records:
         raise StageError(f"models={cfg.models!r}: no saved models (*/n*/s*/model.json)")
@@ -28,6 +37,9 @@ def run(cfg: tables.Table1Config) -> None:
     write_text(out / "table1.md", tables.markdown(table))
     with atomic_path(out / "spectrum.csv") as tmp:
         tables.spectra(records).to_csv(tmp, index=False, float_format="%.6g")
+    mlflow.log_metrics({"models": len(records), "cells": len(table)})
+    for name in ("table1.csv", "table1.md", "spectrum.csv"):
+        mlflow.log_artifact(str(out / name))
     log.info("table 1 of %d models (%d cells) -> %s", len(records), len(table), out)
 
 

@@ -137,6 +137,7 @@ def run(cfg: TrainConfig) -> dict[str, float]:
                      run_name=f"{name}-n{n}-s{seed}", tags=tags, params=flatten(record),
                      parent_run_id=parent_run_id()) as active:
         run_id = active.info.run_id
+        log_data_input(cfg.data.path, data, digest)
         curves = BatchLogger(run_id)
         try:
             fit = model.fit(train, test, seed, progress=cfg.train.progress, log=curves)
@@ -161,6 +162,22 @@ def run(cfg: TrainConfig) -> dict[str, float]:
              name, n, seed, fit.seconds, fit.train_loss, fit.test_loss,
              errors.get("err_pos_10", float("nan")), cfg.out)
     return metrics
+
+
+def log_data_input(path: str, data: Any, digest: str) -> None:
+    """Log the data file as the active run's training dataset: its file name, md5 digest, the
+    arrays' shapes (schema and profile), and tags N (trajectories) and S (steps)."""
+    import warnings
+
+    import mlflow
+
+    with warnings.catch_warnings():  # MLflow registers its local source twice and says so
+        warnings.filterwarnings("ignore", message="The specified dataset source can be "
+                                "interpreted in multiple ways")
+        dataset = mlflow.data.from_numpy(data.arrays(), source=str(Path(path).resolve()),
+                                         name=Path(path).name, digest=digest)
+    mlflow.log_input(dataset, context="training", tags={"N": str(data.n),
+                                                        "S": str(data.length)})
 
 
 class BatchLogger:
@@ -240,7 +257,7 @@ class ParentRunCallback(Callback):
     def on_multirun_start(self, config, **kwargs) -> None:
         import mlflow
 
-        from stackguide.pipeline.tracking import CELL_TAG, experiment_id, git_sha, kill_stale_runs
+        from stackguide.pipeline.tracking import CELL_TAG, experiment_id, kill_stale_runs, run_tags
 
         overrides = " ".join(config.hydra.overrides.task)
         cell = f"train-sweep:{Path.cwd()}:{overrides}"
@@ -248,7 +265,7 @@ class ParentRunCallback(Callback):
         kill_stale_runs(self.exp_id, cell)
         run = mlflow.MlflowClient().create_run(
             self.exp_id, run_name=f"sweep {overrides}",
-            tags={CELL_TAG: cell, "git_sha": git_sha(), "sweep": overrides})
+            tags={CELL_TAG: cell, **run_tags(), "sweep": overrides})
         self.run_id = run.info.run_id
         os.environ[PARENT_ENV] = self.run_id  # inherited by joblib's worker processes
         atexit.register(self._end)

@@ -1,0 +1,281 @@
+"""MLflow tracking as the stages use it: a bad tracking URI or a silent server stops a stage on
+one line, parallel stages share a fresh SQLite store, and runs carry what people look for in
+MLflow (the experiment's kind, the git commit, the dataset, a run for every stage)."""
+
+import contextlib
+import http.server
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from stackguide.base.errors import ConfigError
+from stackguide.base.io import md5
+from stackguide.data import trajectories as datamod
+from stackguide.data.config import LeaderDataConfig
+from stackguide.pipeline import tracking
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def stage(name, cwd, *args, env=None, timeout=600):
+    """Run stages/<name>.py in cwd; returns (completed process, wall seconds)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), **(env or {})}
+    start = time.monotonic()
+    res = subprocess.run([sys.executable, str(ROOT / "stages" / f"{name}.py"), *args], cwd=cwd,
+                         capture_output=True, text=True, env=env, timeout=timeout)
+    return res, time.monotonic() - start
+
+
+def client():
+    import mlflow
+
+    return mlflow.MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+
+
+def runs_of(experiment):
+    exp = client().get_experiment_by_name(experiment)
+    return [] if exp is None else client().search_runs([exp.experiment_id])
+
+
+def head_commit() -> str:
+    return subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True,
+                          text=True, check=True).stdout.strip()
+
+
+@contextlib.contextmanager
+def silent_server():
+    """A port on 127.0.0.1 that accepts connections (the kernel completes them from the
+    listen backlog) and never answers a byte."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(64)
+        yield f"http://127.0.0.1:{s.getsockname()[1]}"
+
+
+def closed_port() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    return f"http://127.0.0.1:{port}"
+
+
+def one_line_error(res, *parts):
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1, res.stderr
+    assert lines[0].startswith("error: generate: ") and "Traceback" not in res.stderr
+    for part in parts:
+        assert part in lines[0], lines[0]
+    return lines[0]
+
+
+# ---------------------------------------------------------------------------- bad URIs, servers
+def test_a_server_that_never_answers_stops_the_stage_within_15_s_on_one_line(tmp_path):
+    with silent_server() as uri:
+        res, seconds = stage("generate", tmp_path, "data.n=5", "data.out=d.npz",
+                             env={"MLFLOW_TRACKING_URI": uri})
+    one_line_error(res, f"MLFLOW_TRACKING_URI='{uri}'", "does not answer",
+                   f"within {tracking.PROBE_SECONDS:g} s")
+    assert seconds < 15, seconds  # process start and imports included
+    assert sorted(os.listdir(tmp_path)) == []  # no data file, no local store
+
+
+def test_a_closed_port_stops_the_stage_on_one_line(tmp_path):
+    uri = closed_port()
+    res, _ = stage("generate", tmp_path, "data.n=5", "data.out=d.npz",
+                   env={"MLFLOW_TRACKING_URI": uri})
+    one_line_error(res, f"MLFLOW_TRACKING_URI='{uri}'", "Connection refused")
+    assert sorted(os.listdir(tmp_path)) == []
+
+
+def test_the_probe_gives_up_after_its_timeout(monkeypatch):
+    with silent_server() as uri:
+        monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+        start = time.monotonic()
+        with pytest.raises(ConfigError, match="does not answer"):
+            tracking.check_tracking()
+        assert time.monotonic() - start < tracking.PROBE_SECONDS + 2
+
+
+class _HealthOnly(http.server.BaseHTTPRequestHandler):
+    """Answers /health; every other request waits until the server stops."""
+
+    stop = threading.Event()
+
+    def do_GET(self):
+        if self.path == "/health":
+            self.send_response(200)
+            self.end_headers()
+            self.wfile.write(b"OK")
+        else:
+            self.stop.wait()
+
+    do_POST = do_GET
+
+    def log_message(self, *args):
+        pass
+
+
+@pytest.mark.slow
+def test_a_server_that_stalls_after_its_health_check_is_bounded_by_the_http_limits(tmp_path):
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _HealthOnly)
+    server.daemon_threads = True
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    uri = f"http://127.0.0.1:{server.server_port}"
+    try:
+        res, seconds = stage("generate", tmp_path, "data.n=5", "data.out=d.npz",
+                             env={"MLFLOW_TRACKING_URI": uri}, timeout=300)
+    finally:
+        _HealthOnly.stop.set()
+        server.shutdown()
+        server.server_close()
+    one_line_error(res, f"MLFLOW_TRACKING_URI='{uri}'", "cannot open the tracking store")
+    # MLflow's own defaults (120 s x 8 tries) would take over 16 minutes; ours are
+    # 10 s x 3 tries plus a few seconds of backoff, and process start
+    timeout = float(tracking.HTTP_BOUNDS["MLFLOW_HTTP_REQUEST_TIMEOUT"])
+    tries = 1 + int(tracking.HTTP_BOUNDS["MLFLOW_HTTP_REQUEST_MAX_RETRIES"])
+    assert seconds < timeout * tries + 25, seconds
+    assert not (tmp_path / "d.npz").exists()
+
+
+def test_http_limits_are_defaults_an_exported_value_wins(monkeypatch):
+    for key in tracking.HTTP_BOUNDS:
+        monkeypatch.delenv(key, raising=False)
+    monkeypatch.setenv("MLFLOW_HTTP_REQUEST_TIMEOUT", "33")
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", closed_port())
+    with pytest.raises(ConfigError):
+        tracking.check_tracking()
+    from mlflow.environment_variables import (
+        MLFLOW_HTTP_REQUEST_MAX_RETRIES,
+        MLFLOW_HTTP_REQUEST_TIMEOUT,
+    )
+    assert MLFLOW_HTTP_REQUEST_TIMEOUT.get() == 33
+    assert MLFLOW_HTTP_REQUEST_MAX_RETRIES.get() == int(
+        tracking.HTTP_BOUNDS["MLFLOW_HTTP_REQUEST_MAX_RETRIES"])
+
+
+@pytest.mark.parametrize(("uri", "message"), [
+    ("foo://bar", "unknown scheme 'foo', expected one of "),
+    ("http://[::1", "not a URI (Invalid IPv6 URL)"),
+    ("https://", "expected a server as http(s)://host[:port]"),
+    ("sqlite:////nonexistent-folder/mlflow.db", "no folder /nonexistent-folder for the store"),
+])
+def test_a_bad_tracking_uri_is_one_line_naming_it(monkeypatch, uri, message):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    with pytest.raises(ConfigError) as err:
+        tracking.check_tracking()
+    assert str(err.value).startswith(f"MLFLOW_TRACKING_URI={uri!r}: ") and message in str(
+        err.value)
+
+
+def test_a_sqlite_store_in_a_folder_as_the_database_is_refused(monkeypatch, tmp_path):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path}")
+    with pytest.raises(ConfigError, match="exists and is not a file"):
+        tracking.check_tracking()
+
+
+@pytest.mark.parametrize("uri", ["foo://bar", "sqlite:////proc/mlflow.db"])
+def test_a_bad_tracking_uri_stops_the_stage_before_any_work(tmp_path, uri):
+    res, _ = stage("generate", tmp_path, "data.n=5", "data.out=d.npz",
+                   env={"MLFLOW_TRACKING_URI": uri})
+    one_line_error(res, f"MLFLOW_TRACKING_URI='{uri}'")
+    assert sorted(os.listdir(tmp_path)) == []
+
+
+# ---------------------------------------------------------------------------- concurrency
+def test_two_stages_started_at_once_on_a_fresh_sqlite_store_both_succeed(tmp_path):
+    # without the lock, the second process's migration failed (`_alembic_tmp_... already
+    # exists`, or alembic's `expected to match one row`) in 2 of 2 tries
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    procs = [subprocess.Popen([sys.executable, str(ROOT / "stages" / "generate.py"),
+                               "data.n=5", f"data.out=d{i}.npz"], cwd=tmp_path, env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for i in (0, 1)]
+    outs = [p.communicate(timeout=600) for p in procs]
+    for p, (_, err) in zip(procs, outs, strict=True):
+        assert p.returncode == 0, err
+    runs = runs_of("generate")
+    assert sorted(r.data.tags["out"] for r in runs) == ["d0.npz", "d1.npz"]
+    assert {r.info.status for r in runs} == {"FINISHED"}
+
+
+# ---------------------------------------------------------------------------- what runs carry
+def test_experiments_are_tagged_for_mlflows_model_training_view():
+    key, kind = tracking.EXPERIMENT_KIND
+    assert (key, kind) == ("mlflow.experimentKind", "custom_model_development")
+    new = tracking.experiment_id("fresh")
+    assert client().get_experiment(new).tags[key] == kind
+    old = client().create_experiment("made-before")  # e.g. by an earlier version
+    assert key not in client().get_experiment(old).tags
+    assert tracking.experiment_id("made-before") == old
+    assert client().get_experiment(old).tags[key] == kind
+
+
+def test_a_run_records_the_projects_git_commit(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # not the checkout: the commit is the project's
+    with tracking.tracked_run("t", cell="t:1") as run:
+        pass
+    tags = client().get_run(run.info.run_id).data.tags
+    assert tags[tracking.GIT_COMMIT_TAG] == head_commit()
+    assert tags["git_sha"].removesuffix("-dirty") == head_commit()
+
+
+def test_a_child_run_names_its_parent_through_mlflow():
+    with tracking.tracked_run("t", cell="t:parent") as parent:
+        pass
+    with tracking.tracked_run("t", cell="t:child", parent_run_id=parent.info.run_id) as child:
+        pass
+    tags = client().get_run(child.info.run_id).data.tags
+    assert tags["mlflow.parentRunId"] == parent.info.run_id
+
+
+@pytest.fixture(scope="module")
+def data_file(tmp_path_factory):
+    world = World()
+    leader = datamod.make_leader(world, LeaderDataConfig())
+    d = datamod.generate(world, FollowerCost(), 60, 12, seed=5, leader=leader,
+                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
+    path = tmp_path_factory.mktemp("data") / "interactions.npz"
+    datamod.save(path, d)
+    return path
+
+
+def test_train_table1_and_ablation_are_tracked_runs_with_the_data_as_input(tmp_path,
+                                                                          data_file):
+    for learner in ("dmd", "edmdc"):
+        res, _ = stage("train", tmp_path, f"learner={learner}", "train.n=40", "seed=0",
+                       f"data.path={data_file}", "train.progress=false")
+        assert res.returncode == 0, res.stderr
+    (train_run,) = [r for r in runs_of("train") if r.data.tags["learner"] == "dmd"]
+    (given,) = train_run.inputs.dataset_inputs
+    assert given.dataset.name == "interactions.npz" and given.dataset.digest == md5(data_file)
+    tags = {t.key: t.value for t in given.tags}
+    assert (tags["N"], tags["S"], tags["mlflow.data.context"]) == ("60", "12", "training")
+    assert json.loads(given.dataset.profile)["features_shape"]["xf"] == [60, 13, 4]
+    assert train_run.data.tags[tracking.GIT_COMMIT_TAG] == head_commit()
+
+    res, _ = stage("table1", tmp_path, "models=models", "out=tables")
+    assert res.returncode == 0, res.stderr
+    res, _ = stage("ablation", tmp_path, "models=models", "learners=[dmd,edmdc]", "n=40",
+                   "seeds=[0]", "out=metrics")
+    assert res.returncode == 0, res.stderr
+    (table1,) = runs_of("table1")
+    assert table1.info.status == "FINISHED" and table1.data.metrics["models"] == 2
+    assert table1.data.tags[tracking.GIT_COMMIT_TAG] == head_commit()
+    assert sorted(a.path for a in client().list_artifacts(table1.info.run_id)) == [
+        "spectrum.csv", "table1.csv", "table1.md"]
+    (ablation,) = runs_of("ablation")
+    saved = json.loads((tmp_path / "models/dmd/n40/s0/model.json").read_text())["meta"]
+    assert ablation.data.metrics["dmd.err_pos_10"] == pytest.approx(
+        saved["metrics"]["err_pos_10"])
+    for name in ("table1", "ablation", "train"):
+        exp = client().get_experiment_by_name(name)
+        assert exp.tags["mlflow.experimentKind"] == "custom_model_development", name
