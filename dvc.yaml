@@ -206,9 +206,11 @@ stages:
       - ${profile.out}/metrics/prediction_steps.csv:
           cache: false
           x: k
-          y: mean
+          y: pos_mean
       - ${profile.out}/metrics/prediction_single.csv:
           cache: false
+          x: k
+          y: position
     outs:
       - ${profile.out}/metrics/prediction_models.csv:
           cache: false
