@@ -165,5 +165,6 @@ def test_generate_stage_writes_a_loadable_file_and_tracks_it(tmp_path):
 
     assert runs.loc[0, "tags.output_md5"] == md5(out)
     assert runs.loc[0, "metrics.trajectories"] == 40
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.npz", "mlartifacts", "mlflow.db"] or \
-        sorted(p.name for p in tmp_path.iterdir()) == ["d.npz", "mlflow.db"]
+    # the data file, and the tracking store with its creation lock (artifacts: only if logged)
+    assert {p.name for p in tmp_path.iterdir()} - {"mlartifacts"} == {
+        "d.npz", "mlflow.db", "mlflow.db.lock"}
