@@ -1,10 +1,14 @@
-"""Shared fixtures: every test gets its own MLflow store under tmp_path."""
+"""Shared fixtures: every test gets its own MLflow store under tmp_path; one small data set
+(``interactions``, and the file ``interactions_file``) is generated once per session."""
 
 import os
 
 import numpy as np
 import pytest
+from planning_helpers import small_data
 
+from stackguide.data import trajectories as datamod
+from stackguide.data.trajectories import Interactions
 from stackguide.sim.world import World, heading_state
 
 
@@ -22,6 +26,22 @@ def isolated_mlflow(tmp_path, monkeypatch):
     mlflow.set_tracking_uri(uri)
     yield
     os.environ.pop("MLFLOW_RUN_ID", None)
+
+
+@pytest.fixture(scope="session")
+def interactions() -> Interactions:
+    """The shared data set (planning_helpers.SMALL: 400 trajectories of 30 steps, seed 0)."""
+    return small_data()
+
+
+@pytest.fixture(scope="session")
+def interactions_file(tmp_path_factory, interactions):
+    """``interactions`` saved as the data stage saves it. Read-only: a test that changes the
+    file works on a copy in its own tmp_path."""
+    path = tmp_path_factory.mktemp("data") / "interactions.npz"
+    datamod.save(path, interactions)
+    path.chmod(0o444)
+    return path
 
 
 @pytest.fixture(scope="session")

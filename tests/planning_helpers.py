@@ -1,4 +1,5 @@
-"""Shared pieces of the planner and guidance tests: a small real data set and models on it."""
+"""Shared pieces of the tests: the one small real data set (also conftest's ``interactions``
+fixture) and models on it."""
 
 from functools import lru_cache
 
@@ -11,14 +12,22 @@ from stackguide.models.base import FollowerModel
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World
 
+SMALL = {"n": 400, "length": 30, "seed": 0}  # the shared data set's size and seed
 
-@lru_cache(maxsize=1)
-def small_data(n: int = 400, length: int = 30, seed: int = 0) -> datamod.Interactions:
-    """Interactive trajectories from the real generator and the exact follower (~0.5 s)."""
+
+def generate(n: int, length: int, seed: int) -> datamod.Interactions:
+    """n trajectories of ``length`` steps from the real generator and the exact follower, with
+    the data stage's default leader (half goal-seeking, followers within 2 of her start)."""
     world = World()
     leader = datamod.make_leader(world, LeaderDataConfig())
     return datamod.generate(world, FollowerCost(), n, length, seed, leader, 0.5, 2.0,
                             progress=False)
+
+
+@lru_cache(maxsize=1)
+def small_data() -> datamod.Interactions:
+    """The shared data set: ``generate(**SMALL)``, built once per session (~0.5 s)."""
+    return generate(**SMALL)
 
 
 @lru_cache(maxsize=1)

@@ -26,10 +26,9 @@ from stackguide.base.errors import ConfigError
 from stackguide.base.io import atomic_dir, save_npz
 from stackguide.control.config import GuideConfig
 from stackguide.data import trajectories as datamod
-from stackguide.data.config import GenerateConfig, LeaderDataConfig
+from stackguide.data.config import GenerateConfig
 from stackguide.models.base import ModelFileError
 from stackguide.pipeline import cli, training
-from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,18 +42,6 @@ def schemas():
     training.register_configs()
     for name, schema in SCHEMAS.items():
         ConfigStore.instance().store(name=f"{name}_schema", node=schema)
-
-
-@pytest.fixture(scope="module")
-def data_file(tmp_path_factory):
-    """120 trajectories of 10 steps from the real generator."""
-    world = World()
-    leader = datamod.make_leader(world, LeaderDataConfig())
-    d = datamod.generate(world, FollowerCost(), 120, 10, seed=3, leader=leader,
-                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
-    path = tmp_path_factory.mktemp("data") / "interactions.npz"
-    datamod.save(path, d)
-    return path
 
 
 # ---------------------------------------------------------------- configs and overrides
@@ -88,7 +75,7 @@ CONFIG_CASES = [
     ("train", ["learner=dmd", "train.n=100", "train.threads=0", "data.path={data}"],
      "train.threads=0: expected at least 1"),
     ("train", ["learner=dmd", "train.n=0", "data.path={data}"],
-     "train.n=0: expected 1..120, the trajectories in {data}"),
+     "train.n=0: expected 1..400, the trajectories in {data}"),
     ("train", ["learner=edmdc", "train.n=100", "learner.features=magic", "data.path={data}"],
      "learner.features='magic': expected one of rff, rbf"),
     ("train", ["learner=dmd", "data.path={tmp}/notes.txt"],
@@ -103,24 +90,24 @@ CONFIG_CASES = [
 
 @pytest.mark.parametrize("stage, overrides, message", CONFIG_CASES,
                          ids=[" ".join(c[1]) for c in CONFIG_CASES])
-def test_a_bad_config_is_one_line_naming_the_key(tmp_path, data_file, stage, overrides,
+def test_a_bad_config_is_one_line_naming_the_key(tmp_path, interactions_file, stage, overrides,
                                                  message):
     (tmp_path / "notes.txt").write_text("a regular file")
-    fill = {"data": data_file, "tmp": tmp_path}
+    fill = {"data": interactions_file, "tmp": tmp_path}
     with pytest.raises(ConfigError) as err:
         cli.preflight(stage, SCHEMAS[stage], [o.format(**fill) for o in overrides])
     assert str(err.value) == message.format(**fill)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
 
 
-def test_the_same_overrides_without_the_fault_pass(data_file):
+def test_the_same_overrides_without_the_fault_pass(interactions_file):
     """The cases above fail for the reason named, not because the base is broken."""
     cli.preflight("generate", GenerateConfig, ["data.n=5"])
     cli.preflight("evaluate", EvaluateConfig, [])
     cli.preflight("guide", GuideConfig, ["planner=model_based"])
     for learner in ("dmd", "edmdc"):
         cli.preflight("train", training.TrainConfig, [f"learner={learner}", "train.n=100",
-                                                      f"data.path={data_file}"])
+                                                      f"data.path={interactions_file}"])
 
 
 # ---------------------------------------------------------------- data files
@@ -139,9 +126,9 @@ def arrays_of(path):
         return {k: z[k] for k in z.files}
 
 
-def test_a_pickle_in_a_data_file_is_refused_and_never_unpickled(data_file, tmp_path):
+def test_a_pickle_in_a_data_file_is_refused_and_never_unpickled(interactions_file, tmp_path):
     marker = tmp_path / "unpickled"
-    arrays = arrays_of(data_file)
+    arrays = arrays_of(interactions_file)
     np.savez(tmp_path / "evil.npz", **{**arrays, "xf": np.array([Trap(marker)], dtype=object)})
     with pytest.raises(datamod.DataFileError) as err:
         datamod.load(tmp_path / "evil.npz")
@@ -152,8 +139,8 @@ def test_a_pickle_in_a_data_file_is_refused_and_never_unpickled(data_file, tmp_p
     assert marker.exists()
 
 
-def _with(data_file, out, **changes):
-    arrays = arrays_of(data_file)
+def _with(interactions_file, out, **changes):
+    arrays = arrays_of(interactions_file)
     for k, f in changes.items():
         arrays[k] = f(arrays[k])
     save_npz(out, arrays)
@@ -182,36 +169,36 @@ DATA_CASES = [
      "{f}: xf[5, 0] heading is not a unit vector"),
     ("one state per trajectory", {k: (lambda a: a[:, :1]) for k in ("xf", "xl")} |
      {k: (lambda a: a[:, :0]) for k in ("uf", "ul")},
-     "{f}: array xf has shape (120, 1, 4), expected (N, S+1, 4) with N >= 1 trajectories of "
+     "{f}: array xf has shape (400, 1, 4), expected (N, S+1, 4) with N >= 1 trajectories of "
      "S >= 1 steps"),
     ("no trajectories", {k: (lambda a: a[:0]) for k in ("xf", "uf", "xl", "ul")},
-     "{f}: array xf has shape (0, 11, 4), expected (N, S+1, 4) with N >= 1 trajectories of "
+     "{f}: array xf has shape (0, 31, 4), expected (N, S+1, 4) with N >= 1 trajectories of "
      "S >= 1 steps"),
     ("integer controls", {"ul": lambda a: a.astype(np.int64)},
      "{f}: array ul has dtype int64, expected float64"),
     ("lengths that disagree", {"ul": lambda a: a[:, :-1]},
-     "{f}: array ul has shape (120, 9, 2), expected (120, 10, 2) to match xf (120, 11, 4)"),
-    ("a 2-d array", {"uf": lambda a: a[:, 0]}, "{f}: array uf has shape (120, 2), expected "
+     "{f}: array ul has shape (400, 29, 2), expected (400, 30, 2) to match xf (400, 31, 4)"),
+    ("a 2-d array", {"uf": lambda a: a[:, 0]}, "{f}: array uf has shape (400, 2), expected "
      "(N, *, 2)"),
 ]
 
 
 @pytest.mark.parametrize("name, changes, message", DATA_CASES, ids=[c[0] for c in DATA_CASES])
-def test_a_bad_data_file_is_one_line_naming_the_file(data_file, tmp_path, name, changes,
+def test_a_bad_data_file_is_one_line_naming_the_file(interactions_file, tmp_path, name, changes,
                                                      message):
-    bad = _with(data_file, tmp_path / "bad.npz", **changes)
+    bad = _with(interactions_file, tmp_path / "bad.npz", **changes)
     with pytest.raises(datamod.DataFileError) as err:
         datamod.load(bad)
     assert str(err.value) == message.format(f=bad)
 
 
-def test_data_of_another_world_breaks_its_dynamics(data_file):
-    datamod.load(data_file, World())  # the world it was generated in
+def test_data_of_another_world_breaks_its_dynamics(interactions_file):
+    datamod.load(interactions_file, World())  # the world it was generated in
     with pytest.raises(datamod.DataFileError) as err:
-        datamod.load(data_file, World(dt=0.25))
+        datamod.load(interactions_file, World(dt=0.25))
     assert str(err.value).startswith(
-        f"{data_file}: transition 0 of trajectory 0 breaks the unicycle dynamics (xf[0, 1] is "
-        "off by ")
+        f"{interactions_file}: transition 0 of trajectory 0 breaks the unicycle dynamics "
+        "(xf[0, 1] is off by ")
 
 
 # ---------------------------------------------------------------- model files
@@ -307,9 +294,9 @@ def test_guide_on_a_truncated_model_fails_on_one_line_and_keeps_the_old_run(tmp_
     assert not (tmp_path / "mlflow.db").exists()  # stopped before any tracked run
 
 
-def test_train_on_a_corrupted_data_file_keeps_the_existing_model(tmp_path, data_file,
+def test_train_on_a_corrupted_data_file_keeps_the_existing_model(tmp_path, interactions_file,
                                                                   model_dir):
-    bad = _with(data_file, tmp_path / "bad.npz", xf=_inf_at_2_3_0)
+    bad = _with(interactions_file, tmp_path / "bad.npz", xf=_inf_at_2_3_0)
     before = snapshot(model_dir)
     res = stage("train", "learner=dmd", "train.n=100", f"data.path={bad}", f"out={model_dir}",
                 cwd=tmp_path)
@@ -319,18 +306,18 @@ def test_train_on_a_corrupted_data_file_keeps_the_existing_model(tmp_path, data_
     assert not (tmp_path / "mlflow.db").exists()
 
 
-def test_evaluate_with_a_horizon_beyond_the_data_keeps_the_old_metrics(tmp_path, data_file):
+def test_evaluate_with_a_horizon_beyond_the_data_keeps_the_old_metrics(tmp_path, interactions_file):
     metrics = tmp_path / "metrics"
     metrics.mkdir()
     (metrics / "prediction.json").write_text('{"from": "an earlier good run"}\n')
-    res = stage("evaluate", f"data.path={data_file}", "horizon=11", "paper_horizon=10",
+    res = stage("evaluate", f"data.path={interactions_file}", "horizon=31", "paper_horizon=10",
                 f"out={metrics}", cwd=tmp_path)
-    assert_one_line(res, "evaluate", f"horizon=11: expected at most 10, the steps per "
-                    f"trajectory in {data_file}")
-    res = stage("evaluate", f"data.path={data_file}", "horizon=10", "single_trajectory=24",
+    assert_one_line(res, "evaluate", f"horizon=31: expected at most 30, the steps per "
+                    f"trajectory in {interactions_file}")
+    res = stage("evaluate", f"data.path={interactions_file}", "horizon=10", "single_trajectory=80",
                 f"out={metrics}", cwd=tmp_path)
-    assert_one_line(res, "evaluate", f"single_trajectory=24: expected an index below 24, the "
-                    f"test trajectories of {data_file}")
+    assert_one_line(res, "evaluate", f"single_trajectory=80: expected an index below 80, the "
+                    f"test trajectories of {interactions_file}")
     assert snapshot(metrics) == {"prediction.json": b'{"from": "an earlier good run"}\n'}
     assert not (tmp_path / "mlflow.db").exists()
 

@@ -7,31 +7,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from planning_helpers import SMALL, generate
 
 from stackguide.base.io import save_npz
 from stackguide.data import trajectories as datamod
 from stackguide.data.config import DataConfig, LeaderDataConfig
 from stackguide.sim.follower import FollowerCost, best_response
-from stackguide.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def small(tmp_path_factory):
-    world = World()
-    leader = datamod.make_leader(world, LeaderDataConfig())
-    data = datamod.generate(world, FollowerCost(), 300, 12, seed=5, leader=leader,
-                            goal_fraction=0.5, follower_half_width=2.0, progress=False)
-    path = tmp_path_factory.mktemp("data") / "small.npz"
-    datamod.save(path, data)
-    return path, data
-
-
-def test_trajectories_are_exact_interactions(small, world):
-    _, d = small
-    assert d.xf.shape == (300, 13, 4) and d.uf.shape == (300, 12, 2)
-    assert d.xl.shape == (300, 13, 4) and d.ul.shape == (300, 12, 2)
+def test_trajectories_are_exact_interactions(interactions, world):
+    d = interactions
+    n, s = SMALL["n"], SMALL["length"]
+    assert d.xf.shape == (n, s + 1, 4) and d.uf.shape == (n, s, 2)
+    assert d.xl.shape == (n, s + 1, 4) and d.ul.shape == (n, s, 2)
     assert world.is_valid(d.xf[..., :2]).all() and world.is_valid(d.xl[..., :2]).all()
     # every follower control is his best response to the leader's NEXT state
     u, ok = best_response(d.xf[:, :-1].reshape(-1, 4), d.xl[:, 1:].reshape(-1, 4))
@@ -45,15 +35,11 @@ def test_trajectories_are_exact_interactions(small, world):
     assert d.meta["dropped"] == {"follower_infeasible": 0, "invalid_state": 0}
 
 
-def test_same_seed_same_bytes_other_seed_other_data(small, tmp_path, world):
-    path, d = small
-    leader = datamod.make_leader(world, LeaderDataConfig())
-    again = datamod.generate(world, FollowerCost(), 300, 12, seed=5, leader=leader,
-                             goal_fraction=0.5, follower_half_width=2.0, progress=False)
-    datamod.save(tmp_path / "again.npz", again)
+def test_same_seed_same_bytes_other_seed_other_data(interactions_file, interactions, tmp_path):
+    path, d = interactions_file, interactions
+    datamod.save(tmp_path / "again.npz", generate(**SMALL))
     assert (tmp_path / "again.npz").read_bytes() == path.read_bytes()
-    other = datamod.generate(world, FollowerCost(), 300, 12, seed=6, leader=leader,
-                             goal_fraction=0.5, follower_half_width=2.0, progress=False)
+    other = generate(**{**SMALL, "seed": SMALL["seed"] + 1})
     assert not np.allclose(other.xf, d.xf)
 
 
@@ -99,21 +85,21 @@ def _meta_version(v):
     ("schema", {"meta": _meta_version(99)}, r"schema_version 99, expected 1"),
     ("dtype", {"xl": lambda a: a.astype(np.float32)}, r"array xl has dtype float32"),
 ])
-def test_loader_rejects_corrupted_files(small, tmp_path, name, change, message):
-    bad = corrupt(small[0], tmp_path / "bad.npz", **change)
+def test_loader_rejects_corrupted_files(interactions_file, tmp_path, name, change, message):
+    bad = corrupt(interactions_file, tmp_path / "bad.npz", **change)
     with pytest.raises(datamod.DataFileError, match=message) as err:
         datamod.load(bad)
     assert str(bad) in str(err.value)
 
 
-def test_loader_rejects_truncated_and_missing_files(small, tmp_path):
+def test_loader_rejects_truncated_and_missing_files(interactions_file, tmp_path):
     truncated = tmp_path / "truncated.npz"
-    truncated.write_bytes(small[0].read_bytes()[: 50_000])
+    truncated.write_bytes(interactions_file.read_bytes()[: 50_000])
     with pytest.raises(datamod.DataFileError, match=r"not a readable \.npz data file"):
         datamod.load(truncated)
     with pytest.raises(datamod.DataFileError, match="no such data file"):
         datamod.load(tmp_path / "absent.npz")
-    with np.load(small[0]) as z:
+    with np.load(interactions_file) as z:
         arrays = {k: z[k] for k in z.files if k != "ul"}
     save_npz(tmp_path / "missing.npz", arrays)
     with pytest.raises(datamod.DataFileError, match=r"missing arrays \['ul'\]"):

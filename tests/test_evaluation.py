@@ -8,32 +8,17 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pytest
 from scipy import stats
 
 from stackguide import models
 from stackguide.analysis import prediction
 from stackguide.data import trajectories as datamod
-from stackguide.data.config import LeaderDataConfig
-from stackguide.sim.follower import FollowerCost
-from stackguide.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def small_data(tmp_path_factory):
-    world = World()
-    leader = datamod.make_leader(world, LeaderDataConfig())
-    d = datamod.generate(world, FollowerCost(), 200, 30, seed=2, leader=leader,
-                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
-    path = tmp_path_factory.mktemp("eval") / "d.npz"
-    datamod.save(path, d)
-    return path, d
-
-
-def test_open_loop_errors_equal_a_step_by_step_rollout(small_data):
-    _, d = small_data
+def test_open_loop_errors_equal_a_step_by_step_rollout(interactions):
+    d = interactions
     m = models.create("dmd", {})
     m.fit(d, d, seed=0, progress=False)
     err = prediction.open_loop_errors(m, d, horizon=12)
@@ -55,8 +40,9 @@ def test_mean_interval_is_the_t_interval():
     assert prediction.mean_interval(np.array([2.0]))[1:] == (0.0, 2.0, 2.0)
 
 
-def test_evaluate_stage_summarises_every_model(small_data, tmp_path):
-    path, d = small_data
+def test_evaluate_stage_summarises_every_model(interactions_file, interactions,
+                                               tmp_path):
+    path, d = interactions_file, interactions
     _, test_idx = datamod.split(d, d.n, 0)
     test = d.subset(test_idx)
     for n in (100, 200):

@@ -60,9 +60,10 @@ def test_interrupted_generate_writes_nothing_and_ends_its_run_killed(tmp_path, s
 
 @pytest.mark.slow
 def test_sigkill_leaves_no_output_and_the_next_run_marks_the_stale_run_killed(tmp_path,
-                                                                             data_file):
+                                                                             interactions_file):
     out = tmp_path / "d.npz"
-    out.write_bytes(data_file.read_bytes())  # a previous good output (generate replaces only those)
+    # a previous good output (generate replaces only those)
+    out.write_bytes(interactions_file.read_bytes())
     previous = out.read_bytes()
     proc = start_generate(tmp_path, out, 300_000)
     wait_for(proc, "generate:")
@@ -158,28 +159,12 @@ def snapshot(folder: Path) -> dict[str, bytes]:
             if p.is_file()}
 
 
-@pytest.fixture(scope="module")
-def data_file(tmp_path_factory):
-    from stackguide.data import trajectories as datamod
-    from stackguide.data.config import LeaderDataConfig
-    from stackguide.sim.follower import FollowerCost
-    from stackguide.sim.world import World
-
-    world = World()
-    leader = datamod.make_leader(world, LeaderDataConfig())
-    d = datamod.generate(world, FollowerCost(), 250, 30, seed=1, leader=leader,
-                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
-    path = tmp_path_factory.mktemp("data") / "interactions.npz"
-    datamod.save(path, d)
-    return path
-
-
-def train_args(data_file, epochs, sweep=True):
+def train_args(interactions_file, epochs, sweep=True):
     """A DVC train cell at toy size: two seeds of the slow koopman_paper in 2 joblib jobs
     (or one seed as a single run)."""
     head = ["-m", "hydra/launcher=joblib", "seed=0,1"] if sweep else ["seed=0"]
     return [*head, "learner=koopman_paper", "train.n=50", f"learner.optim.epochs={epochs}",
-            f"data.path={data_file}"]
+            f"data.path={interactions_file}"]
 
 
 @pytest.fixture()
@@ -196,9 +181,9 @@ def good_model(tmp_path):
 @pytest.mark.parametrize("sig, code, sweep", [(signal.SIGTERM, 143, True),
                                               (signal.SIGINT, 130, False)])
 def test_an_interrupted_training_cell_saves_nothing_and_ends_every_run_killed(
-        tmp_path, data_file, good_model, sig, code, sweep):
+        tmp_path, interactions_file, good_model, sig, code, sweep):
     before = snapshot(tmp_path / "models")
-    proc = start_stage("train", tmp_path, *train_args(data_file, 100_000, sweep))
+    proc = start_stage("train", tmp_path, *train_args(interactions_file, 100_000, sweep))
     wait_for(proc, "trajectories, seed")  # a training loop is running
     proc.send_signal(sig)
     rest = proc.communicate(timeout=60)[1]
@@ -216,9 +201,9 @@ def test_an_interrupted_training_cell_saves_nothing_and_ends_every_run_killed(
 
 @pytest.mark.slow
 def test_a_sigkilled_training_sweep_leaves_no_output_and_the_rerun_cleans_up(
-        tmp_path, data_file, good_model):
+        tmp_path, interactions_file, good_model):
     before = snapshot(tmp_path / "models")
-    args = train_args(data_file, 300)
+    args = train_args(interactions_file, 300)
     proc = start_stage("train", tmp_path, *args)
     wait_for(proc, "trajectories, seed")
     os.killpg(proc.pid, signal.SIGKILL)  # the whole cell at once: main process and workers

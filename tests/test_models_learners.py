@@ -67,18 +67,9 @@ def liftable():
 
 
 @pytest.fixture(scope="module")
-def small_real():
-    """Trajectories of the real follower (the study's data stage at a small size)."""
-    from stackguide.data import trajectories as datamod
-    from stackguide.data.config import LeaderDataConfig
-    from stackguide.sim.follower import FollowerCost
-    from stackguide.sim.world import World
-
-    world = World()
-    leader = datamod.make_leader(world, LeaderDataConfig())
-    d = datamod.generate(world, FollowerCost(), 160, 30, seed=3, leader=leader,
-                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
-    return d.subset(np.arange(120)), d.subset(np.arange(120, 160))
+def small_real(interactions):
+    """120 training and 40 test trajectories of the real follower (the shared data set)."""
+    return interactions.subset(np.arange(120)), interactions.subset(np.arange(120, 160))
 
 
 @pytest.fixture(scope="module")

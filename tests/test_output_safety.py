@@ -29,7 +29,6 @@ from stackguide.pipeline import cli, training
 
 ROOT = bad.ROOT
 SCHEMAS = {**bad.SCHEMAS, "no_guidance": StudyConfig}
-data_file = bad.data_file  # 120 trajectories of 10 steps (module-scoped fixture)
 
 # a stage, the overrides that make its pre-flight check pass, how its error names the folder
 STAGES = {
@@ -103,7 +102,7 @@ PROTECTED_IN_TMP = [  # (out, reason); {cwd}, {home} filled in by the test
     *PROTECTED_IN_TMP,
 ])
 @pytest.mark.parametrize("name", sorted(STAGES))
-def test_protected_folders_are_refused_at_validation(places, data_file, name, out, reason):
+def test_protected_folders_are_refused_at_validation(places, interactions_file, name, out, reason):
     cwd, home = places
     out = out.format(cwd=cwd, home=home)
     if out in (str(ROOT), str(ROOT.parent)):
@@ -118,7 +117,7 @@ def test_protected_folders_are_refused_at_validation(places, data_file, name, ou
         elif home.resolve().is_relative_to(target):
             reason = "it is $HOME or one of its ancestors"
     before = state(cwd.parent)
-    args, what = base_args(name, data_file)
+    args, what = base_args(name, interactions_file)
     with pytest.raises(ConfigError) as err:
         cli.preflight(name, SCHEMAS[name], [*args, f"out={out}"])
     assert str(err.value) == refused(what, out, reason)
@@ -164,7 +163,7 @@ def test_a_symlink_as_out_is_refused(tmp_path):
 # ---------------------------------------------------------------- folders of others
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(STAGES))
-def test_a_folder_with_a_foreign_file_is_refused_by_every_folder_stage(tmp_path, data_file,
+def test_a_folder_with_a_foreign_file_is_refused_by_every_folder_stage(tmp_path, interactions_file,
                                                                         name):
     out = tmp_path / "project"
     out.mkdir()
@@ -172,27 +171,27 @@ def test_a_folder_with_a_foreign_file_is_refused_by_every_folder_stage(tmp_path,
     (out / "sub").mkdir()
     (out / "sub" / "data.bin").write_bytes(bytes(range(256)))
     before = state(tmp_path)
-    args, what = base_args(name, data_file)
+    args, what = base_args(name, interactions_file)
     res = bad.stage(name, *args, f"out={out}", cwd=tmp_path)
     bad.assert_one_line(res, name, refused(what, out, foreign(name)))
     assert state(tmp_path) == before  # byte-identical, and no MLflow store was created
 
 
 @pytest.mark.slow
-def test_train_with_out_the_folder_of_its_data_keeps_the_data(tmp_path, data_file):
+def test_train_with_out_the_folder_of_its_data_keeps_the_data(tmp_path, interactions_file):
     """`train data.path=x/d.npz out=x` used to replace x, the data with it."""
     x = tmp_path / "x"
     x.mkdir()
-    (x / "d.npz").write_bytes(data_file.read_bytes())
+    (x / "d.npz").write_bytes(interactions_file.read_bytes())
     before = state(tmp_path)
     res = bad.stage("train", "learner=dmd", "train.n=100", "data.path=x/d.npz", "out=x",
                     cwd=tmp_path)
     bad.assert_one_line(res, "train", refused("model folder", "x", foreign("train")))
     assert state(tmp_path) == before
-    assert (x / "d.npz").read_bytes() == data_file.read_bytes()
+    assert (x / "d.npz").read_bytes() == interactions_file.read_bytes()
 
 
-def test_an_output_of_another_stage_is_refused(tmp_path, data_file):
+def test_an_output_of_another_stage_is_refused(tmp_path, interactions_file):
     model = tmp_path / "model"
     dmd_model().save(model)  # a model folder: an output of train
     run = tmp_path / "run"
@@ -201,7 +200,7 @@ def test_an_output_of_another_stage_is_refused(tmp_path, data_file):
     before = state(tmp_path)
     for name, folder, other in (("guide", model, "train"), ("no_guidance", run, "guide"),
                                 ("train", run, "guide")):
-        args, what = base_args(name, data_file)
+        args, what = base_args(name, interactions_file)
         problem = foreign(name, f"its {MARKER} names stage {other}")
         with pytest.raises(ConfigError) as err:
             cli.preflight(name, SCHEMAS[name], [*args, f"out={folder}"])
@@ -223,11 +222,11 @@ def test_a_folder_that_appears_during_the_write_is_not_replaced(tmp_path):
 
 
 # ---------------------------------------------------------------- what may be replaced
-def test_an_empty_folder_is_accepted(tmp_path, data_file):
+def test_an_empty_folder_is_accepted(tmp_path, interactions_file):
     out = tmp_path / "empty"
     out.mkdir()
     for name in sorted(STAGES):
-        args, _ = base_args(name, data_file)
+        args, _ = base_args(name, interactions_file)
         cli.preflight(name, SCHEMAS[name], [*args, f"out={out}"])
     with sio.atomic_dir(out, stage="guide") as tmp:
         (tmp / "summary.json").write_text("{}\n")
@@ -235,7 +234,7 @@ def test_an_empty_folder_is_accepted(tmp_path, data_file):
                                f"empty/{MARKER}": b'{\n  "stage": "guide"\n}\n'}
 
 
-def test_an_earlier_output_of_the_same_stage_is_replaced_atomically(tmp_path, data_file):
+def test_an_earlier_output_of_the_same_stage_is_replaced_atomically(tmp_path, interactions_file):
     out = tmp_path / "runs" / "C"
     with sio.atomic_dir(out, stage="guide") as tmp:
         (tmp / "summary.json").write_text('{"run": 1}\n')
@@ -365,9 +364,9 @@ def test_generate_refuses_to_replace_a_file_that_is_not_a_data_file(tmp_path, na
     assert state(tmp_path) == before
 
 
-def test_generate_replaces_an_earlier_data_file_and_writes_a_new_one(tmp_path, data_file):
+def test_generate_replaces_an_earlier_data_file_and_writes_a_new_one(tmp_path, interactions_file):
     old = tmp_path / "old.npz"
-    old.write_bytes(data_file.read_bytes())
+    old.write_bytes(interactions_file.read_bytes())
     for path in (old, tmp_path / "new.npz"):
         cli.preflight("generate", SCHEMAS["generate"], ["data.n=5", f"data.out={path}"])
 

@@ -16,28 +16,12 @@ from pathlib import Path
 import pytest
 
 from stackguide.base.io import md5
-from stackguide.data import trajectories as datamod
-from stackguide.data.config import LeaderDataConfig
-from stackguide.sim.follower import FollowerCost
-from stackguide.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 
 
 DB_ERRORS = ("database is locked", "OperationalError", "Traceback")
-
-
-@pytest.fixture(scope="module")
-def data_file(tmp_path_factory):
-    """250 trajectories of 30 steps from the real generator (~1 s)."""
-    world = World()
-    leader = datamod.make_leader(world, LeaderDataConfig())
-    d = datamod.generate(world, FollowerCost(), 250, 30, seed=4, leader=leader,
-                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
-    path = tmp_path_factory.mktemp("data") / "interactions.npz"
-    datamod.save(path, d)
-    return path
 
 
 def train(cwd, *args, timeout=300):
@@ -77,9 +61,10 @@ def test_hydra_launcher_joblib_resolves_to_the_projects_config(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_parallel_joblib_multirun_tracks_every_run_in_one_sqlite_store(tmp_path, data_file):
+def test_a_parallel_joblib_multirun_tracks_every_run_in_one_sqlite_store(tmp_path,
+                                                                         interactions_file):
     res = train(tmp_path, "-m", "hydra/launcher=joblib", "learner=dmd,edmdc", "seed=0,1,2",
-                "train.n=200", f"data.path={data_file}")
+                "train.n=200", f"data.path={interactions_file}")
     assert res.returncode == 0, res.stderr
     for bad in DB_ERRORS:
         assert bad not in res.stderr, res.stderr
@@ -95,9 +80,9 @@ def test_a_parallel_joblib_multirun_tracks_every_run_in_one_sqlite_store(tmp_pat
 
 
 @pytest.mark.slow
-def test_the_slurm_code_path_runs_through_submitit_local(tmp_path, data_file):
+def test_the_slurm_code_path_runs_through_submitit_local(tmp_path, interactions_file):
     res = train(tmp_path, "-m", "hydra/launcher=slurm_local", "learner=dmd", "seed=0,1",
-                "train.n=100", f"data.path={data_file}")
+                "train.n=100", f"data.path={interactions_file}")
     assert res.returncode == 0, res.stderr
     for bad in DB_ERRORS:
         assert bad not in res.stderr, res.stderr
@@ -219,9 +204,9 @@ def test_a_stage_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch
 
 @pytest.mark.slow
 def test_a_training_run_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch,
-                                                   data_file):
+                                                   interactions_file):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
-    res = train(tmp_path, "learner=dmd", "train.n=150", "seed=2", f"data.path={data_file}")
+    res = train(tmp_path, "learner=dmd", "train.n=150", "seed=2", f"data.path={interactions_file}")
     assert res.returncode == 0, res.stderr
     import mlflow
 
@@ -232,7 +217,7 @@ def test_a_training_run_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monk
     assert_run_matches_its_model(run, folder)
     assert (run.data.params["learner.name"], run.data.params["train.n"]) == ("dmd", "150")
     assert run.data.params["seed"] == "2"
-    assert run.data.tags["data_md5"] == md5(data_file)
+    assert run.data.tags["data_md5"] == md5(interactions_file)
     # the model artifact went through the server's artifact proxy, byte for byte
     got = Path(client.download_artifacts(run.info.run_id, "model", str(tmp_path / "dl")))
     for name in ("model.safetensors", "model.json"):

@@ -9,23 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stackguide.data import trajectories as datamod
-from stackguide.data.config import LeaderDataConfig
-from stackguide.sim.follower import FollowerCost
-from stackguide.sim.world import World
-
 ROOT = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture(scope="module")
-def data_file(tmp_path_factory):
-    world = World()
-    leader = datamod.make_leader(world, LeaderDataConfig())
-    d = datamod.generate(world, FollowerCost(), 250, 30, seed=2, leader=leader,
-                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
-    path = tmp_path_factory.mktemp("data") / "interactions.npz"
-    datamod.save(path, d)
-    return path
 
 
 def train(tmp_path, *overrides, data=None):
@@ -51,13 +35,13 @@ def runs(experiment="train"):
     (["learner=nn", "learner.lift_dim=3"], "unknown config key 'learner.lift_dim'"),
     (["learner.optim.lr=fast"], "learner.optim.lr"),
     (["learner=dmd", "learner.gamma=1.5"], "learner.gamma=1.5: expected a discount in (0, 1]"),
-    (["learner=dmd", "train.n=251"], "train.n=251: expected 1..250, the trajectories in"),
+    (["learner=dmd", "train.n=401"], "train.n=401: expected 1..400, the trajectories in"),
     (["-m", "learner=koopman,nn", "train.n=200", "seed=0,-1"],
      "seed=-1: expected a seed >= 0"),
 ])
-def test_bad_input_fails_on_one_line_and_writes_nothing(tmp_path, data_file, overrides,
+def test_bad_input_fails_on_one_line_and_writes_nothing(tmp_path, interactions_file, overrides,
                                                         message):
-    res = train(tmp_path, *overrides, data=data_file)
+    res = train(tmp_path, *overrides, data=interactions_file)
     assert res.returncode == 2, res.stderr
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: train: "), res.stderr
@@ -72,18 +56,18 @@ def test_missing_data_file_is_one_line(tmp_path):
                                   "no such data file")
 
 
-def test_a_run_saves_the_model_with_its_run_and_tracks_it(tmp_path, data_file):
+def test_a_run_saves_the_model_with_its_run_and_tracks_it(tmp_path, interactions_file):
     from stackguide import models
     from stackguide.base.io import md5
 
     res = train(tmp_path, "learner=nn", "train.n=200", "seed=3", "learner.optim.epochs=3",
-                data=data_file)
+                data=interactions_file)
     assert res.returncode == 0, res.stderr
     folder = tmp_path / "models" / "nn" / "n200" / "s3"
     model = models.load(folder)
     meta = model.meta
-    assert meta["data_md5"] == md5(data_file) and meta["n_train"] == 160
-    assert meta["n_test"] == 50
+    assert meta["data_md5"] == md5(interactions_file) and meta["n_train"] == 160
+    assert meta["n_test"] == 80
     (run,) = runs()
     assert run.info.run_id == meta["mlflow_run_id"] and run.info.status == "FINISHED"
     tags = run.data.tags
@@ -104,9 +88,9 @@ def test_a_run_saves_the_model_with_its_run_and_tracks_it(tmp_path, data_file):
     assert "err_pos_10" in json.loads((folder / "model.json").read_text())["meta"]["metrics"]
 
 
-def test_a_diverging_run_fails_clearly_and_is_marked_failed(tmp_path, data_file):
+def test_a_diverging_run_fails_clearly_and_is_marked_failed(tmp_path, interactions_file):
     res = train(tmp_path, "learner=koopman_paper", "learner.optim.lr=10", "train.n=100",
-                "out=m", data=data_file)
+                "out=m", data=interactions_file)
     assert res.returncode == 2
     assert ("error: train: koopman_paper on 80 trajectories, seed 0: loss is"
             in res.stderr)
@@ -117,9 +101,9 @@ def test_a_diverging_run_fails_clearly_and_is_marked_failed(tmp_path, data_file)
 
 
 @pytest.mark.slow
-def test_a_parallel_sweep_has_one_parent_and_a_child_per_job(tmp_path, data_file):
+def test_a_parallel_sweep_has_one_parent_and_a_child_per_job(tmp_path, interactions_file):
     res = train(tmp_path, "-m", "hydra/launcher=joblib", "learner=koopman,nn", "seed=0,1",
-                "train.n=200", "learner.optim.epochs=2", data=data_file)
+                "train.n=200", "learner.optim.epochs=2", data=interactions_file)
     assert res.returncode == 0, res.stderr
     all_runs = runs()
     parents = [r for r in all_runs if "mlflow.parentRunId" not in r.data.tags]
