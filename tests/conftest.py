@@ -3,6 +3,11 @@
 
 import os
 
+# One torch/OpenMP thread in-process: on this 2-core machine shared with other work, two
+# spinning threads made a small L-BFGS fit 13x slower (9.5 s against 0.7 s). Set before any
+# test module imports torch; the train stage's subprocesses set their own (train.threads).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import numpy as np
 import pytest
 from planning_helpers import small_data

@@ -61,7 +61,7 @@ def test_a_run_saves_the_model_with_its_run_and_tracks_it(tmp_path, interactions
     from stackguide.base.io import md5
 
     res = train(tmp_path, "learner=nn", "train.n=200", "seed=3", "learner.optim.epochs=3",
-                data=interactions_file)
+                "train.threads=1", data=interactions_file)  # one thread: see conftest.py
     assert res.returncode == 0, res.stderr
     folder = tmp_path / "models" / "nn" / "n200" / "s3"
     model = models.load(folder)
@@ -90,7 +90,7 @@ def test_a_run_saves_the_model_with_its_run_and_tracks_it(tmp_path, interactions
 
 def test_a_diverging_run_fails_clearly_and_is_marked_failed(tmp_path, interactions_file):
     res = train(tmp_path, "learner=koopman_paper", "learner.optim.lr=10", "train.n=100",
-                "out=m", data=interactions_file)
+                "train.threads=1", "out=m", data=interactions_file)
     assert res.returncode == 2
     assert ("error: train: koopman_paper on 80 trajectories, seed 0: loss is"
             in res.stderr)
