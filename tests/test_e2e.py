@@ -122,11 +122,11 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
     assert len(pd.read_csv(q / "runs" / "random_starts_geodesic" / "results.csv")) == 4 * 2
     assert f"at most {settings['guidance']['max_steps']} steps" in report
 
-    # every claim has a verdict, and the report prints it
-    assert len(numbers["claims"]) == 8
+    # every claim's row in the report prints the verdict numbers.json records
+    rows = report.splitlines()
     for claim, verdict in numbers["claims"].items():
-        assert verdict in ("reproduced", "partly reproduced", "not reproduced")
-        assert claim in report
+        (row,) = [r for r in rows if r.startswith(f"| {claim} |")]
+        assert row.endswith(f"| **{verdict}** |"), row
     for fig in ("fig3a_prediction_10.png", "fig3b_single.png", "fig4_guidance.png",
                 "fig5_planning.png"):
         assert (q / "reports" / "figures" / fig).stat().st_size > 10_000

@@ -233,9 +233,10 @@ def test_no_study_setting_is_typed_into_the_report(study):
 # ---------------------------------------------------------------------------- claims
 def test_every_claim_has_a_verdict_in_the_report(study):
     verdicts = study["numbers"]["claims"]
-    assert len(verdicts) == 8 and set(verdicts.values()) <= set(cl.VERDICTS)
-    for claim in verdicts:
-        assert claim in study["md"]
+    rows = study["md"].splitlines()
+    for claim, verdict in verdicts.items():  # the claims table prints the verdict recorded
+        (row,) = [r for r in rows if r.startswith(f"| {claim} |")]
+        assert row.endswith(f"| **{verdict}** |"), row
     fig3b = next(c for c in verdicts if "(Fig. 3b)" in c)
     assert verdicts[fig3b] == cl.PARTLY  # synthetic: NN best at every step
     premise = next(c for c in verdicts if "premise" in c)

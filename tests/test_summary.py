@@ -1,7 +1,6 @@
 """Table 1 aggregates what the saved models' model.json say, nothing else."""
 
 import numpy as np
-import pandas as pd
 from test_models_dmd import linear_system_data
 
 from stackguide import models
@@ -10,7 +9,7 @@ from stackguide.models.errors import rollout_errors
 
 
 def test_table1_is_mean_and_std_over_seeds_of_the_saved_metrics(tmp_path):
-    saved = []
+    saved, moduli = [], []
     for seed in range(3):
         data, _ = linear_system_data(n=60, noise=0.2, seed=seed)
         m = models.create("dmd", {})
@@ -21,6 +20,7 @@ def test_table1_is_mean_and_std_over_seeds_of_the_saved_metrics(tmp_path):
             "n": 75, "seed": seed, "metrics": metrics,
             "spectrum": [[z.real, z.imag] for z in m.spectrum()]})
         saved.append(metrics)
+        moduli.append(np.abs(m.spectrum()))
     records = tables.collect(tmp_path)
     table = tables.table1(records)
     (row,) = table.to_dict("records")
@@ -31,5 +31,5 @@ def test_table1_is_mean_and_std_over_seeds_of_the_saved_metrics(tmp_path):
     assert row["lifted_train_mean"] == np.mean([s["lifted_train"] for s in saved])
     assert "| dmd | 75 | 3 | lifted loss, nz = 4 |" in tables.markdown(table)
     spectra = tables.spectra(records)
-    assert len(spectra) == 12 and isinstance(spectra, pd.DataFrame)
-    assert (spectra["modulus"] > 0).all()
+    # one row per eigenvalue of each saved model, its modulus that of the model's spectrum
+    np.testing.assert_allclose(np.sort(spectra["modulus"]), np.sort(np.concatenate(moduli)))
