@@ -1,7 +1,6 @@
 """Table 1 aggregates what the saved models' model.json say, nothing else."""
 
 import numpy as np
-import pandas as pd
 from planning_helpers import FIT_DATA
 from test_models_dmd import linear_system_data
 
@@ -11,7 +10,7 @@ from stackguide.models.errors import rollout_errors
 
 
 def test_table1_is_mean_and_std_over_seeds_of_the_saved_metrics(tmp_path):
-    saved = []
+    saved, moduli = [], []
     for seed in range(3):
         data, _ = linear_system_data(n=60, noise=0.2, seed=seed)
         m = models.create("dmd", {})
@@ -22,6 +21,7 @@ def test_table1_is_mean_and_std_over_seeds_of_the_saved_metrics(tmp_path):
             "n": 75, "seed": seed, "metrics": metrics,
             "spectrum": [[z.real, z.imag] for z in m.spectrum()]}, **FIT_DATA)
         saved.append(metrics)
+        moduli.append(np.abs(m.spectrum()))
     records = tables.collect(tmp_path)
     table = tables.table1(records)
     (row,) = table.to_dict("records")
@@ -32,8 +32,9 @@ def test_table1_is_mean_and_std_over_seeds_of_the_saved_metrics(tmp_path):
     assert row["lifted_train_mean"] == np.mean([s["lifted_train"] for s in saved])
     assert "| dmd | 75 | 3 | lifted loss, nz = 4 |" in tables.markdown(table)
     spectra = tables.spectra(records)
-    assert len(spectra) == 12 and isinstance(spectra, pd.DataFrame)
-    assert (spectra["modulus"] > 0).all()
+    # one row per eigenvalue of each saved model, its modulus that of the model's spectrum
+    np.testing.assert_allclose(np.sort(spectra["modulus"]), np.sort(np.concatenate(moduli)))
+
 
 
 def test_one_seed_has_no_spread_in_table1_the_ablation_and_the_report():
