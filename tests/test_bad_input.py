@@ -82,7 +82,7 @@ CONFIG_CASES = [
     ("guide", ["planner=model_based", "guidance.reach_radius=-1"],
      "guidance.reach_radius=-1.0: expected a positive distance"),
     ("guide", ["planner=model_based", "start.name=x", "start.leader=[1,8,nan]"],
-     "start.leader=[1.0, 8.0, nan]: expected [x, y, theta] as 3 finite numbers"),
+     "start.leader=[1.0, 8.0, nan]: expected finite numbers"),
     ("guide", ["planner=model_based", "+planner.horizon=5"],
      "unknown config key 'planner.horizon'"),
     ("train", ["learner=dmd", "train.n=100", "train.threads=0", "data.path={data}"],

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
+from collections.abc import Iterator
 from typing import Any
 
 
@@ -10,9 +13,55 @@ class ConfigError(ValueError):
 
 
 def require(ok: bool, key: str, value: Any, expected: str) -> None:
-    """Raise ConfigError('key=value: expected ...') unless ok."""
-    if not ok:
-        raise ConfigError(f"{key}={value!r}: expected {expected}")
+    """Raise ConfigError('key=value: expected ...') unless ok and ``value`` is finite.
+
+    A non-finite number (in ``value`` or any list in it) is refused whatever ``ok`` says:
+    ``inf`` passes every ``> 0`` check, and every comparison with NaN is false.
+    """
+    if ok and is_finite(value):
+        return
+    note = "" if not ok or "finite" in expected else " (finite)"
+    raise ConfigError(f"{key}={value!r}: expected {expected}{note}")
+
+
+def is_finite(value: Any) -> bool:
+    """False if ``value`` is a non-finite float or a list/tuple holding one (at any depth)."""
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, list | tuple):
+        return all(is_finite(v) for v in value)
+    return True
+
+
+def non_finite_fields(obj: Any, prefix: str = "") -> Iterator[tuple[str, Any]]:
+    """(full key, value) of every field of the dataclass tree ``obj`` that is not finite.
+
+    A list of numbers is reported whole, under its own key (``start.leader``); lists of
+    dataclasses name the item (``world.obstacles[0].radius``).
+    """
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        for f in dataclasses.fields(obj):
+            yield from non_finite_fields(getattr(obj, f.name), f"{prefix}{f.name}.")
+        return
+    key = prefix.rstrip(".")
+    if isinstance(obj, list | tuple) and any(dataclasses.is_dataclass(v) for v in obj):
+        for i, v in enumerate(obj):
+            yield from non_finite_fields(v, f"{key}[{i}].")
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            yield from non_finite_fields(v, f"{prefix}{k}.")
+    elif not is_finite(obj):
+        yield key, obj
+
+
+def require_finite(obj: Any) -> None:
+    """ConfigError naming the first non-finite field of the dataclass tree ``obj``."""
+    bad = next(non_finite_fields(obj), None)
+    if bad is not None:
+        key, value = bad
+        many = isinstance(value, list | tuple)
+        require(False, key, list(value) if many else value,
+                "finite numbers" if many else "a finite number")
 
 
 class StageError(RuntimeError):

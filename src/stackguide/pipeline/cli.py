@@ -8,6 +8,7 @@ command with ``error: ...`` on one line, exit status 2, before any output is tou
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import sys
@@ -17,7 +18,7 @@ from typing import Any
 
 import hydra
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
 
 from stackguide.base.errors import (
     ConfigError,
@@ -25,6 +26,7 @@ from stackguide.base.errors import (
     ModelFileError,
     SplitError,
     StageError,
+    require_finite,
 )
 from stackguide.base.interrupts import Terminated, install_signal_handlers
 from stackguide.base.io import OutputError
@@ -69,11 +71,13 @@ def stage_main(name: str, schema: type, task: Callable[[Any], Any]) -> Callable[
         args = sys.argv[1:]
         install_signal_handlers()
         try:
-            if not any(a.startswith("-") and a not in ("-m", "--multirun") for a in args):
-                try:
-                    preflight(name, schema, [a for a in args if a not in ("-m", "--multirun")])
-                except USER_ERRORS as err:
-                    fail(name, err)
+            try:
+                line = command_line(args)
+                if line is not None:
+                    config_name, overrides, multirun = line
+                    preflight(config_name or name, schema, overrides, multirun=multirun)
+            except USER_ERRORS as err:
+                fail(name, err)
             if "-m" in args or "--multirun" in args:
                 ensure_store()  # before parallel jobs (joblib, submitit) race to create it
             return _hydra_entry()
@@ -94,13 +98,23 @@ def fail(stage: str, err: BaseException) -> None:
 
 
 def to_validated(cfg: DictConfig, schema: type) -> Any:
-    """DictConfig -> validated schema instance (raises ConfigError)."""
+    """DictConfig -> validated schema instance (raises ConfigError).
+
+    Interpolations are resolved here (``${oc.env:UNSET}`` or ``out=${out}`` fail with the key),
+    and a non-finite number in any field is refused before the schema's own checks run.
+    """
+    from omegaconf.errors import OmegaConfBaseException
+
     extra = next(unknown_keys(cfg), None)
     if extra is not None:
         raise ConfigError(f"unknown config key '{extra}'")
-    obj = OmegaConf.to_object(cfg)
+    try:
+        obj = OmegaConf.to_object(cfg)
+    except OmegaConfBaseException as err:
+        raise ConfigError(describe_composition_error(err)) from None
     if not isinstance(obj, schema):
         raise ConfigError(f"config is not a {schema.__name__}")
+    require_finite(obj)
     obj.validate()
     return obj
 
@@ -126,45 +140,108 @@ def unknown_keys(node: Any, prefix: str = "") -> Iterator[str]:
             yield from unknown_keys(node._get_node(i), f"{prefix.rstrip('.')}[{i}].")
 
 
-def compose(name: str, overrides: list[str]) -> DictConfig:
-    """Compose ``conf/<name>.yaml`` with overrides, errors turned into one-line ConfigErrors."""
-    from hydra import compose as hydra_compose
+# flags after which Hydra runs no task (help, printing the config, shell completion)
+_NO_TASK = ("help", "hydra_help", "cfg", "info", "shell_completion", "experimental_rerun")
+
+
+def command_line(args: list[str]) -> tuple[str | None, list[str], bool] | None:
+    """(--config-name, overrides, multirun) of a stage's command line, parsed as Hydra does.
+
+    None when Hydra would run no task (``--help``, ``--cfg job``, ...) or would read another
+    config folder (``--config-path``, ``--config-dir``), which the pre-flight check does not
+    compose. A malformed command line raises ConfigError instead of argparse's usage text.
+    """
+    from hydra._internal.utils import get_args_parser
+
+    parser = get_args_parser()
+
+    def error(message: str) -> None:
+        raise ConfigError(f"bad command line {args}: {message}")
+
+    parser.error = error  # type: ignore[method-assign]
+    ns = parser.parse_args(args)
+    if any(getattr(ns, flag) for flag in _NO_TASK) or ns.config_path or ns.config_dir:
+        return None
+    return ns.config_name, list(ns.overrides), bool(ns.multirun)
+
+
+@contextlib.contextmanager
+def _hydra_context() -> Iterator[Any]:
+    """Hydra initialised on conf/ (yields its config loader), cleared afterwards."""
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-            return hydra_compose(name, overrides=overrides)
-    except Exception as err:  # hydra/omegaconf composition errors
-        raise ConfigError(describe_composition_error(err)) from None
+            yield GlobalHydra.instance().config_loader()
     finally:
         GlobalHydra.instance().clear()
 
 
-def preflight(name: str, schema: type, args: list[str]) -> None:
-    """Compose and validate the config for every value of every swept override."""
-    from hydra.core.override_parser.overrides_parser import OverridesParser
+def compose(name: str, overrides: list[str]) -> DictConfig:
+    """Compose ``conf/<name>.yaml`` with overrides, errors turned into one-line ConfigErrors."""
+    with _hydra_context():
+        return _compose(name, overrides)
+
+
+def _compose(name: str, overrides: list[str]) -> DictConfig:
+    """Compose inside ``_hydra_context``; ``hydra.*`` overrides are checked, then dropped."""
+    from hydra import compose as hydra_compose
+    from omegaconf.errors import InterpolationToMissingValueError
 
     try:
-        parsed = OverridesParser.create().parse_overrides(args)
-    except Exception as err:
-        raise ConfigError(f"cannot parse overrides {args}: {_first_line(err)}") from None
-    plain = [o for o in parsed if not o.get_key_element().startswith("hydra")]
-    base = [_first_value(o) for o in plain]
-    variants = [base]
-    for i, o in enumerate(plain):
-        if o.is_sweep_override():
-            for value in list(o.sweep_string_iterator())[1:]:
-                variants.append([*base[:i], f"{o.get_key_element()}={value}", *base[i + 1:]])
-    for overrides in variants:
-        to_validated(compose(name, overrides), schema)
+        cfg = hydra_compose(name, overrides=overrides, return_hydra_config=True)
+        for o in overrides:  # the overridden hydra values must resolve (others are Hydra's)
+            key = o.split("=", 1)[0].lstrip("+~")
+            if key.startswith("hydra.") and "=" in o:
+                try:
+                    OmegaConf.select(cfg, key, throw_on_resolution_failure=True)
+                except InterpolationToMissingValueError:  # set by Hydra when the job runs
+                    pass
+    except Exception as err:  # hydra/omegaconf composition errors
+        raise ConfigError(describe_composition_error(err)) from None
+    with open_dict(cfg):
+        del cfg["hydra"]
+    return cfg
 
 
-def _first_value(o) -> str:
-    if o.is_sweep_override():
-        return f"{o.get_key_element()}={next(iter(o.sweep_string_iterator()))}"
-    return o.input_line
+def preflight(name: str, schema: type, args: list[str], multirun: bool = True) -> None:
+    """Compose and validate the config for every value of every swept override.
+
+    ``args`` are Hydra overrides (``hydra.*`` and config groups included); a sweep (``a=1,2``,
+    ``glob(...)``, ``range(...)``) needs ``multirun`` and must give at least one value.
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    with _hydra_context() as loader:
+        try:
+            parsed = OverridesParser.create(config_loader=loader).parse_overrides(args)
+        except Exception as err:
+            raise ConfigError(f"cannot parse overrides {args}: {_first_line(err)}") from None
+        sweeps = {}
+        for i, o in enumerate(parsed):
+            if o.is_sweep_override():
+                if not multirun:
+                    raise ConfigError(f"{o.input_line}: a sweep needs -m (for a list write "
+                                      "key=[a,b]; for a string with a comma, quote it)")
+                try:
+                    values = list(o.sweep_string_iterator())
+                except Exception as err:
+                    raise ConfigError(f"{o.input_line}: {_first_line(err)}") from None
+                if not values:
+                    raise ConfigError(f"{o.input_line}: the sweep gives no value (glob() "
+                                      "matches the options of a config group only)")
+                sweeps[i] = values
+        base = [f"{o.get_key_element()}={sweeps[i][0]}" if i in sweeps else o.input_line
+                for i, o in enumerate(parsed)]
+        variants = [base]
+        for i, values in sweeps.items():
+            for value in values[1:]:
+                variants.append([*base[:i], f"{parsed[i].get_key_element()}={value}",
+                                 *base[i + 1:]])
+        for overrides in variants:
+            to_validated(_compose(name, overrides), schema)
 
 
 def _first_line(err: BaseException) -> str:

@@ -76,12 +76,17 @@ def git_sha() -> str:
 
 
 def kill_stale_runs(exp_id: str, cell: str) -> int:
-    """Mark RUNNING runs of ``cell`` (left by killed processes) as KILLED; returns how many."""
+    """Mark RUNNING runs of ``cell`` (left by killed processes) as KILLED; returns how many.
+
+    The cell (an output path: any characters) is matched here, not in the filter string, which
+    has no escape for a quote: ``out=/tmp/it's`` broke the search.
+    """
     import mlflow
 
     client = mlflow.MlflowClient()
-    stale = client.search_runs([exp_id], filter_string=(
-        f"tags.`{CELL_TAG}` = '{cell}' and attributes.status = 'RUNNING'"))
+    running = client.search_runs([exp_id], filter_string="attributes.status = 'RUNNING'",
+                                 max_results=50000)
+    stale = [run for run in running if run.data.tags.get(CELL_TAG) == cell]
     for run in stale:
         client.set_terminated(run.info.run_id, status="KILLED")
         log.warning("marked stale run %s of %s as KILLED", run.info.run_id, cell)
