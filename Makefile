@@ -4,10 +4,13 @@ PY := $(VENV)/bin/python
 export PATH := $(abspath $(VENV))/bin:$(PATH)
 
 # The tracking store the stages write by default (stackguide.pipeline.tracking: ./mlflow.db and
-# ./mlartifacts/ in the folder they run in). The server binds 127.0.0.1 only; HOST=0.0.0.0
-# opens it to the network (then put it behind authentication).
-HOST ?= 127.0.0.1
+# ./mlartifacts/ in the folder they run in). The server binds 127.0.0.1 only; MLFLOW_HOST=0.0.0.0
+# opens it to the network (then put it behind authentication). Its own variable: a HOST set in
+# the environment for something else must not open the server.
+MLFLOW_HOST ?= 127.0.0.1
 PORT ?= 5000
+# the server needs mlflow, not the project: install only when no mlflow is on the PATH
+MLFLOW_NEEDS := $(if $(shell PATH="$(PATH)" command -v mlflow 2>/dev/null),,install)
 MLFLOW_DB ?= $(CURDIR)/mlflow.db
 MLFLOW_ARTIFACTS ?= $(CURDIR)/mlartifacts
 
@@ -39,12 +42,12 @@ lint: install
 bench: install  ## the benchmark scripts, each prints ratios against its baseline
 	for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
-mlflow-server: install  ## tracking server for parallel or remote writers: MLFLOW_TRACKING_URI=http://127.0.0.1:$(PORT)
-	mlflow server --host $(HOST) --port $(PORT) --workers 2 \
+mlflow-server: $(MLFLOW_NEEDS)  ## tracking server for parallel or remote writers: MLFLOW_TRACKING_URI=http://127.0.0.1:$(PORT)
+	mlflow server --host $(MLFLOW_HOST) --port $(PORT) --workers 2 \
 	  --backend-store-uri sqlite:///$(abspath $(MLFLOW_DB)) \
 	  --artifacts-destination $(abspath $(MLFLOW_ARTIFACTS))
 
-mlflow-ui: install  ## browse the local store read-mostly (one worker), same binding and port
-	mlflow ui --host $(HOST) --port $(PORT) \
+mlflow-ui: $(MLFLOW_NEEDS)  ## browse the local store read-mostly (one worker), same binding and port
+	mlflow ui --host $(MLFLOW_HOST) --port $(PORT) \
 	  --backend-store-uri sqlite:///$(abspath $(MLFLOW_DB)) \
 	  --artifacts-destination $(abspath $(MLFLOW_ARTIFACTS))

@@ -36,7 +36,7 @@ from stackguide.analysis.sampling import (
     sample_start_pairs,
     without_leader,
 )
-from stackguide.base.errors import ConfigError, require
+from stackguide.base.errors import ConfigError, require, require_memory, require_name
 from stackguide.base.io import check_output_dir
 from stackguide.control.config import GuidanceConfig, LeaderConfig, PlannerConfig
 from stackguide.control.guidance import (
@@ -85,6 +85,9 @@ class StartsConfig:
         require(self.kind in START_KINDS, f"{key}.kind", self.kind,
                 f"one of {', '.join(START_KINDS)}")
         require(self.count >= 1, f"{key}.count", self.count, "at least 1")
+        # a sampling round draws 4 x count candidate positions (2 float64 each), ~4 temporaries
+        require_memory(4 * 4 * self.count * 2 * 8, f"{key}.count", self.count,
+                       f"the sampling rounds of {self.count} starts")
         require(self.leader_radius > 0, f"{key}.leader_radius", self.leader_radius,
                 "a positive distance")
         corners = np.array([[a, b] for a in (world.lower, world.upper)
@@ -193,7 +196,7 @@ class StudyConfig:
             if c.weight_range:
                 require(len(c.weight_range) == 2 and 0 < c.weight_range[0] <= c.weight_range[1],
                         f"{key}.weight_range", list(c.weight_range), "[lo, hi] with 0 < lo <= hi")
-        require(bool(self.name), "name", self.name, "the study's name (its outputs carry it)")
+        require_name(self.name, "name")  # the study's outputs carry it
         check_output_dir(self.out, "out", self.name)
 
 

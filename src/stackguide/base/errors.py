@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Iterator
 from typing import Any
 
@@ -78,3 +79,37 @@ class SplitError(ValueError):
 
 class ModelFileError(ValueError):
     """A saved model is missing, of the wrong kind, or its tensors have the wrong shape."""
+
+
+def require_name(value: str, key: str) -> None:
+    """ConfigError unless ``value`` is safe as one component of an output path: non-empty, not
+    ``.`` or ``..``, at most 100 characters, without ``/``, ``\\``, NUL or control characters."""
+    ok = (isinstance(value, str) and 0 < len(value) <= 100 and value not in (".", "..")
+          and not any(c in "/\\" or not c.isprintable() for c in value))
+    require(ok, key, value, "a name usable in a file path (1-100 printable characters, not "
+            "'.' or '..', no '/' or '\\')")
+
+
+def available_memory() -> int | None:
+    """Bytes a new allocation may take: MemAvailable of /proc/meminfo, else the physical
+    memory; None when neither is known."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def require_memory(nbytes: float, key: str, value: Any, what: str) -> None:
+    """ConfigError naming ``key`` when ``what`` (about ``nbytes`` bytes) exceeds the memory
+    available now: checked before allocating, instead of a MemoryError or the OOM killer."""
+    free = available_memory()
+    require(free is None or nbytes <= free, key, value,
+            f"a size that fits in memory ({what} need about {nbytes / 2**30:.3g} GiB, "
+            f"{(free or 0) / 2**30:.3g} GiB available)")

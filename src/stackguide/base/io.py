@@ -130,14 +130,26 @@ def output_problem(path: str | os.PathLike) -> str | None:
     """Why ``path`` cannot be written as an output file, or None if it looks writable.
 
     Checked before a stage does any work: the path must not be an existing non-regular file
-    (a folder, a device such as /dev/full) and its nearest existing ancestor must be a folder.
+    (a folder, a device such as /dev/full) and its nearest existing ancestor must be a folder
+    this user may write into (``parent_problem``).
     """
     path = Path(path)
     if path.exists() and not path.is_file():
         return "it exists and is not a regular file"
+    return parent_problem(path)
+
+
+def parent_problem(path: Path) -> str | None:
+    """Why nothing can be created at ``path``: its nearest existing ancestor is not a folder, or
+    this process may not write into it (``os.access``: for a new entry or the rename of a
+    temporary one); None if it can."""
     for parent in path.parents:
         if parent.exists():
-            return None if parent.is_dir() else f"{parent} is not a folder"
+            if not parent.is_dir():
+                return f"{parent} is not a folder"
+            if not os.access(parent, os.W_OK | os.X_OK):
+                return f"{parent} is not writable by this user"
+            return None
     return None
 
 
@@ -148,7 +160,7 @@ def output_dir_problem(path: str | os.PathLike, stage: str) -> str | None:
     and every ancestor of those (symlinks resolved), and a symbolic link as the folder itself.
     An existing folder is accepted only if it is empty (nothing to lose) or an earlier output
     of the same stage (its marker names ``stage``); its nearest existing ancestor must be a
-    folder.
+    writable folder (``parent_problem``).
     """
     marker_bytes(stage)  # a bad stage name is a programming error, not bad input
     path = Path(path)
@@ -159,11 +171,9 @@ def output_dir_problem(path: str | os.PathLike, stage: str) -> str | None:
         return "it is a symbolic link; give the folder it points to, or another out"
     if path.exists() and not path.is_dir():
         return "it exists and is not a folder"
-    if not path.exists():
-        for parent in path.parents:
-            if parent.exists():
-                return None if parent.is_dir() else f"{parent} is not a folder"
-        return None
+    problem = parent_problem(path)
+    if problem is not None or not path.exists():
+        return problem
     try:
         with os.scandir(path) as entries:
             empty = next(entries, None) is None

@@ -7,13 +7,14 @@ failure a :class:`stackguide.config.ConfigError` that names the full key.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from omegaconf import OmegaConf
 
-from stackguide.base.errors import ConfigError, require
+from stackguide.base.errors import ConfigError, require, require_name
 from stackguide.base.io import check_output_dir
 from stackguide.control.lead import LeadSpec
 from stackguide.control.model_based import BarrierSpec
@@ -198,8 +199,7 @@ class PlannerConfig:
     barrier: BarrierConfig = field(default_factory=BarrierConfig)
 
     def validate(self, key: str = "planner") -> None:
-        require(bool(self.name) and "/" not in self.name, f"{key}.name", self.name,
-                "a non-empty label without '/'")
+        require_name(self.name, f"{key}.name")
         require(self.kind in PLANNER_KINDS, f"{key}.kind", self.kind,
                 f"one of {', '.join(PLANNER_KINDS)}")
         if self.kind == "learned":
@@ -221,13 +221,16 @@ class StartConfig:
         return heading_state(*self.leader), heading_state(*self.follower)
 
     def validate(self, world: World, key: str = "start", presets: Path | None = None) -> None:
-        require(bool(self.name) and "/" not in self.name, f"{key}.name", self.name,
-                "a non-empty label without '/'")
+        require_name(self.name, f"{key}.name")  # it names the run's output folder
         for robot in ("leader", "follower"):
             value = getattr(self, robot)
             require(len(value) == 3 and all(np.isfinite(np.asarray(value, dtype=float))),
                     f"{key}.{robot}", list(value), "[x, y, theta] as 3 finite numbers")
             check_valid_position(world, value[:2], f"{key}.{robot}")
+            if abs(value[2]) > 2 * np.pi:
+                warnings.warn(f"{key}.{robot}: heading {value[2]!r} is read as radians (it is "
+                              "outside [-2 pi, 2 pi]; for degrees convert, e.g. 90 -> 1.5708)",
+                              stacklevel=2)
         preset = presets / f"{self.name}.yaml" if presets is not None else None
         if preset is not None and preset.is_file():
             ref = OmegaConf.load(preset)

@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from stackguide.base.errors import require
+from stackguide.base.errors import require, require_memory
 from stackguide.base.io import check_output
-from stackguide.data.trajectories import data_file_problem
+from stackguide.data.trajectories import data_file_problem, generate_bytes
 from stackguide.sim.config import FollowerConfig, WorldConfig, pair
 
 
@@ -51,6 +51,8 @@ class DataConfig:
         require(self.n > 0, f"{key}.n", self.n, "a positive number of trajectories")
         require(self.length > 0, f"{key}.length", self.length, "a positive trajectory length")
         require(self.seed >= 0, f"{key}.seed", self.seed, "a seed >= 0")
+        require_memory(generate_bytes(self.n, self.length), f"{key}.n", self.n,
+                       f"{self.n} trajectories of {self.length} steps")
         require(self.follower_start_half_width > 0, f"{key}.follower_start_half_width",
                 self.follower_start_half_width, "a positive number")
         check_output(self.out, f"{key}.out")

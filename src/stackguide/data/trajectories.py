@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from stackguide.base.errors import DataFileError, SplitError
+from stackguide.base.errors import DataFileError, SplitError, StageError
 from stackguide.base.io import save_npz
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.leader import DistanceField, LeaderGenerator, sample_valid_positions
@@ -76,8 +76,8 @@ def generate(world: World, cost: FollowerCost, n: int, length: int, seed: int,
     while missing > 0:
         rounds += 1
         if rounds > 20:
-            raise RuntimeError(f"only {n - missing} of {n} trajectories are valid after 20 "
-                               f"rounds (dropped: {dropped})")
+            raise StageError(f"only {n - missing} of {n} trajectories are valid after 20 "
+                             f"rounds (dropped: {dropped})")
         batch = _simulate(world, cost, missing, length, rng, leader, goal_fraction,
                           follower_half_width, progress)
         ok = batch.pop("feasible")
@@ -92,6 +92,12 @@ def generate(world: World, cost: FollowerCost, n: int, length: int, seed: int,
             "n": int(n), "length": int(length), "dropped": dropped}
     return Interactions(*(np.concatenate([getattr(b, k) for b in kept])[:n] for k in _ARRAYS),
                         meta=meta)
+
+
+def generate_bytes(n: int, length: int) -> int:
+    """Bytes ``generate`` holds at its peak for n trajectories of ``length`` steps: the float64
+    arrays xl, xf (n, length+1, 4) and ul, uf (n, length, 2), twice (a batch and the result)."""
+    return 2 * 8 * n * (2 * 4 * (length + 1) + 2 * 2 * length)
 
 
 def _simulate(world, cost, n, length, rng, leader: LeaderGenerator, goal_fraction,

@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterator
 from typing import Any
 
 import hydra
+import yaml
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
 
@@ -261,6 +262,8 @@ def describe_composition_error(err: BaseException) -> str:
     while e is not None:
         chain.append(e)
         e = e.__cause__ or e.__context__
+    if any(isinstance(e, yaml.YAMLError) for e in chain):
+        return broken_conf_file() or _first_line(err)
     for e in chain:
         if isinstance(e, OmegaConfBaseException):
             key = getattr(e, "full_key", None) or getattr(e, "key", None)
@@ -268,6 +271,21 @@ def describe_composition_error(err: BaseException) -> str:
                 return f"unknown config key '{key}'" if key else _first_line(e)
             return f"{key}: {_first_line(e)}" if key else _first_line(e)
     return _first_line(err)
+
+
+def broken_conf_file() -> str | None:
+    """'<file>: line L, column C: <problem>' for the first YAML file under conf/ that does not
+    parse (Hydra's own message names no file), or None if all parse."""
+    for path in sorted(CONF_DIR.rglob("*.yaml")):
+        try:
+            yaml.safe_load(path.read_text())
+        except yaml.MarkedYAMLError as err:
+            mark = err.problem_mark
+            where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+            return f"{path}: {where}" + " ".join(t for t in (err.context, err.problem) if t)
+        except (yaml.YAMLError, OSError, UnicodeDecodeError) as err:
+            return f"{path}: {_first_line(err)}"
+    return None
 
 
 def setup_logging() -> None:

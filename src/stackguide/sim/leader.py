@@ -15,6 +15,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from stackguide.base.errors import StageError
 from stackguide.sim.world import World
 
 # Grid offsets of the 16-neighbourhood: the 8 king moves and the 8 knight moves; the knight moves
@@ -152,7 +153,8 @@ def sample_valid_positions(world: World, n: int, rng: np.random.Generator,
     """n valid positions (n, 2), uniform over the box or over squares around ``centre`` (n, 2).
 
     Rejection sampling in rounds over the rows still missing, so the result depends only on the
-    seed. Raises if some square holds no valid position after ``max_rounds`` rounds.
+    seed. Raises StageError (a world or square the user chose) if some square holds no valid
+    position after ``max_rounds`` rounds.
     """
     out = np.full((n, 2), np.nan)
     todo = np.arange(n)
@@ -166,5 +168,6 @@ def sample_valid_positions(world: World, n: int, rng: np.random.Generator,
         todo = todo[~ok]
         if not len(todo):
             return out
-    raise RuntimeError(f"{len(todo)} start squares hold no valid position after {max_rounds} "
-                       "rounds of rejection sampling")
+    raise StageError(f"{len(todo)} of {n} start squares hold no valid position after "
+                     f"{max_rounds} rounds of rejection sampling (check world.obstacles and "
+                     "data.follower_start_half_width)")
