@@ -9,6 +9,8 @@ The subprocess cases check the same contract through the real command (exit 2, o
 stderr), for a representative of each class; the other tests pin the classes one by one.
 """
 
+import dataclasses
+import math
 import os
 import shutil
 import subprocess
@@ -95,17 +97,27 @@ def render(value) -> str:
 @st.composite
 def overrides(draw, keys):
     name = draw(st.sampled_from(sorted(BASES)))
-    value = st.one_of(NUMBERS, st.sampled_from(ODD_PATHS + INTERPOLATIONS), TEXT,
-                      st.lists(NUMBERS, max_size=4).map(lambda v: "[" + ",".join(
+    value = st.one_of(NUMBERS, st.sampled_from(INTERPOLATIONS), st.sampled_from(ODD_PATHS),
+                      TEXT, st.lists(NUMBERS, max_size=4).map(lambda v: "[" + ",".join(
                           str(x) for x in v) + "]"),
                       st.sampled_from(["glob(*)", "1,2", "range(0,3)", "glob(d*)", "null"]))
-    key = st.one_of(st.sampled_from(keys[name]), st.sampled_from(["bogus", "data.bogus",
-                                                                   "hydra.run.dir",
-                                                                   "hydra.job.chdir",
-                                                                   "+extra", "+world.spin"]))
-    pairs = draw(st.lists(st.tuples(key, value), min_size=1, max_size=3))
+    existing = st.sampled_from(keys[name])
+    key = st.one_of(existing, existing, existing, st.sampled_from(
+        ["bogus", "data.bogus", "hydra.run.dir", "hydra.job.chdir", "+extra", "+world.spin"]))
+    pairs = draw(st.lists(st.tuples(key, value), min_size=1, max_size=2))
     return name, [f"{k}={v if isinstance(v, str) and v.startswith('[') else render(v)}"
                   for k, v in pairs]
+
+
+def finite_numbers(obj) -> bool:
+    """Every float in a validated config (dataclasses, lists, dicts) is finite."""
+    if dataclasses.is_dataclass(obj):
+        return all(finite_numbers(getattr(obj, f.name)) for f in dataclasses.fields(obj))
+    if isinstance(obj, list | tuple):
+        return all(finite_numbers(v) for v in obj)
+    if isinstance(obj, dict):
+        return all(finite_numbers(v) for v in obj.values())
+    return not isinstance(obj, float) or math.isfinite(obj)
 
 
 def tree(folder: Path) -> dict[str, tuple[int, int]]:
@@ -135,10 +147,12 @@ def test_any_overrides_pass_or_stop_on_one_line(keys_and_folder, data_file, monk
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # e.g. the heading warning: not an error
             try:
-                cli.preflight(name, SCHEMAS[name], args)
+                validated = cli.preflight(name, SCHEMAS[name], args)
             except cli.USER_ERRORS as err:
                 message = str(err)
                 assert message.strip() and "\n" not in message.strip(), (args, message)
+            else:  # accepted: what the stage would run on is finite, in every swept variant
+                assert validated and all(finite_numbers(v) for v in validated), args
         assert tree(cwd) == before, args
 
     check()

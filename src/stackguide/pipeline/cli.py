@@ -207,8 +207,9 @@ def _compose(name: str, overrides: list[str]) -> DictConfig:
     return cfg
 
 
-def preflight(name: str, schema: type, args: list[str], multirun: bool = True) -> None:
-    """Compose and validate the config for every value of every swept override.
+def preflight(name: str, schema: type, args: list[str], multirun: bool = True) -> list[Any]:
+    """Compose and validate the config for every value of every swept override; returns the
+    validated configs (one per variant).
 
     ``args`` are Hydra overrides (``hydra.*`` and config groups included); a sweep (``a=1,2``,
     ``glob(...)``, ``range(...)``) needs ``multirun`` and must give at least one value.
@@ -241,8 +242,7 @@ def preflight(name: str, schema: type, args: list[str], multirun: bool = True) -
             for value in values[1:]:
                 variants.append([*base[:i], f"{parsed[i].get_key_element()}={value}",
                                  *base[i + 1:]])
-        for overrides in variants:
-            to_validated(_compose(name, overrides), schema)
+        return [to_validated(_compose(name, overrides), schema) for overrides in variants]
 
 
 def _first_line(err: BaseException) -> str:
