@@ -37,7 +37,6 @@ from stackguide.sim.world import World
 
 ROOT = bad.ROOT
 SCHEMAS = {**bad.SCHEMAS, "no_guidance": StudyConfig}
-data_file = bad.data_file  # 120 trajectories of 10 steps (module-scoped fixture)
 BASES = {  # overrides under which each stage's pre-flight check passes
     "generate": ["data.n=5", "data.out=d.npz"],
     "guide": ["planner=model_based", "start=C", "out=run"],
@@ -69,10 +68,10 @@ def leaf_keys(node, prefix=""):
 
 
 @pytest.fixture(scope="module")
-def keys(schemas, data_file):
+def keys(schemas, interactions_file):
     out = {}
     for name, base in BASES.items():
-        cfg = cli.compose(name, [b.format(data=data_file) for b in base])
+        cfg = cli.compose(name, [b.format(data=interactions_file) for b in base])
         out[name] = sorted(leaf_keys(cfg))
     return out
 
@@ -128,14 +127,14 @@ def tree(folder: Path) -> dict[str, tuple[int, int]]:
 
 
 @pytest.fixture(scope="module")
-def keys_and_folder(keys, data_file, tmp_path_factory):
+def keys_and_folder(keys, interactions_file, tmp_path_factory):
     return keys, tmp_path_factory.mktemp("cwd")
 
 
-def test_any_overrides_pass_or_stop_on_one_line(keys_and_folder, data_file, monkeypatch):
+def test_any_overrides_pass_or_stop_on_one_line(keys_and_folder, interactions_file, monkeypatch):
     keys, cwd = keys_and_folder
     monkeypatch.chdir(cwd)
-    data_before = data_file.read_bytes()
+    data_before = interactions_file.read_bytes()
     conf_before = tree(ROOT / "conf")
 
     @settings(max_examples=120, deadline=None, database=None,
@@ -143,7 +142,7 @@ def test_any_overrides_pass_or_stop_on_one_line(keys_and_folder, data_file, monk
     @given(overrides(keys))
     def check(example):
         name, extra = example
-        args = [b.format(data=data_file) for b in BASES[name]] + extra
+        args = [b.format(data=interactions_file) for b in BASES[name]] + extra
         before = tree(cwd)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # e.g. the heading warning: not an error
@@ -157,7 +156,7 @@ def test_any_overrides_pass_or_stop_on_one_line(keys_and_folder, data_file, monk
         assert tree(cwd) == before, args
 
     check()
-    assert data_file.read_bytes() == data_before
+    assert interactions_file.read_bytes() == data_before
     assert tree(ROOT / "conf") == conf_before
 
 
@@ -192,10 +191,10 @@ def test_the_command_exits_2_with_one_line(tmp_path, stage, args, message):
     assert list(tmp_path.iterdir()) == []  # no output, no tracking store, no Hydra folder
 
 
-def test_a_valid_glob_sweep_is_checked_for_every_option(data_file):
+def test_a_valid_glob_sweep_is_checked_for_every_option(interactions_file):
     """``learner=glob(*)`` sweeps every learner: each is composed and validated (before, the
     pre-flight check raised Hydra's 'ConfigLoader is not set')."""
-    base = ["train.n=100", f"data.path={data_file}"]
+    base = ["train.n=100", f"data.path={interactions_file}"]
     cli.preflight("train", training.TrainConfig, [*base, "learner=glob(*)"])
     with pytest.raises(ConfigError) as err:  # a key that one option lacks is found
         cli.preflight("train", training.TrainConfig, [*base, "learner=glob(*)",
@@ -234,7 +233,7 @@ def test_a_yaml_error_names_the_conf_file(tmp_path, monkeypatch):
 
 
 # ---------------------------------------------------------------- non-finite numbers
-def test_a_non_finite_number_is_refused_in_any_field(data_file):
+def test_a_non_finite_number_is_refused_in_any_field(interactions_file):
     """Fields with no range check of their own (world.v_max) and fields whose check inf
     passes (> 0) alike; NaN too, which every comparison lets through as False."""
     for key, value in [("world.v_max", "inf"), ("data.follower_start_half_width", "inf"),
@@ -244,7 +243,7 @@ def test_a_non_finite_number_is_refused_in_any_field(data_file):
         assert str(err.value) == f"{key}={float(value)!r}: expected a finite number"
     with pytest.raises(ConfigError) as err:
         cli.preflight("train", training.TrainConfig, ["learner=dmd", "train.n=100",
-                                                      f"data.path={data_file}",
+                                                      f"data.path={interactions_file}",
                                                       "learner.gamma=nan"])
     assert str(err.value) == "learner.gamma=nan: expected a finite number"
 
