@@ -153,13 +153,12 @@ def test_http_limits_are_defaults_an_exported_value_wins(monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", closed_port())
     with pytest.raises(ConfigError):
         tracking.check_tracking()
-    from mlflow.environment_variables import (
-        MLFLOW_HTTP_REQUEST_MAX_RETRIES,
-        MLFLOW_HTTP_REQUEST_TIMEOUT,
-    )
-    assert MLFLOW_HTTP_REQUEST_TIMEOUT.get() == 33
-    assert MLFLOW_HTTP_REQUEST_MAX_RETRIES.get() == int(
-        tracking.HTTP_BOUNDS["MLFLOW_HTTP_REQUEST_MAX_RETRIES"])
+    from mlflow import environment_variables as env
+
+    assert env.MLFLOW_HTTP_REQUEST_TIMEOUT.get() == 33
+    for key in set(tracking.HTTP_BOUNDS) - {"MLFLOW_HTTP_REQUEST_TIMEOUT"}:
+        # MLflow itself must read every bound we set (it parses them with its own types)
+        assert getattr(env, key).get() == int(tracking.HTTP_BOUNDS[key]), key
 
 
 @pytest.mark.parametrize(("uri", "message"), [

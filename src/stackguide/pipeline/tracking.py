@@ -32,15 +32,18 @@ from stackguide.base.interrupts import Terminated
 from stackguide.base.paths import CONF_DIR
 
 log = logging.getLogger(__name__)
+# urllib3 logs each HTTP retry as a warning; a server that stops answering ends in one line
+logging.getLogger("urllib3.connectionpool").setLevel(logging.ERROR)
 
 CELL_TAG = "stackguide.cell"
 GIT_COMMIT_TAG = "mlflow.source.git.commit"  # MLflow's own: the UI links the run to it
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
 PROBE_SECONDS = 5.0  # a tracking server that does not answer /health in this time is refused
 # MLflow's defaults (120 s timeout, 7 retries with backoff factor 2) stall a stage for minutes
-# on a server that stopped answering; each is only a default, an exported value wins
+# on a server that stopped answering; each is only a default, an exported value wins (MLflow
+# reads each as an integer)
 HTTP_BOUNDS = {"MLFLOW_HTTP_REQUEST_TIMEOUT": "10", "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "2",
-               "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "0.5"}
+               "MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR": "1"}
 LOCK_SECONDS = 120.0  # waiting for another process to create the SQLite store
 
 
