@@ -16,8 +16,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from planning_helpers import FIT_DATA, dmd_model
 
 from stackguide import models
@@ -413,14 +411,3 @@ def test_evaluate_failing_after_its_first_file_keeps_the_old_set(tmp_path, data_
         evaluate.run(cfg)
     assert written  # the first file was written, in the staging folder
     assert snapshot(out) == before
-
-
-@settings(max_examples=30, deadline=None)
-@given(label=st.sampled_from(["dmd", "koopman_paper"]), n=st.integers(1, 10**6),
-       seed=st.integers(0, 10**4))
-def test_model_folders_reads_the_layout_model_folder_writes(tmp_path_factory, label, n, seed):
-    root = tmp_path_factory.mktemp("models")
-    folder = models.model_folder(root, label, n, seed)
-    folder.mkdir(parents=True)
-    (folder / "model.json").write_text("{}")
-    assert models.model_folders(root) == [(label, n, seed, folder)]

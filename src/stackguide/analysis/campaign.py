@@ -51,7 +51,6 @@ from stackguide.control.guidance import (
 )
 from stackguide.control.ocp import LeaderSpec
 from stackguide.control.planners import Planner
-from stackguide.models.base import model_folder
 from stackguide.sim.config import FollowerConfig, WorldConfig
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World, heading_state
@@ -204,7 +203,7 @@ class StudyConfig:
 
 
 def model_path(cfg: StudyConfig, planner: PlannerConfig, seed: int) -> Path:
-    return model_folder(cfg.models.dir, planner.learner, cfg.models.n, seed)
+    return Path(cfg.models.dir) / planner.learner / f"n{cfg.models.n}" / f"s{seed}"
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,6 @@ from stackguide.models.base import (
     LinearLift,
     ModelFileError,
     ModelHeader,
-    model_folder,
     model_folders,
     read_header,
     read_model,
@@ -42,4 +41,4 @@ def header(folder: str | Path) -> ModelHeader:
 
 
 __all__ = ["REGISTRY", "FitResult", "FollowerModel", "LinearLift", "ModelFileError",
-           "ModelHeader", "create", "header", "load", "model_folder", "model_folders"]
+           "ModelHeader", "create", "header", "load", "model_folders"]

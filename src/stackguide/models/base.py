@@ -293,13 +293,6 @@ def read_model(folder: str | Path, registry: dict[str, type[FollowerModel]]) -> 
 _N, _SEED = re.compile(r"n(\d+)"), re.compile(r"s(\d+)")
 
 
-def model_folder(root: str | Path, label: str, n: int, seed: int) -> Path:
-    """The folder of the model of ``label`` (a learner) trained on N = n with ``seed``:
-    root/<label>/n<N>/s<seed>, the layout ``model_folders`` reads (and conf/train.yaml's
-    default ``out``, which Hydra interpolates, spells the same)."""
-    return Path(root) / label / f"n{int(n)}" / f"s{int(seed)}"
-
-
 def model_folders(root: str | Path, label: str = "*") -> list[tuple[str, int, int, Path]]:
     """(label, N, seed, folder) of every model folder root/<label>/n<N>/s<seed> (one holding
     model.json), sorted; any other folder there (``s0.bak``, ``n10k/s0``) is skipped with a
