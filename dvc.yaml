@@ -181,9 +181,6 @@ stages:
       - conf/evaluate.yaml
       - ${profile.out}/data/interactions.npz
       - ${profile.out}/models
-    metrics:
-      - ${profile.out}/metrics/prediction.json:
-          cache: false
     plots:
       - ${profile.out}/metrics/prediction_steps.csv:
           cache: false
@@ -194,6 +191,8 @@ stages:
           x: k
           y: position
     outs:
+      - ${profile.out}/metrics/prediction.json:
+          cache: false
       - ${profile.out}/metrics/prediction_models.csv:
           cache: false
       - ${profile.out}/metrics/prediction_paper.csv:
@@ -223,10 +222,9 @@ stages:
       - ${profile.params}:
           - train.ablation_n
           - train.ablation_seeds
-    metrics:
+    outs:
       - ${profile.out}/metrics/ablation.json:
           cache: false
-    outs:
       - ${profile.out}/metrics/ablation.csv:
           cache: false
 
@@ -268,10 +266,9 @@ stages:
           - study
           - guide.n
           - guide.seed
-    metrics:
+    outs:
       - ${profile.out}/runs/random_starts/summary.json:
           cache: false
-    outs:
       - ${profile.out}/runs/random_starts/results.csv:
           cache: false
       - ${profile.out}/runs/random_starts/summary.csv:
@@ -313,10 +310,9 @@ stages:
           - study.starts
           - guide.n
           - guide.seed
-    metrics:
+    outs:
       - ${profile.out}/runs/random_starts_geodesic/summary.json:
           cache: false
-    outs:
       - ${profile.out}/runs/random_starts_geodesic/results.csv:
           cache: false
       - ${profile.out}/runs/random_starts_geodesic/summary.csv:
@@ -365,10 +361,9 @@ stages:
           - study
           - guide.n
           - guide.seed
-    metrics:
+    outs:
       - ${profile.out}/runs/random_starts_lead/summary.json:
           cache: false
-    outs:
       - ${profile.out}/runs/random_starts_lead/results.csv:
           cache: false
       - ${profile.out}/runs/random_starts_lead/summary.csv:
@@ -389,10 +384,9 @@ stages:
           - study.starts
           - guide.n
           - guide.seed
-    metrics:
+    outs:
       - ${profile.out}/runs/random_starts_lead_paper_like/summary.json:
           cache: false
-    outs:
       - ${profile.out}/runs/random_starts_lead_paper_like/results.csv:
           cache: false
       - ${profile.out}/runs/random_starts_lead_paper_like/summary.csv:
@@ -426,10 +420,9 @@ stages:
     params:
       - ${profile.params}:
           - study.starts
-    metrics:
+    outs:
       - ${profile.out}/runs/no_guidance/summary.json:
           cache: false
-    outs:
       - ${profile.out}/runs/no_guidance/results.csv:
           cache: false
       - ${profile.out}/runs/no_guidance/summary.csv:
@@ -470,10 +463,9 @@ stages:
           - study.robustness_starts
           - guide.n
           - guide.seed
-    metrics:
+    outs:
       - ${profile.out}/runs/robustness/summary.json:
           cache: false
-    outs:
       - ${profile.out}/runs/robustness/results.csv:
           cache: false
       - ${profile.out}/runs/robustness/summary.csv:
@@ -516,10 +508,9 @@ stages:
           - study.robustness_starts
           - guide.n
           - guide.seed
-    metrics:
+    outs:
       - ${profile.out}/runs/robustness_lead/summary.json:
           cache: false
-    outs:
       - ${profile.out}/runs/robustness_lead/results.csv:
           cache: false
       - ${profile.out}/runs/robustness_lead/summary.csv:
@@ -583,13 +574,60 @@ stages:
       - ${profile.out}/runs/robustness_lead/config.json
       - ${profile.out}/runs/no_guidance/trajectories.npz
       - ${profile.out}/runs/random_starts_lead/trajectories.npz
-    metrics:
+    outs:
       - ${profile.out}/reports/numbers.json:
           cache: false
-    outs:
       - ${profile.out}/reports/study.md:
           cache: false
       - ${profile.out}/reports/study.html:
           cache: false
       - ${profile.out}/reports/figures:   # in git with study.md, so the report reads on GitHub
+          cache: false
+
+  # The few headline numbers `dvc metrics show` prints, one row per file (the file names the
+  # number; stackguide.analysis.headline); the detail stays in the files they are read from.
+  headline:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/headline.py metrics=${profile.out}/metrics runs=${profile.out}/runs
+      numbers=${profile.out}/reports/numbers.json out=${profile.out}/metrics/headline
+    deps:
+      - stages/headline.py
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
+      - conf/headline.yaml
+      - ${profile.out}/metrics/prediction.json
+      - ${profile.out}/metrics/ablation.json
+      - ${profile.out}/runs/random_starts/summary.csv
+      - ${profile.out}/runs/random_starts_geodesic/summary.csv
+      - ${profile.out}/runs/random_starts_lead/summary.csv
+      - ${profile.out}/runs/random_starts_lead_paper_like/summary.csv
+      - ${profile.out}/runs/no_guidance/summary.csv
+      - ${profile.out}/runs/robustness/summary.csv
+      - ${profile.out}/runs/robustness_lead/summary.csv
+      - ${profile.out}/reports/numbers.json
+    metrics:
+      - ${profile.out}/metrics/headline/prediction_pos_err_10.json:
+          cache: false
+      - ${profile.out}/metrics/headline/ablation_pos_err_10.json:
+          cache: false
+      - ${profile.out}/metrics/headline/random_starts_success.json:
+          cache: false
+      - ${profile.out}/metrics/headline/random_starts_geodesic_success.json:
+          cache: false
+      - ${profile.out}/metrics/headline/random_starts_lead_success.json:
+          cache: false
+      - ${profile.out}/metrics/headline/random_starts_lead_paper_like_success.json:
+          cache: false
+      - ${profile.out}/metrics/headline/no_guidance_success.json:
+          cache: false
+      - ${profile.out}/metrics/headline/robustness_success.json:
+          cache: false
+      - ${profile.out}/metrics/headline/robustness_lead_success.json:
+          cache: false
+      - ${profile.out}/metrics/headline/claims.json:
           cache: false

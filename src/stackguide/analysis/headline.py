@@ -1,0 +1,141 @@
+"""The study's headline numbers, a few per file, for ``dvc metrics show``.
+
+DVC prints one row per metrics file and one column per key, so every file here uses the same
+short keys (learner or planner names) and its file name says what the number is:
+
+- ``prediction_pos_err_10.json``: per learner, the 10-step open-loop position error [m], mean
+  over model seeds at the largest data size (from the evaluate stage's ``prediction.json``);
+- ``ablation_pos_err_10.json``: the same for the fast Koopman preset and the authors' protocol
+  (from ``ablation.json``);
+- ``<study>_success.json``: per planner (``none``: no guidance), the fraction of the study's
+  closed-loop runs that reached the destination, pooled over its conditions and model seeds
+  (from ``runs/<study>/summary.csv``);
+- ``claims.json``: how many of the report's claims are reproduced, partly reproduced and not
+  reproduced (from ``numbers.json``).
+
+The detail stays in the CSVs and JSON files these are read from.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pandas as pd
+
+from stackguide.base.errors import StageError, require
+from stackguide.base.io import read_input
+
+MAX_INPUT_BYTES = 64 << 20  # the full study's numbers.json is about 40 kB
+VERDICTS = {"reproduced": "reproduced", "partly reproduced": "partly",
+            "not reproduced": "not_reproduced"}
+
+
+@dataclass
+class HeadlineConfig:
+    metrics: str = "metrics"          # prediction.json and ablation.json
+    runs: str = "runs"                # runs/<study>/summary.csv
+    studies: list[str] = field(default_factory=lambda: [
+        "random_starts", "random_starts_geodesic", "random_starts_lead",
+        "random_starts_lead_paper_like", "no_guidance", "robustness", "robustness_lead"])
+    numbers: str = "reports/numbers.json"
+    out: str = "metrics/headline"
+
+    def validate(self) -> None:
+        require(Path(self.metrics).is_dir(), "metrics", self.metrics, "a folder of metrics")
+        require(Path(self.runs).is_dir(), "runs", self.runs, "a folder of study outputs")
+        require(len(set(self.studies)) == len(self.studies) and all(
+            s and Path(s).name == s and s not in (".", "..") for s in self.studies),
+            "studies", list(self.studies), "distinct study folder names")
+        require(bool(self.out), "out", self.out, "an output folder")
+
+
+def _json(path: Path) -> dict:
+    try:
+        data = json.loads(read_input(path, MAX_INPUT_BYTES, StageError, "metrics file"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise StageError(f"{path}: not JSON ({err})") from None
+    if not isinstance(data, dict):
+        raise StageError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    return data
+
+
+def _number(value: object, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise StageError(f"{where}: expected a finite number, got {value!r}")
+    return float(value)
+
+
+def prediction_errors(path: Path) -> dict[str, float]:
+    """learner -> pos_10_mean at the largest size ``n<N>`` of the evaluate stage's
+    prediction.json ({learner: {"n<N>": {"pos_10_mean": ...}}})."""
+    out = {}
+    for learner, sizes in _json(path).items():
+        if not isinstance(sizes, dict) or not sizes:
+            raise StageError(f"{path}: field {learner}: expected a mapping of sizes n<N>")
+        try:
+            largest = max(sizes, key=lambda key: int(key.removeprefix("n")))
+        except ValueError:
+            raise StageError(f"{path}: field {learner}: sizes must be named n<N>, got "
+                             f"{sorted(sizes)}") from None
+        cell = sizes[largest]
+        if not isinstance(cell, dict) or "pos_10_mean" not in cell:
+            raise StageError(f"{path}: field {learner}.{largest}.pos_10_mean is missing")
+        out[learner] = _number(cell["pos_10_mean"], f"{path}: field "
+                               f"{learner}.{largest}.pos_10_mean")
+    return out
+
+
+def ablation_errors(path: Path) -> dict[str, float]:
+    """learner -> err_pos_10_mean of the ablation stage's ablation.json."""
+    out = {}
+    for learner, row in _json(path).items():
+        if not isinstance(row, dict) or "err_pos_10_mean" not in row:
+            raise StageError(f"{path}: field {learner}.err_pos_10_mean is missing")
+        out[learner] = _number(row["err_pos_10_mean"], f"{path}: field "
+                               f"{learner}.err_pos_10_mean")
+    return out
+
+
+def success_rates(path: Path) -> dict[str, float]:
+    """planner -> successes / runs over every row (condition, model seed) of a study's
+    summary.csv."""
+    try:
+        table = pd.read_csv(io.BytesIO(read_input(path, MAX_INPUT_BYTES, StageError,
+                                                  "summary file")),
+                            usecols=["planner", "runs", "successes"])
+    except ValueError as err:  # a missing column, not CSV, not text
+        raise StageError(f"{path}: {str(err).splitlines()[0]}") from None
+    if table.empty:
+        raise StageError(f"{path}: no rows")
+    totals = table.groupby("planner", sort=True)[["runs", "successes"]].sum()
+    if (totals.runs <= 0).any() or (totals.successes < 0).any() or (
+            totals.successes > totals.runs).any():
+        raise StageError(f"{path}: runs and successes must satisfy 0 <= successes <= runs")
+    return {str(p): float(row.successes / row.runs) for p, row in totals.iterrows()}
+
+
+def claim_counts(path: Path) -> dict[str, int]:
+    """How many of numbers.json's claims carry each verdict (keys of ``VERDICTS``' values)."""
+    claims = _json(path).get("claims")
+    if not isinstance(claims, dict) or not claims:
+        raise StageError(f"{path}: field claims: expected a mapping of claim -> verdict")
+    unknown = sorted({v for v in claims.values() if v not in VERDICTS}, key=str)
+    if unknown:
+        raise StageError(f"{path}: field claims: unknown verdicts {unknown}")
+    return {key: sum(v == verdict for v in claims.values()) for verdict, key in VERDICTS.items()}
+
+
+def headline(cfg: HeadlineConfig) -> dict[str, dict]:
+    """File name -> contents of every headline file (see the module docstring)."""
+    metrics, runs = Path(cfg.metrics), Path(cfg.runs)
+    files: dict[str, dict] = {
+        "prediction_pos_err_10.json": prediction_errors(metrics / "prediction.json"),
+        "ablation_pos_err_10.json": ablation_errors(metrics / "ablation.json")}
+    for study in cfg.studies:
+        files[f"{study}_success.json"] = success_rates(runs / study / "summary.csv")
+    files["claims.json"] = claim_counts(Path(cfg.numbers))
+    return files
