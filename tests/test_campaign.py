@@ -95,6 +95,24 @@ def test_condition_names_must_be_distinct_as_the_draws_and_cells_are_keyed_by_th
         cfg.validate()
 
 
+def test_a_noise_no_observation_survives_is_refused_before_the_study_and_never_faked():
+    """Rejection sampling of the noisy observation: at a std where almost no draw is a valid
+    position the study is refused by its key before it runs, and a run that still meets
+    such a state ends with an error instead of the true state passed off as observed."""
+    from stackguide.analysis.campaign import noise_acceptance, noisy_observation
+
+    assert noise_acceptance(W, 0.05) == 1.0  # the robustness study's levels pass untouched
+    assert noise_acceptance(W, 1e3) < 1e-3
+    cfg = _study({"a": PlannerConfig("a", "model_based")},
+                 conditions=[ConditionConfig("x"), ConditionConfig("far", noise=1e3)])
+    with pytest.raises(ConfigError, match=r"^conditions\[1\]\.noise=1000\.0: expected a "
+                       r"standard deviation whose draws .* \(0\.0% are\)$"):
+        cfg.validate()
+    x = np.array([5.0, 5.0, 0.0, 1.0])
+    with pytest.raises(RuntimeError, match="no valid noisy observation .* in 100 draws"):
+        noisy_observation(x, W, 1e3, np.random.default_rng(0))
+
+
 # ---------------------------------------------------------------- start sets
 def test_the_hard_set_through_the_config_is_the_golden_draw():
     leader, follower = StartsConfig().sample(W)  # kind: hard, the studies' default

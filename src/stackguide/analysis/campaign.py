@@ -132,7 +132,9 @@ class ConditionConfig:
     it per start, the same for every planner (empty: nominal weights); ``noise``: std of
     Gaussian noise on the position the leader observes (workspace units), drawn conditioned on
     a valid position (she knows he cannot be inside an obstacle: draws are repeated, up to 100
-    times, until valid), from a seed per start shared by every planner; ``alone``: the
+    times, until valid; a run that finds none ends as an error row, and a noise so large that
+    fewer than 5% of draws around the destination are valid is refused before the study runs),
+    from a seed per start shared by every planner; ``alone``: the
     follower without the leader's terms in his cost and a leader standing still (no guidance).
     ``name`` must be unique in the study (it keys the draws and the summary cells).
     """
@@ -195,6 +197,12 @@ class StudyConfig:
         for i, c in enumerate(self.conditions):
             key = f"conditions[{i}]"
             require(c.noise >= 0, f"{key}.noise", c.noise, "a standard deviation >= 0")
+            if c.noise > 0:  # a hopeless noise level fails here, not after hours of runs
+                rate = noise_acceptance(world, c.noise)
+                require(rate >= NOISE_MIN_ACCEPTANCE, f"{key}.noise", c.noise,
+                        f"a standard deviation whose draws around the destination are valid "
+                        f"positions in at least {NOISE_MIN_ACCEPTANCE:.0%} of cases "
+                        f"({rate:.1%} are)")
             if c.weight_range:
                 require(len(c.weight_range) == 2 and 0 < c.weight_range[0] <= c.weight_range[1],
                         f"{key}.weight_range", list(c.weight_range), "[lo, hi] with 0 < lo <= hi")
@@ -379,16 +387,31 @@ def one_line(err: BaseException, limit: int = 500) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
+NOISE_TRIES = 100  # draws of one noisy observation before the run stops with an error
+NOISE_MIN_ACCEPTANCE = 0.05  # of draws around the destination, checked before a study runs
+
+
 def noisy_observation(x: np.ndarray, world: World, std: float, rng: np.random.Generator,
-                      tries: int = 100) -> np.ndarray:
+                      tries: int = NOISE_TRIES) -> np.ndarray:
     """The follower's state (4,) with N(0, std^2) noise on its position, conditioned on a valid
-    position (rejection sampling; the true state if no draw in ``tries`` is valid)."""
+    position (rejection sampling). RuntimeError when no draw in ``tries`` is valid: the run
+    ends as an error row saying so, never with the true state passed off as a noisy one."""
     for _ in range(tries):
         seen = x.copy()
         seen[:2] = x[:2] + std * rng.standard_normal(2)
         if world.is_valid(seen[:2]):
             return seen
-    return x
+    raise RuntimeError(f"no valid noisy observation of the follower at ({x[0]:.3f}, "
+                       f"{x[1]:.3f}) in {tries} draws of noise std {std}")
+
+
+def noise_acceptance(world: World, std: float, draws: int = 4000) -> float:
+    """Fraction of N(0, std^2) draws around the destination (a valid position) that are valid
+    positions: how often ``noisy_observation`` accepts a draw away from the walls (fixed seed,
+    so the check gives the same answer every time)."""
+    rng = np.random.default_rng(0)
+    points = np.asarray(world.target) + std * rng.standard_normal((draws, 2))
+    return float(np.mean(world.is_valid(points)))
 
 
 def _median(values: list[float]) -> float:
