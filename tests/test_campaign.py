@@ -109,7 +109,7 @@ def test_a_noise_no_observation_survives_is_refused_before_the_study_and_never_f
                        r"standard deviation whose draws .* \(0\.0% are\)$"):
         cfg.validate()
     x = np.array([5.0, 5.0, 0.0, 1.0])
-    with pytest.raises(RuntimeError, match="no valid noisy observation .* in 100 draws"):
+    with pytest.raises(RuntimeError, match=r"no valid noisy observation .* in 100 draws"):
         noisy_observation(x, W, 1e3, np.random.default_rng(0))
 
 

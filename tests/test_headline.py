@@ -12,10 +12,10 @@ import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from stages import stage_argv
 
 from stackguide.analysis import headline
 from stackguide.base.errors import StageError
+from stages import stage_argv
 
 ROOT = Path(__file__).resolve().parents[1]
 DVC = Path(sys.executable).parent / "dvc"

@@ -213,8 +213,10 @@ def test_a_sweep_without_multirun_is_one_line():
 
 
 def test_hydra_flags_are_parsed_as_hydra_does():
-    assert cli.command_line(["-m", "--config-name", "x", "a=1"]) == ("x", ["a=1"], True)
-    assert cli.command_line(["--config-name=x", "a=1"]) == ("x", ["a=1"], False)
+    assert cli.command_line(["-m", "--config-name", "x", "a=1"]) == (
+        "x", ["a=1"], True, cli.ConfigSearch())
+    assert cli.command_line(["--config-name=x", "a=1", "-cp", "/c", "--config-dir=d"]) == (
+        "x", ["a=1"], False, cli.ConfigSearch("/c", "d"))
     assert cli.command_line(["--cfg", "job"]) is None  # prints the config, runs no task
     with pytest.raises(ConfigError, match="unrecognized arguments: --bogus"):
         cli.command_line(["--bogus"])
@@ -230,6 +232,32 @@ def test_a_yaml_error_names_the_conf_file(tmp_path, monkeypatch):
         cli.compose("generate", [])
     assert str(err.value).startswith(f"{conf / 'world' / 'paper.yaml'}: line ")
     assert "while parsing a flow sequence" in str(err.value)
+
+
+def test_other_config_folders_get_the_same_preflight(tmp_path):
+    """--config-path (another primary folder) and --config-dir (a folder searched first) are
+    composed and checked as Hydra would compose them: a bad value, a broken YAML file or a
+    missing folder is one line naming it."""
+    conf = tmp_path / "conf"
+    shutil.copytree(ROOT / "conf", conf)
+    (conf / "generate.yaml").write_text((conf / "generate.yaml").read_text() + "data:\n  n: 0\n")
+    with pytest.raises(ConfigError, match=r"^data\.n=0: expected a positive number"):
+        cli.preflight("generate", SCHEMAS["generate"], [], search=cli.ConfigSearch(str(conf)))
+    extra = tmp_path / "extra" / "world"
+    extra.mkdir(parents=True)
+    (extra / "mars.yaml").write_text((ROOT / "conf" / "world" / "paper.yaml").read_text()
+                                     .replace("dt:", "dt: [") )
+    with pytest.raises(ConfigError) as err:
+        cli.preflight("generate", SCHEMAS["generate"], ["world=mars"],
+                      search=cli.ConfigSearch(None, str(tmp_path / "extra")))
+    assert str(err.value).startswith(f"{extra / 'mars.yaml'}: line ")
+    good = cli.preflight("generate", SCHEMAS["generate"], ["data.n=7"],
+                         search=cli.ConfigSearch(None, str(tmp_path / "extra")))
+    assert good[0].data.n == 7  # conf/ is still the primary folder
+    for search, flag in ((cli.ConfigSearch(str(tmp_path / "none")), "--config-path"),
+                         (cli.ConfigSearch(None, "no/such"), "--config-dir")):
+        with pytest.raises(ConfigError, match=f"^{flag}=.*: no such folder "):
+            cli.preflight("generate", SCHEMAS["generate"], [], search=search)
 
 
 # ---------------------------------------------------------------- non-finite numbers

@@ -11,9 +11,12 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
+import os
 import sys
+import typing
 import warnings
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import hydra
@@ -82,9 +85,9 @@ def stage_main(name: str, schema: type, task: Callable[[Any], Any],
             try:
                 line = command_line(args)
                 if line is not None:
-                    chosen, overrides, multirun = line
-                    config = chosen or default
-                    preflight(config, schema, overrides, multirun=multirun)
+                    config = line.config_name or default
+                    preflight(config, schema, line.overrides, multirun=line.multirun,
+                              search=line.search)
             except USER_ERRORS as err:
                 fail(config, err)
             try:
@@ -157,12 +160,39 @@ def unknown_keys(node: Any, prefix: str = "") -> Iterator[str]:
 _NO_TASK = ("help", "hydra_help", "cfg", "info", "shell_completion", "experimental_rerun")
 
 
-def command_line(args: list[str]) -> tuple[str | None, list[str], bool] | None:
-    """(--config-name, overrides, multirun) of a stage's command line, parsed as Hydra does.
+@dataclasses.dataclass(frozen=True)
+class ConfigSearch:
+    """Where Hydra looks for configs: ``--config-path`` (the primary folder, absolute or, as
+    Hydra reads it, relative to this file's folder; default conf/) and ``--config-dir`` (a
+    folder searched before it)."""
 
-    None when Hydra would run no task (``--help``, ``--cfg job``, ...) or would read another
-    config folder (``--config-path``, ``--config-dir``), which the pre-flight check does not
-    compose. A malformed command line raises ConfigError instead of argparse's usage text.
+    config_path: str | None = None
+    config_dir: str | None = None
+
+    def primary(self) -> Path:
+        if self.config_path is None:
+            return CONF_DIR
+        return Path(os.path.normpath(Path(__file__).resolve().parent / self.config_path))
+
+    def folders(self) -> list[Path]:
+        """The folders searched, first first (Hydra's own configs aside)."""
+        extra = [Path(os.path.abspath(self.config_dir))] if self.config_dir else []
+        return [*extra, self.primary()]
+
+
+class CommandLine(typing.NamedTuple):
+    config_name: str | None
+    overrides: list[str]
+    multirun: bool
+    search: ConfigSearch = ConfigSearch()
+
+
+def command_line(args: list[str]) -> CommandLine | None:
+    """The --config-name, overrides, multirun flag and config folders of a stage's command
+    line, parsed as Hydra parses it.
+
+    None when Hydra would run no task (``--help``, ``--cfg job``, ...). A malformed command
+    line raises ConfigError instead of argparse's usage text.
     """
     from hydra._internal.utils import get_args_parser
 
@@ -173,21 +203,34 @@ def command_line(args: list[str]) -> tuple[str | None, list[str], bool] | None:
 
     parser.error = error  # type: ignore[method-assign]
     ns = parser.parse_args(args)
-    if any(getattr(ns, flag) for flag in _NO_TASK) or ns.config_path or ns.config_dir:
+    if any(getattr(ns, flag) for flag in _NO_TASK):
         return None
-    return ns.config_name, list(ns.overrides), bool(ns.multirun)
+    return CommandLine(ns.config_name, list(ns.overrides), bool(ns.multirun),
+                       ConfigSearch(ns.config_path, ns.config_dir))
 
 
 @contextlib.contextmanager
-def _hydra_context() -> Iterator[Any]:
-    """Hydra initialised on conf/ (yields its config loader), cleared afterwards."""
-    from hydra import initialize_config_dir
+def _hydra_context(search: ConfigSearch = ConfigSearch()) -> Iterator[Any]:
+    """Hydra initialised on the folders of ``search`` as a stage's Hydra app would be (yields
+    its config loader), cleared afterwards. A folder that does not exist is a ConfigError."""
+    from hydra._internal.hydra import Hydra
+    from hydra._internal.utils import create_config_search_path
+    from hydra.core.config_search_path import SearchPathQuery
     from hydra.core.global_hydra import GlobalHydra
 
+    folders = search.folders()
+    if search.config_dir and not folders[0].is_dir():
+        raise ConfigError(f"--config-dir={search.config_dir}: no such folder {folders[0]}")
+    if not folders[-1].is_dir():
+        raise ConfigError(f"--config-path={search.config_path}: no such folder {folders[-1]}")
+    path = create_config_search_path(str(folders[-1]))
+    if search.config_dir:
+        path.prepend(provider="command-line", path=f"file://{folders[0]}",
+                     anchor=SearchPathQuery(provider="schema"))
     GlobalHydra.instance().clear()
     try:
-        with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
-            yield GlobalHydra.instance().config_loader()
+        Hydra.create_main_hydra2(task_name="preflight", config_search_path=path)
+        yield GlobalHydra.instance().config_loader()
     finally:
         GlobalHydra.instance().clear()
 
@@ -198,7 +241,8 @@ def compose(name: str, overrides: list[str]) -> DictConfig:
         return _compose(name, overrides)
 
 
-def _compose(name: str, overrides: list[str]) -> DictConfig:
+def _compose(name: str, overrides: list[str],
+             search: ConfigSearch = ConfigSearch()) -> DictConfig:
     """Compose inside ``_hydra_context``; ``hydra.*`` overrides are checked, then dropped."""
     from hydra import compose as hydra_compose
     from omegaconf.errors import InterpolationToMissingValueError
@@ -213,22 +257,24 @@ def _compose(name: str, overrides: list[str]) -> DictConfig:
                 except InterpolationToMissingValueError:  # set by Hydra when the job runs
                     pass
     except Exception as err:  # hydra/omegaconf composition errors
-        raise ConfigError(describe_composition_error(err)) from None
+        raise ConfigError(describe_composition_error(err, search)) from None
     with open_dict(cfg):
         del cfg["hydra"]
     return cfg
 
 
-def preflight(name: str, schema: type, args: list[str], multirun: bool = True) -> list[Any]:
+def preflight(name: str, schema: type, args: list[str], multirun: bool = True,
+              search: ConfigSearch = ConfigSearch()) -> list[Any]:
     """Compose and validate the config for every value of every swept override; returns the
     validated configs (one per variant).
 
     ``args`` are Hydra overrides (``hydra.*`` and config groups included); a sweep (``a=1,2``,
     ``glob(...)``, ``range(...)``) needs ``multirun`` and must give at least one value.
+    ``search`` holds the config folders of ``--config-path`` / ``--config-dir``, if given.
     """
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    with _hydra_context() as loader:
+    with _hydra_context(search) as loader:
         try:
             parsed = OverridesParser.create(config_loader=loader).parse_overrides(args)
         except Exception as err:
@@ -254,11 +300,14 @@ def preflight(name: str, schema: type, args: list[str], multirun: bool = True) -
             for value in values[1:]:
                 variants.append([*base[:i], f"{parsed[i].get_key_element()}={value}",
                                  *base[i + 1:]])
-        return [to_validated(_compose(name, overrides), schema) for overrides in variants]
+        return [to_validated(_compose(name, overrides, search), schema)
+                for overrides in variants]
 
 
-def describe_composition_error(err: BaseException) -> str:
-    """One line naming the key and value from Hydra's and OmegaConf's chained errors."""
+def describe_composition_error(err: BaseException,
+                               search: ConfigSearch = ConfigSearch()) -> str:
+    """One line naming the key and value from Hydra's and OmegaConf's chained errors (the
+    YAML file that does not parse, among the folders of ``search``)."""
     from omegaconf.errors import (
         ConfigAttributeError,
         ConfigKeyError,
@@ -271,7 +320,7 @@ def describe_composition_error(err: BaseException) -> str:
         chain.append(e)
         e = e.__cause__ or e.__context__
     if any(isinstance(e, yaml.YAMLError) for e in chain):
-        return broken_conf_file() or first_line(err)
+        return broken_conf_file(search.folders()) or first_line(err)
     for e in chain:
         if isinstance(e, OmegaConfBaseException):
             key = getattr(e, "full_key", None) or getattr(e, "key", None)
@@ -281,10 +330,10 @@ def describe_composition_error(err: BaseException) -> str:
     return first_line(err)
 
 
-def broken_conf_file() -> str | None:
-    """'<file>: line L, column C: <problem>' for the first YAML file under conf/ that does not
-    parse (Hydra's own message names no file), or None if all parse."""
-    for path in sorted(CONF_DIR.rglob("*.yaml")):
+def broken_conf_file(folders: list[Path]) -> str | None:
+    """'<file>: line L, column C: <problem>' for the first YAML file under ``folders`` that
+    does not parse (Hydra's own message names no file), or None if all parse."""
+    for path in (p for folder in folders for p in sorted(folder.rglob("*.yaml"))):
         try:
             yaml.safe_load(path.read_text())
         except yaml.MarkedYAMLError as err:
