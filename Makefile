@@ -30,11 +30,15 @@ study: install  ## the whole study at the paper's scale: dvc repro on local defa
 quick: install  ## the same pipeline at toy scale, outputs under quick/ (the full study's untouched)
 	dvc repro quick/dvc.yaml
 
+# Two workers (this machine's two cores), a module whole on one worker (its module fixtures
+# built once), the longest modules first (tests/conftest.py orders them).
+XDIST := -n 2 --dist loadfile --no-loadscope-reorder
+
 test: install  ## the test suite (slow end-to-end tests included)
-	$(PY) -m pytest
+	$(PY) -m pytest $(XDIST)
 
 test-fast: install  ## the edit loop: every test not marked slow (no end-to-end pipeline runs)
-	$(PY) -m pytest -m "not slow" -q
+	$(PY) -m pytest $(XDIST) -m "not slow" -q
 
 lint: install
 	$(PY) -m ruff check .

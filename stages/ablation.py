@@ -9,8 +9,6 @@ measured) and writes <out>/ablation.csv and <out>/ablation.json.
 import logging
 from pathlib import Path
 
-import mlflow
-
 from stackguide.analysis import tables
 from stackguide.base.errors import StageError
 from stackguide.base.io import atomic_files, write_json
@@ -29,6 +27,7 @@ def run(cfg: tables.AblationConfig) -> None:
 
 
 def write(cfg: tables.AblationConfig) -> None:
+    import mlflow  # heavy: see stackguide.pipeline.tracking
     try:
         table = tables.ablation(tables.collect(cfg.models), list(cfg.learners), cfg.n,
                                  list(cfg.seeds))

@@ -13,8 +13,6 @@ import logging
 import time
 from pathlib import Path
 
-import mlflow
-
 from stackguide.analysis import prediction
 from stackguide.base.errors import StageError, require
 from stackguide.base.io import atomic_files, md5, write_json
@@ -26,6 +24,7 @@ log = logging.getLogger("stackguide.evaluate")
 
 
 def run(cfg: prediction.EvaluateConfig) -> None:
+    import mlflow  # heavy: see stackguide.pipeline.tracking
     try:
         data = datamod.load(cfg.data.path)
     except datamod.DataFileError as err:

@@ -7,8 +7,6 @@ import dataclasses
 import logging
 import time
 
-import mlflow
-
 from stackguide.base.io import md5
 from stackguide.data import trajectories as datamod
 from stackguide.data.config import GenerateConfig
@@ -19,6 +17,7 @@ log = logging.getLogger("stackguide.generate")
 
 
 def run(cfg: GenerateConfig) -> None:
+    import mlflow  # heavy: see stackguide.pipeline.tracking
     world, cost = cfg.world.build(), cfg.follower.build()
     record = dataclasses.asdict(cfg)
     del record["data"]["out"]  # the file describes its content, not where it was written

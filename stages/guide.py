@@ -15,9 +15,7 @@ import json
 import logging
 import time
 
-import mlflow
 import numpy as np
-from mlflow.entities import Metric
 
 from stackguide import models
 from stackguide.base.io import atomic_dir, md5, save_npz
@@ -33,6 +31,7 @@ log = logging.getLogger("stackguide.guide")
 
 
 def run(cfg: GuideConfig) -> None:
+    import mlflow  # heavy: see stackguide.pipeline.tracking
     world, follower, leader = cfg.world.build(), cfg.follower.build(), cfg.leader.build()
     learned = cfg.planner.kind == "learned"
     record = guide_settings(cfg)
@@ -80,6 +79,8 @@ def run(cfg: GuideConfig) -> None:
 
 def log_run(run_id: str, summary: dict, solve_time: np.ndarray, control_cost: np.ndarray):
     """Summary numbers as metrics, and per-step series in batched writes."""
+    import mlflow  # heavy: see stackguide.pipeline.tracking
+    from mlflow.entities import Metric
     mlflow.log_metrics({k: float(v) for k, v in summary.items()
                         if isinstance(v, int | float) and not isinstance(v, str)})
     mlflow.set_tag("reason", summary["reason"])

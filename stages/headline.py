@@ -11,8 +11,6 @@ numbers.json, and writes one small JSON file per source under <out> (stackguide.
 import logging
 from pathlib import Path
 
-import mlflow
-
 from stackguide.analysis import headline
 from stackguide.base.io import atomic_files, write_json
 from stackguide.pipeline.cli import stage_main
@@ -29,6 +27,7 @@ def run(cfg: headline.HeadlineConfig) -> None:
 
 
 def write(cfg: headline.HeadlineConfig) -> None:
+    import mlflow  # heavy: see stackguide.pipeline.tracking
     files = headline.headline(cfg)
     out = Path(cfg.out)
     with atomic_files(out) as tmp:

@@ -9,8 +9,6 @@ import json
 import logging
 from pathlib import Path
 
-import mlflow
-
 from stackguide.base.errors import StageError
 from stackguide.base.io import atomic_files, write_text
 from stackguide.pipeline.cli import stage_main
@@ -27,6 +25,7 @@ def run(cfg: ReportConfig) -> None:
 
 
 def write(cfg: ReportConfig) -> None:
+    import mlflow  # heavy: see stackguide.pipeline.tracking
     try:
         inputs = Inputs.load(cfg)
     except FileNotFoundError as err:

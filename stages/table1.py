@@ -9,8 +9,6 @@ the models' model.json only; see stackguide.summary.
 import logging
 from pathlib import Path
 
-import mlflow
-
 from stackguide.analysis import tables
 from stackguide.base.errors import StageError
 from stackguide.base.io import atomic_files, write_text
@@ -27,6 +25,7 @@ def run(cfg: tables.Table1Config) -> None:
 
 
 def write(cfg: tables.Table1Config) -> None:
+    import mlflow  # heavy: see stackguide.pipeline.tracking
     records = tables.collect(cfg.models)
     if not records:
         raise StageError(f"models={cfg.models!r}: no saved models (*/n*/s*/model.json)")

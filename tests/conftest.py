@@ -64,3 +64,19 @@ def random_states(world: World, n: int, rng: np.random.Generator) -> np.ndarray:
         out = np.concatenate([out, p[world.is_valid(p)]])
     p = out[:n]
     return heading_state(p[:, 0], p[:, 1], rng.uniform(-np.pi, np.pi, n))
+
+
+def pytest_collection_modifyitems(config, items):
+    """Longest first, for `make test`'s two xdist workers (``--dist loadfile``: a module runs
+    whole on one worker, in this order): the end-to-end module, then the modules with slow
+    stage runs, then the rest, each group in its collected order."""
+
+    def rank(item) -> int:
+        if item.module.__name__ == "test_e2e":
+            return 0
+        return 1 if any(i.get_closest_marker("slow") for i in by_module[item.module]) else 2
+
+    by_module: dict = {}
+    for item in items:
+        by_module.setdefault(item.module, []).append(item)
+    items.sort(key=rank)

@@ -21,7 +21,9 @@ BIN = Path(sys.executable).parent
 
 
 def sh(cmd: str, cwd: Path) -> str:
-    env = {**os.environ, "PATH": f"{BIN}:{os.environ['PATH']}", "PYTHONPATH": str(cwd / "src")}
+    env = {**os.environ, "PATH": f"{BIN}:{os.environ['PATH']}", "PYTHONPATH": str(cwd / "src"),
+           # casadi's jit cache of this run, cold as on a fresh machine (not ~/.cache)
+           "STACKGUIDE_JIT_CACHE": str(cwd.parent / "jit-cache")}
     res = subprocess.run(cmd, cwd=cwd, shell=True, capture_output=True, text=True, env=env)
     assert res.returncode == 0, f"{cmd}\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}"
     return res.stdout + res.stderr

@@ -8,7 +8,6 @@ import time
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
 
-import mlflow
 import numpy as np
 import pandas as pd
 
@@ -58,6 +57,7 @@ def run_stage(cfg: StudyConfig) -> None:
     resolved settings in config.json), track one MLflow run (experiment ``study``) with each
     cell's success rate. A study with errors is still written whole.
     """
+    import mlflow  # heavy: see stackguide.pipeline.tracking
     jobs = make_jobs(cfg)
     record = {"starts": cfg.starts, "spread": cfg.spread, "conditions": cfg.conditions,
               "models": cfg.models, "guidance": cfg.guidance, "seed": cfg.seed,

@@ -8,6 +8,10 @@ store. Every run carries the tag ``stackguide.cell`` naming what it produced, an
 git commit; a new run of the same cell first marks any stale RUNNING run of that cell (left by a
 killed process) as KILLED. Experiments are tagged as model development, the view MLflow 3's UI
 opens them in.
+
+mlflow is a heavy import (about 4 s on this machine, most of a refused command's time), so it
+is imported inside the functions that track, here and in the stage scripts: a command the
+pre-flight check refuses answers in about 2 s instead of 6.
 """
 
 from __future__ import annotations
