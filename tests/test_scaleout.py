@@ -1,19 +1,16 @@
 """Scale-out on existing engines: parallel Hydra launchers (joblib, submitit) sharing one
 SQLite MLflow store, an MLflow tracking server, a DVC remote."""
 
-import contextlib
 import json
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
-import time
-import urllib.request
 from pathlib import Path
 
 import pytest
+from servers import free_port, mlflow_server_command, serving
 
 from stackguide.base.io import md5
 
@@ -99,54 +96,13 @@ def test_the_slurm_code_path_runs_through_submitit_local(tmp_path, interactions_
     assert len(logs) == 2, list((tmp_path / "stackguide-submitit").rglob("*"))
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@contextlib.contextmanager
-def serving(cmd: list[str], port: int, cwd=None):
-    """Run a server command in its own process group until /health answers on 127.0.0.1:port;
-    afterwards stop the group by the server's PID and check the port is closed."""
-    proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.time() + 120
-    while True:
-        try:
-            with urllib.request.urlopen(f"{url}/health", timeout=2) as r:
-                if r.status == 200:
-                    break
-        except OSError:
-            pass
-        if proc.poll() is not None or time.time() > deadline:
-            os.killpg(proc.pid, signal.SIGKILL)
-            pytest.fail(f"server did not start: {cmd}")
-        time.sleep(0.5)
-    try:
-        yield url
-    finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    with pytest.raises(OSError):  # stopped: the port no longer answers
-        urllib.request.urlopen(f"{url}/health", timeout=2)
-
-
 @pytest.fixture(scope="module")
 def mlflow_server(tmp_path_factory):
     """`mlflow server` on 127.0.0.1 with a SQLite backend; stopped by its PID afterwards.
     Shared by this module's tests, which track to different experiments."""
     tmp_path = tmp_path_factory.mktemp("server")
     port = free_port()
-    with serving([str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
-                  "--backend-store-uri", f"sqlite:///{tmp_path / 'server.db'}",
-                  "--artifacts-destination", str(tmp_path / "server-artifacts"),
-                  "--workers", "1"], port) as url:
+    with serving(mlflow_server_command(port, tmp_path), port) as (url, _):
         yield url
 
 
@@ -170,7 +126,7 @@ def test_make_mlflow_server_serves_the_store_on_127_0_0_1_only(tmp_path):
     db.parent.mkdir()
     with serving(["make", "-C", str(ROOT), "-o", f"{venv}/.installed", "mlflow-server",
                   f"VENV={venv}", f"PORT={port}", f"MLFLOW_DB={db}",
-                  f"MLFLOW_ARTIFACTS={tmp_path / 'artifacts'}"], port) as url:
+                  f"MLFLOW_ARTIFACTS={tmp_path / 'artifacts'}"], port) as (url, _):
         assert listening_addresses(port) == {"0100007F"}  # 127.0.0.1, no 0.0.0.0 or ::
         import mlflow
 

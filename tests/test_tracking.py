@@ -6,6 +6,7 @@ import contextlib
 import http.server
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -14,6 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
+from servers import free_port, mlflow_server_command, serving
 
 from stackguide.base.errors import ConfigError
 from stackguide.base.io import md5
@@ -144,6 +146,37 @@ def test_a_server_that_stalls_after_its_health_check_is_bounded_by_the_http_limi
     tries = 1 + int(tracking.HTTP_BOUNDS["MLFLOW_HTTP_REQUEST_MAX_RETRIES"])
     assert seconds < timeout * tries + 25, seconds
     assert not (tmp_path / "d.npz").exists()
+
+
+@pytest.mark.slow
+def test_a_server_that_dies_during_a_run_ends_the_stage_on_one_line(tmp_path):
+    """The server is killed while the stage's run is RUNNING: the stage's next call to it
+    fails (after the bounded retries) and the stage ends with one line and exit 2, not a
+    traceback; the output it had already written stays."""
+    port = free_port()
+    with serving(mlflow_server_command(port, tmp_path), port) as (url, server):
+        env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MLFLOW_TRACKING_URI": url}
+        proc = subprocess.Popen([sys.executable, str(ROOT / "stages" / "generate.py"),
+                                 "data.n=40000", "data.out=d.npz"], cwd=tmp_path, env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        import mlflow
+
+        watcher = mlflow.MlflowClient(url)
+        deadline = time.monotonic() + 120
+        while not any(r.info.status == "RUNNING" for e in watcher.search_experiments()
+                      for r in watcher.search_runs([e.experiment_id])):
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+            time.sleep(0.1)
+        os.killpg(server.pid, signal.SIGKILL)
+        server.wait()
+        assert proc.poll() is None  # the stage was still generating when its server died
+        _, stderr = proc.communicate(timeout=300)
+    lines = stderr.strip().splitlines()
+    assert proc.returncode == 2 and "Traceback" not in stderr, stderr
+    assert lines[-1].startswith(f"error: generate: MLFLOW_TRACKING_URI='{url}': the tracking "
+                                "server stopped answering"), stderr
+    assert all(not line.startswith("error:") for line in lines[:-1])
+    assert datamod.load(tmp_path / "d.npz").n == 40000
 
 
 def test_http_limits_are_defaults_an_exported_value_wins(monkeypatch):

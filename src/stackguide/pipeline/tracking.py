@@ -31,7 +31,7 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from stackguide.base.errors import ConfigError, first_line
+from stackguide.base.errors import ConfigError, StageError, first_line
 from stackguide.base.interrupts import Terminated
 from stackguide.base.paths import CONF_DIR
 
@@ -254,13 +254,50 @@ def tracked_run(experiment: str, cell: str, run_name: str | None = None,
             mlflow.log_params({k: _param(v) for k, v in params.items()})
         yield run
     except (KeyboardInterrupt, Terminated):
-        mlflow.end_run(status="KILLED")
+        _end_run("KILLED")
         raise
-    except BaseException:
-        mlflow.end_run(status="FAILED")
+    except BaseException as err:
+        _end_run("FAILED")
+        if server_lost(err):
+            raise StageError(f"MLFLOW_TRACKING_URI={tracking_uri()!r}: the tracking server "
+                             f"stopped answering during the run ({first_line(err)}); outputs "
+                             "already written stay, the run is not complete in MLflow"
+                             ) from None
         raise
     else:
-        mlflow.end_run(status="FINISHED")
+        try:
+            mlflow.end_run(status="FINISHED")
+        except Exception as err:
+            if not server_lost(err):
+                raise
+            raise StageError(f"MLFLOW_TRACKING_URI={tracking_uri()!r}: the tracking server "
+                             f"stopped answering as the run ended ({first_line(err)}); the "
+                             "outputs are written, the run stays RUNNING in MLflow until the "
+                             "next run of this cell marks it KILLED") from None
+
+
+def server_lost(err: BaseException) -> bool:
+    """Whether ``err`` is MLflow failing to reach its tracking server (connection refused or
+    reset, timeouts after the retries of HTTP_BOUNDS), not a misuse of its API."""
+    import requests
+    from mlflow.exceptions import MlflowException
+
+    if isinstance(err, requests.exceptions.RequestException):
+        return True
+    return isinstance(err, MlflowException) and str(err).startswith("API request to ")
+
+
+def _end_run(status: str) -> None:
+    """End the active run with ``status``; a server that cannot record it is logged, as the
+    error being raised already says what went wrong."""
+    import mlflow
+
+    try:
+        mlflow.end_run(status=status)
+    except Exception as err:
+        if not server_lost(err):
+            raise
+        log.warning("could not mark the run %s: %s", status, first_line(err))
 
 
 def _param(value: Any) -> str:
