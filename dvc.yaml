@@ -31,18 +31,19 @@ stages:
   # depends on its own learner's config only, so editing conf/learner/nn.yaml reruns the nn cell.
   train:
     foreach:
-      koopman: {learner: koopman, sizes: "${train.sizes}", seeds: "${train.seeds}"}
-      nn: {learner: nn, sizes: "${train.sizes}", seeds: "${train.seeds}"}
-      dmd: {learner: dmd, sizes: "${train.sizes}", seeds: "${train.seeds}"}
-      edmdc: {learner: edmdc, sizes: "${train.sizes}", seeds: "${train.seeds}"}
+      koopman: {learner: koopman, sizes: "${train.sizes}", seeds: "${train.seeds}", epochs: ""}
+      nn: {learner: nn, sizes: "${train.sizes}", seeds: "${train.seeds}", epochs: ""}
+      dmd: {learner: dmd, sizes: "${train.sizes}", seeds: "${train.seeds}", epochs: ""}
+      edmdc: {learner: edmdc, sizes: "${train.sizes}", seeds: "${train.seeds}", epochs: ""}
       koopman_paper: {learner: koopman_paper, sizes: "${train.ablation_n}",
-                      seeds: "${train.ablation_seeds}"}
+                      seeds: "${train.ablation_seeds}",
+                      epochs: "learner.optim.epochs=${train.ablation_epochs}"}
     do:
       wdir: ${profile.wdir}
       cmd: >-
         python stages/train.py -m hydra/launcher=joblib learner=${item.learner}
         train.n=${item.sizes} seed=${item.seeds} models_dir=${profile.out}/models
-        data.path=${profile.out}/data/interactions.npz
+        data.path=${profile.out}/data/interactions.npz ${item.epochs}
       deps:
         - stages/train.py
         - src/stackguide/__init__.py

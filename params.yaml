@@ -18,6 +18,7 @@ train:
   ablation_seeds: 0                     # with these seeds: one 1000-epoch run (~7 min) in the
                                         # full study; three seeds (`dvc repro ablation` after
                                         # setting 0,1,2) for a spread (docs/results.md)
+  ablation_epochs: 1000                 # koopman_paper epochs: the authors' 1000
 guide:
   learned: [koopman, nn, dmd, edmdc]   # planners with a learned model: models/<learner>/n<n>/s<seed>
   starts: A,B,C                       # conf/start/<name>.yaml, a Hydra sweep: one process

@@ -15,6 +15,7 @@ train:
   seeds: 0,1
   ablation_n: 1000
   ablation_seeds: 0
+  ablation_epochs: 50                   # koopman_paper epochs (the authors' 1000 took 104 s of the e2e test)
 guide:
   learned: [koopman, nn, dmd, edmdc]
   starts: A,B,C
