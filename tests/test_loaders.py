@@ -87,7 +87,7 @@ def test_a_fifo_a_device_or_a_folder_as_data_is_one_line_at_once(tmp_path):
             datamod.load(path)
         assert str(err.value) == message
         with pytest.raises(ConfigError) as err:  # the train stage's pre-flight
-            training.count_trajectories(str(path))
+            training.data_shape(str(path))
         assert str(err.value) == f"data.path={str(path)!r}: {kind}, not a regular file; a " \
                                  "data file must be one"
         assert datamod.data_file_problem(path) == f"{kind}, not a regular file; a data file " \

@@ -118,3 +118,42 @@ def test_a_parallel_sweep_has_one_parent_and_a_child_per_job(tmp_path, interacti
             meta = json.loads((tmp_path / "models" / learner / "n200" / f"s{seed}" /
                                "model.json").read_text())["meta"]
             assert np.isfinite(meta["metrics"]["err_pos_10"])
+
+
+@pytest.mark.parametrize(("override", "key"), [
+    ("learner=edmdc learner.n_features=100000000", "learner.n_features=100000000"),
+    ("learner=koopman learner.hidden=[200000,200000]", "learner.hidden, learner.lift_dim="),
+    ("learner=nn learner.hidden=[300000,300000]", "learner.hidden=[300000, 300000]"),
+])
+def test_a_model_too_big_for_memory_is_refused_before_training(interactions_file, override,
+                                                               key):
+    from stackguide.base.errors import ConfigError
+    from stackguide.pipeline import cli, training
+
+    training.register_configs()  # as importing stages/train.py does
+    with pytest.raises(ConfigError) as err:
+        cli.preflight("train", training.TrainConfig,
+                      [*override.split(), "train.n=300", f"data.path={interactions_file}"])
+    assert str(err.value).startswith(key), err.value
+    assert "expected a size that fits in memory (training on train.n=300 trajectories of 30 " \
+           "steps would need about" in str(err.value)
+
+
+def test_the_edmdc_memory_estimate_bounds_what_its_fit_allocates(interactions):
+    """The closed-form fit allocates with numpy, which tracemalloc sees: the estimate is above
+    the measured peak, and not by more than a factor of 10."""
+    import tracemalloc
+
+    from stackguide import models
+    from stackguide.data.trajectories import split
+
+    train_idx, test_idx = split(interactions, interactions.n, 0)
+    train_set, test_set = interactions.subset(train_idx), interactions.subset(test_idx)
+    for n_features in (200, 800):
+        model = models.create("edmdc", {"n_features": n_features})
+        tracemalloc.start()
+        model.fit(train_set, test_set, seed=0, progress=False)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        estimate, _, _ = model.cfg.memory_bytes(train_set.n, train_set.length)
+        assert peak <= estimate <= 10 * peak, (n_features, peak, estimate)

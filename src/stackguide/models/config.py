@@ -9,11 +9,15 @@ stored in model.json) through :func:`from_dict`, which applies the same checks.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
 from stackguide.base.errors import ConfigError, require
 from stackguide.models.mlp import ACTIVATIONS
+
+LBFGS_ITERATIONS = 20  # one L-BFGS "epoch": an optimizer step of up to this many iterations
+LBFGS_HISTORY = LBFGS_ITERATIONS  # pairs L-BFGS keeps (torch history_size)
 
 
 @dataclass
@@ -62,6 +66,20 @@ def _check_gamma(key: str, gamma: float) -> None:
     require(0 < gamma <= 1, key, gamma, "a discount in (0, 1]")
 
 
+FLOAT_BYTES = {"float32": 4, "float64": 8}
+STATE, INPUTS = 4, 7  # x^F; [x^L, u^L]
+
+
+def _mlp_bytes(widths: list[int], rows: int, dtype: str, optimizer: str) -> float:
+    """Peak bytes of training an MLP of layer ``widths`` on ``rows`` rows at once: activations
+    kept for the backward pass (x3: values, gradients, temporaries) and the parameters with
+    their gradients and optimizer state (Adam's two moments; L-BFGS's history of pairs)."""
+    b = FLOAT_BYTES[dtype]
+    params = sum((a + 1) * c for a, c in itertools.pairwise(widths))
+    history = {"adam": 2, "sgd": 1, "lbfgs": 2 * LBFGS_HISTORY}[optimizer]
+    return 3.0 * rows * sum(widths) * b + (2 + history) * params * b
+
+
 @dataclass
 class DMDConfig:
     """DMD with control: gamma-discounted least squares, closed form."""
@@ -71,6 +89,11 @@ class DMDConfig:
 
     def validate(self, key: str = "learner") -> None:
         _check_gamma(f"{key}.gamma", self.gamma)
+
+    def memory_bytes(self, trajectories: int, steps: int) -> tuple[float, str, Any]:
+        """(peak bytes of fitting on ``trajectories`` x ``steps`` transitions, the key that
+        sets them and its value): the regression's rows of [x, w] and weighted copies."""
+        return 4.0 * trajectories * steps * (STATE + INPUTS) * 8, "train.n", trajectories
 
 
 @dataclass
@@ -96,6 +119,16 @@ class EDMDcConfig:
         require(self.bandwidth > 0, f"{key}.bandwidth", self.bandwidth, "a positive length")
         _check_gamma(f"{key}.gamma", self.gamma)
         require(self.ridge >= 0, f"{key}.ridge", self.ridge, "a number >= 0")
+
+    def memory_bytes(self, trajectories: int, steps: int) -> tuple[float, str, Any]:
+        """(peak bytes of the fit, the key that sets it and its value): six float64 arrays of
+        the lifted states of every transition (states, successors, their distances to the
+        centres, weighted copies: tracemalloc measured 4.2 at 200 features), and the Gram
+        matrix with its factor."""
+        lifted = STATE + self.n_features
+        rows = trajectories * steps
+        return (6.0 * rows * lifted * 8 + 2.0 * (lifted + INPUTS) ** 2 * 8,
+                "learner.n_features", self.n_features)
 
 
 @dataclass
@@ -141,6 +174,16 @@ class KoopmanConfig:
                 "one of float32, float64")
         self.optim.validate(f"{key}.optim")
 
+    def memory_bytes(self, trajectories: int, steps: int) -> tuple[float, str, Any]:
+        """(peak bytes of training, the key that sets them): the lift h over every state of
+        a batch of trajectories, and the lifted states of its rollouts."""
+        batch = min(self.optim.batch_size or trajectories, trajectories)
+        rows = batch * (steps + 1)
+        widths = [STATE, *self.hidden, self.lift_dim]
+        lifted = 3.0 * rows * (STATE + self.lift_dim) * FLOAT_BYTES[self.dtype]
+        return (_mlp_bytes(widths, rows, self.dtype, self.optim.optimizer) + lifted,
+                "learner.hidden, learner.lift_dim", [list(self.hidden), self.lift_dim])
+
 
 @dataclass
 class NNConfig:
@@ -165,6 +208,15 @@ class NNConfig:
         require(self.dtype in ("float32", "float64"), f"{key}.dtype", self.dtype,
                 "one of float32, float64")
         self.optim.validate(f"{key}.optim")
+
+    def memory_bytes(self, trajectories: int, steps: int) -> tuple[float, str, Any]:
+        """(peak bytes of training, the key that sets them): the MLP on a batch of
+        transitions."""
+        transitions = trajectories * steps
+        rows = min(self.optim.batch_size or transitions, transitions)
+        widths = [STATE + INPUTS, *self.hidden, STATE]
+        return (_mlp_bytes(widths, rows, self.dtype, self.optim.optimizer),
+                "learner.hidden", list(self.hidden))
 
 
 def from_dict(schema: type, config: dict[str, Any], learner: str, key: str = "learner"):

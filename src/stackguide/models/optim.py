@@ -19,9 +19,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from stackguide.models.base import MetricLogger
-from stackguide.models.config import OptimConfig
+from stackguide.models.config import LBFGS_HISTORY, LBFGS_ITERATIONS, OptimConfig
 
-LBFGS_ITERATIONS = 20  # one L-BFGS "epoch": an optimizer step of up to this many iterations
 LBFGS_BACKOFF = 10.0  # learning-rate divisor after a step that met a non-finite loss
 log = logging.getLogger(__name__)
 
@@ -104,7 +103,7 @@ def _optimizer(params, cfg: OptimConfig):
     if cfg.optimizer == "sgd":
         return torch.optim.SGD(params, lr=cfg.lr, momentum=cfg.momentum)
     return torch.optim.LBFGS(params, lr=cfg.lr, max_iter=LBFGS_ITERATIONS,
-                             history_size=LBFGS_ITERATIONS, line_search_fn="strong_wolfe")
+                             history_size=LBFGS_HISTORY, line_search_fn="strong_wolfe")
 
 
 def _cosine(epoch: int, cfg: OptimConfig) -> float:

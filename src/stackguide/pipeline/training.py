@@ -27,7 +27,7 @@ from hydra.core.config_store import ConfigStore
 from hydra.experimental.callback import Callback
 from omegaconf import MISSING
 
-from stackguide.base.errors import ConfigError, require
+from stackguide.base.errors import ConfigError, require, require_memory
 from stackguide.base.io import check_output_dir
 from stackguide.models.base import STAGE
 from stackguide.models.config import DMDConfig, EDMDcConfig, KoopmanConfig, NNConfig, to_dict
@@ -72,12 +72,15 @@ class TrainConfig:
         check_output_dir(self.out, "out", STAGE, "model folder")
         from stackguide.data.trajectories import MIN_TRAJECTORIES
 
-        total = count_trajectories(self.data.path)
+        total, steps = data_shape(self.data.path)
         require(total >= MIN_TRAJECTORIES, "data.path", self.data.path,
                 f"a data file of at least {MIN_TRAJECTORIES} trajectories (it holds {total}: "
                 "its 20% test set would be empty)")
         require(1 <= self.train.n <= total, "train.n", self.train.n,
                 f"1..{total}, the trajectories in {self.data.path}")
+        nbytes, key, value = self.learner.memory_bytes(self.train.n, steps)
+        require_memory(nbytes, key, value, f"training on train.n={self.train.n} trajectories "
+                       f"of {steps} steps would")
 
 
 def register_configs() -> None:
@@ -90,8 +93,9 @@ def register_configs() -> None:
         cs.store(group="learner", name=f"{name}_schema", node=schema)
 
 
-def count_trajectories(path: str) -> int:
-    """N of a data file from the header of its ``xf`` array alone (no data read).
+def data_shape(path: str) -> tuple[int, int]:
+    """(N trajectories, S steps) of a data file from the header of its ``xf`` array (N, S+1,
+    4) alone (no data read).
 
     Raises ConfigError naming ``data.path`` if the file is missing or not a data file; the
     full validation happens when the stage loads it.
@@ -108,7 +112,9 @@ def count_trajectories(path: str) -> int:
         raise ConfigError(f"data.path={path!r}: {str(err).removeprefix(f'{path}: ')}") from None
     except (OSError, KeyError, ValueError, zipfile.BadZipFile) as err:
         raise ConfigError(f"data.path={path!r}: not a data file ({err})") from None
-    return int(shape[0])
+    if len(shape) != 3:
+        raise ConfigError(f"data.path={path!r}: not a data file (xf has shape {shape})")
+    return int(shape[0]), int(shape[1]) - 1
 
 
 # ---------------------------------------------------------------------------- one run
