@@ -163,7 +163,10 @@ def test_a_server_that_dies_during_a_run_ends_the_stage_on_one_line(tmp_path):
 
         watcher = mlflow.MlflowClient(url)
         deadline = time.monotonic() + 120
-        while not any(r.info.status == "RUNNING" for e in watcher.search_experiments()
+        # RUNNING with its parameters logged: the stage is generating, its next call to the
+        # server comes after the data file is written
+        while not any(r.info.status == "RUNNING" and r.data.params
+                      for e in watcher.search_experiments()
                       for r in watcher.search_runs([e.experiment_id])):
             assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
             time.sleep(0.1)
