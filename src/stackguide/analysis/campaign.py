@@ -300,7 +300,8 @@ def run_jobs(cfg: StudyConfig, jobs: list[Job], progress: bool = True) -> list[d
     return results
 
 
-def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job], part):
+def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job],
+               part: np.ndarray) -> tuple[np.ndarray, list[dict]]:
     """Build the chunk's planner once and run its jobs (in a worker process); a job that
     raises, or every job when the planner cannot be built, gives an error row."""
     world, leader = cfg.world.build(), cfg.leader.build()

@@ -140,7 +140,8 @@ def evaluate(cfg: EvaluateConfig, data: Interactions, test: Interactions) -> dic
     return {"per_model": pd.DataFrame(rows), "single": pd.DataFrame(single)}
 
 
-def metrics_summary(per_model: pd.DataFrame, steps: pd.DataFrame, ks=(1, 10, 30)) -> dict:
+def metrics_summary(per_model: pd.DataFrame, steps: pd.DataFrame,
+                    ks: tuple[int, ...] = (1, 10, 30)) -> dict:
     """Nested {learner: {n<N>: {...}}} of headline numbers for `dvc metrics show`."""
     out: dict = {}
     for (learner, n), g in per_model.groupby(["learner", "n"], sort=False):

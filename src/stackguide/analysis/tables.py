@@ -86,7 +86,7 @@ def table1(records: list[dict]) -> pd.DataFrame:
 def markdown(table: pd.DataFrame) -> str:
     """Table 1 as markdown: mean (std over seeds, 2 significant digits)."""
 
-    def cell(row, col, fmt):
+    def cell(row: pd.Series, col: str, fmt: str) -> str:
         m, s = row[f"{col}_mean"], row[f"{col}_std"]
         if np.isnan(m):
             return "-"

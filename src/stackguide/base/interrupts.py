@@ -9,6 +9,10 @@ they raise, and :func:`raise_if_interrupted`, called after every solve, raises i
 from __future__ import annotations
 
 import signal
+from typing import TYPE_CHECKING, NoReturn
+
+if TYPE_CHECKING:
+    from types import FrameType
 
 __all__ = ["Terminated", "install_signal_handlers", "raise_if_interrupted", "was_interrupted"]
 
@@ -26,7 +30,7 @@ def _exception(signum: int) -> BaseException:
     return Terminated(f"terminated by signal {signum}")
 
 
-def _record_and_raise(signum, frame):
+def _record_and_raise(signum: int, frame: FrameType | None) -> NoReturn:
     _received.append(signum)
     raise _exception(signum)
 

@@ -25,7 +25,7 @@ import tempfile
 import zipfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -329,7 +329,7 @@ def save_npz(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> None:
             zf.writestr(info, buf.getvalue())
 
 
-def write_json(path: str | os.PathLike, obj) -> None:
+def write_json(path: str | os.PathLike, obj: Any) -> None:
     """Write obj as indented, key-sorted JSON atomically."""
     with atomic_path(path) as tmp:
         tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
@@ -389,7 +389,7 @@ def read_input(path: str | os.PathLike, max_bytes: int, error: type[Exception],
     return data
 
 
-def json_floats(node, prefix: str = "") -> Iterator[tuple[str, float]]:
+def json_floats(node: Any, prefix: str = "") -> Iterator[tuple[str, float]]:
     """(field, value) of every float in a parsed JSON tree, fields as dotted paths
     (``config.world.dt``, ``spectrum[0][1]``): for checking that all are finite, since JSON as
     Python reads it admits NaN and Infinity."""

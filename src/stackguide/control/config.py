@@ -8,6 +8,7 @@ failure a :class:`stackguide.config.ConfigError` that names the full key.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,7 +27,7 @@ PLANNER_KINDS = ("learned", "model_based")
 LEADER_PROBLEMS = ("horizon", "lead")
 
 
-def _finite(key: str, value, lo: float, hi: float, what: str) -> float:
+def _finite(key: str, value: float, lo: float, hi: float, what: str) -> float:
     """value as a float in [lo, hi], else a ConfigError naming key."""
     ok = isinstance(value, int | float) and not isinstance(value, bool) and lo <= value <= hi
     require(ok, key, value, what)
@@ -94,7 +95,7 @@ class LeadConfig:
                         refine_elite=int(self.refine_elite), seed=int(self.seed), **reals)
 
 
-def _diag(key: str, value, nonnegative: bool = True) -> tuple[float, float]:
+def _diag(key: str, value: Sequence[float], nonnegative: bool = True) -> tuple[float, float]:
     require(len(value) == 2, key, list(value), "a list of 2 numbers (a diagonal)")
     out = (float(value[0]), float(value[1]))
     require(all(np.isfinite(out)), key, list(value), "finite numbers")

@@ -25,6 +25,7 @@ import os
 import platform
 import secrets
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 import casadi as ca
@@ -55,7 +56,7 @@ def problem_key(name: str, plugin: str, problem: dict, opts: dict) -> str:
     return digest.hexdigest()[:32]
 
 
-def _serialized(value):
+def _serialized(value: object) -> str:
     if isinstance(value, ca.Function):
         return value.serialize()
     raise TypeError(f"cannot hash option value {value!r}")
@@ -110,7 +111,7 @@ def _compile(name: str, plugin: str, problem: dict, opts: dict) -> ca.Function:
 
 
 @contextlib.contextmanager
-def _scratch():
+def _scratch() -> Iterator[None]:
     """Run the block in a temporary working folder, deleted afterwards."""
     with tempfile.TemporaryDirectory(prefix="stackguide-jit-") as tmp, contextlib.chdir(tmp):
         yield

@@ -90,7 +90,7 @@ class GridLookup:
     the grid are clamped to its edge.
     """
 
-    def __init__(self, table: np.ndarray, spacing: float):
+    def __init__(self, table: np.ndarray, spacing: float) -> None:
         t = np.asarray(table, dtype=float)
         self.n, self.spacing = t.shape[0], float(spacing)
         a, bx, by = t[:-1, :-1], t[1:, :-1] - t[:-1, :-1], t[:-1, 1:] - t[:-1, :-1]
@@ -119,7 +119,8 @@ class LeadField:
       ways round an obstacle into a point inside it.
     """
 
-    def __init__(self, world: World, spacing: float, clearance: float, max_gap: float):
+    def __init__(self, world: World, spacing: float, clearance: float,
+                 max_gap: float) -> None:
         from stackguide.sim.leader import DistanceField
 
         dist = DistanceField.compute(world, spacing=spacing, clearance=clearance).filled()
@@ -177,7 +178,7 @@ class ExactRollout:
 
     clamp = False
 
-    def __init__(self, world: World, cost: FollowerCost):
+    def __init__(self, world: World, cost: FollowerCost) -> None:
         self.world, self.cost = world, cost
 
     def start(self, xf: np.ndarray, count: int) -> np.ndarray:
@@ -197,7 +198,7 @@ class LearnedRollout:
     """A learned model stepped in its own state z; ``clamp`` asks the planner to cut each
     predicted step at the first obstacle crossing (then ``replace`` lifts the cut rows again)."""
 
-    def __init__(self, model: FollowerModel, clamp: bool):
+    def __init__(self, model: FollowerModel, clamp: bool) -> None:
         self.model, self.clamp = model, clamp
 
     def start(self, xf: np.ndarray, count: int) -> np.ndarray:
@@ -229,7 +230,7 @@ class LeadPlanner:
     label = "lead"
 
     def __init__(self, world: World, spec: LeadSpec,
-                 rollout: ExactRollout | LearnedRollout):
+                 rollout: ExactRollout | LearnedRollout) -> None:
         self.world, self.spec, self.rollout = world, spec, rollout
         self.field = lead_field(world, spec.field_spacing, spec.field_clearance,
                                 max(max(spec.gaps), _MAX_REFINED_GAP))
@@ -283,7 +284,8 @@ class LeadPlanner:
                     predict=lambda: (xl_pred, xf_pred))
 
     def evaluate(self, xl: np.ndarray, xf: np.ndarray, params: np.ndarray,
-                 fixed: np.ndarray | None = None):
+                 fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray,
+                                                            np.ndarray, np.ndarray]:
         """Roll out candidates params (C, 2) = [gap m, offset rad] for H steps from the states
         xl, xf (4,); where ``fixed`` (C, H, 2) is not NaN, its controls replace the policy's
         (the speed still capped by her free run). Returns (score (C,), ul (C, H, 2),

@@ -59,7 +59,7 @@ class LearnedPlanner(HorizonPlanner):
     """Guidance with a learned follower model; built once, ``plan`` per step."""
 
     def __init__(self, model: FollowerModel, world: World, leader: LeaderSpec,
-                 solver: SolverSpec):
+                 solver: SolverSpec) -> None:
         self.model = model
         self.label = f"learned_{model.learner}"
         t = leader.horizon
@@ -88,14 +88,15 @@ class LearnedPlanner(HorizonPlanner):
             horizon=t, x_widths=(2,), g_width=len(rows[0][1]))
         super().__init__(world, leader, solver, nlp)
 
-    def parameters(self, xl, xf, q_target):
+    def parameters(self, xl: np.ndarray, xf: np.ndarray, q_target: np.ndarray) -> np.ndarray:
         z0 = self.model.lift(xf[None])[0]
         return np.concatenate([xl, q_target, self._free @ z0 if self.linear else z0])
 
-    def initial_guess(self, xl, xf):
+    def initial_guess(self, xl: np.ndarray, xf: np.ndarray) -> np.ndarray:
         return np.zeros(2 * self.horizon)  # the leader stands still
 
-    def predict_follower(self, xl_pred, xf, x):
+    def predict_follower(self, xl_pred: np.ndarray, xf: np.ndarray,
+                         x: np.ndarray) -> np.ndarray:
         ul = x[:2 * self.horizon].reshape(1, self.horizon, 2)
         pred = self.model.rollout(xf[None], xl_pred[None, :-1], ul)[0]
         return np.concatenate([xf[None], pred])

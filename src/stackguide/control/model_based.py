@@ -54,13 +54,13 @@ class BarrierSpec:
     stand_in_order: int = 16
 
 
-def relaxed_log(g, tau: float):
+def relaxed_log(g: ca.SX, tau: float) -> ca.SX:
     """ln(g) for g >= tau, else ln(tau) + (g - tau)/tau - (g - tau)^2 / (2 tau^2) (casadi)."""
     below = ca.log(tau) + (g - tau) / tau - (g - tau) ** 2 / (2 * tau**2)
     return ca.if_else(g >= tau, ca.log(ca.fmax(g, tau)), below)
 
 
-def follower_constraints_sym(world: World, barrier: BarrierSpec, u, xf):
+def follower_constraints_sym(world: World, barrier: BarrierSpec, u: ca.SX, xf: ca.SX) -> ca.SX:
     """The follower's constraints g(u) >= 0 from state xf (4, 1) under control u (2, 1): (12, 1)
     = obstacles (inner stand-in), box sides (x - lo, hi - x, y - lo, hi - y), control bounds
     (v, v_max - v, w + w_max, w_max - w)."""
@@ -71,7 +71,8 @@ def follower_constraints_sym(world: World, barrier: BarrierSpec, u, xf):
         u[0], world.v_max - u[0], u[1] + world.w_max, world.w_max - u[1])
 
 
-def barrier_cost_sym(world: World, cost: FollowerCost, barrier: BarrierSpec, u, xf, xl_next):
+def barrier_cost_sym(world: World, cost: FollowerCost, barrier: BarrierSpec, u: ca.SX,
+                     xf: ca.SX, xl_next: ca.SX) -> ca.SX:
     """J~ of the follower's control u (2, 1) from xf (4, 1) against the leader's next state
     xl_next (4, 1): his cost J^F plus the barrier (casadi scalar)."""
     g = follower_constraints_sym(world, barrier, u, xf)
@@ -85,7 +86,7 @@ class ModelBasedPlanner(HorizonPlanner):
     label = "model_based"
 
     def __init__(self, world: World, leader: LeaderSpec, solver: SolverSpec,
-                 follower: FollowerCost, barrier: BarrierSpec):
+                 follower: FollowerCost, barrier: BarrierSpec) -> None:
         self.follower, self.barrier = follower, barrier
         t = leader.horizon
         ul, uf = ca.SX.sym("ul", 2 * t), ca.SX.sym("uf", 2 * t)
@@ -112,7 +113,7 @@ class ModelBasedPlanner(HorizonPlanner):
             g_width=2 + len(lo))
         super().__init__(world, leader, solver, nlp)
 
-    def parameters(self, xl, xf, q_target):
+    def parameters(self, xl: np.ndarray, xf: np.ndarray, q_target: np.ndarray) -> np.ndarray:
         # the follower's barrier is undefined outside the free space: FATROP never returns
         # from such a problem (found with noisy observations near an obstacle)
         if not self.world.is_valid(np.asarray(xf[:2])):
@@ -120,7 +121,7 @@ class ModelBasedPlanner(HorizonPlanner):
                              "not valid (inside an obstacle's margin or outside the box)")
         return np.concatenate([xl, xf, q_target])
 
-    def initial_guess(self, xl, xf):
+    def initial_guess(self, xl: np.ndarray, xf: np.ndarray) -> np.ndarray:
         """The leader stands still; the follower's exact best responses to that."""
         t = self.horizon
         uf = np.empty((t, 2))
@@ -130,6 +131,7 @@ class ModelBasedPlanner(HorizonPlanner):
             xf = self.world.step(xf, uf[k])
         return np.concatenate([np.zeros(2 * t), uf.ravel()])
 
-    def predict_follower(self, xl_pred, xf, x):
+    def predict_follower(self, xl_pred: np.ndarray, xf: np.ndarray,
+                         x: np.ndarray) -> np.ndarray:
         t = self.horizon
         return rollout(self.world, xf, x[2 * t:].reshape(t, 2))

@@ -36,7 +36,7 @@ import os
 import sys
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -59,7 +59,7 @@ TARGET_COSTS = ("euclidean", "geodesic")
 
 
 @functools.lru_cache(maxsize=4)
-def geodesic_distance_sym(world: World, spacing: float):
+def geodesic_distance_sym(world: World, spacing: float) -> ca.Function:
     """The smooth geodesic distance to ``world.target`` as a casadi Function (2, 1) -> (1, 1);
     built once per world and grid (a Dijkstra pass and a B-spline fit, ~0.1 s at 0.1 m)."""
     from stackguide.sim.leader import DistanceField
@@ -119,17 +119,17 @@ class LeaderHorizon:
     ``xl0`` (4, 1) and ``u`` (2T, 1) are casadi SX symbols, u = [v_0, w_0, v_1, w_1, ...].
     """
 
-    def __init__(self, world: World, spec: LeaderSpec, xl0, u):
+    def __init__(self, world: World, spec: LeaderSpec, xl0: ca.SX, u: ca.SX) -> None:
         self.world, self.spec, self.u = world, spec, u
         self.states = [xl0]  # x^L_0 .. x^L_T, each (4, 1)
         for t in range(spec.horizon):
             self.states.append(world.step_sym(self.states[-1], self.control(t)))
 
-    def control(self, t: int):
+    def control(self, t: int) -> ca.SX:
         """u^L_t (2, 1)."""
         return self.u[2 * t:2 * t + 2]
 
-    def rows(self, t: int):
+    def rows(self, t: int) -> tuple[ca.SX, np.ndarray, np.ndarray]:
         """Safety rows of x^L_t (t = 1..T): (M + 2, 1) and their bounds (M + 2,) each."""
         w, eps = self.world, self.spec.safety_margin
         p = self.states[t][:2]
@@ -139,7 +139,7 @@ class LeaderHorizon:
         ub = np.concatenate([np.full(m, np.inf), np.full(2, w.upper - eps)])
         return g, lb, ub
 
-    def residuals(self, pf: list, q_target):
+    def residuals(self, pf: list, q_target: ca.SX) -> ca.SX:
         """The objective as a sum of squares, f = ||r||^2, for predicted follower positions
         pf[t-1] = p^F_t (2, 1), t = 1..T, and the Q2 diagonal q_target (2, 1) (a parameter):
         r = [sqrt(R) u_t; sqrt(Q1) (p^L_t - p^F_t); sqrt(Q2) (p^L_t - target)], the last block
@@ -191,7 +191,7 @@ class HorizonNLP:
     g_width: int
 
     @property
-    def f(self):
+    def f(self) -> ca.SX:
         """The objective ||residuals||^2."""
         return ca.sumsqr(self.residuals)
 
@@ -205,7 +205,8 @@ class HorizonNLP:
                            [2 * sigma * (jac.T @ jac)], ["x", "p", "lam_f", "lam_g"],
                            ["hess_gamma_x_x"])
 
-    def shift(self, x: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray):
+    def shift(self, x: np.ndarray, lam_x: np.ndarray,
+              lam_g: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Drop the first step of every block and repeat the last one."""
         return (_shift_blocks(x, self.x_widths, self.horizon),
                 _shift_blocks(lam_x, self.x_widths, self.horizon),
@@ -280,7 +281,7 @@ class HorizonSolver:
     compiled solver comes from the jit cache (``planners.jit_cache``) when it holds the problem
     (``cache_hit``), else it is compiled and stored there."""
 
-    def __init__(self, nlp: HorizonNLP, spec: SolverSpec, name: str):
+    def __init__(self, nlp: HorizonNLP, spec: SolverSpec, name: str) -> None:
         plugin, opts = solver_options(spec, nlp)
         problem = {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}
         start = time.perf_counter()
@@ -316,7 +317,7 @@ _DEVNULL: int | None = None
 
 
 @contextlib.contextmanager
-def _c_stdout_silenced():
+def _c_stdout_silenced() -> Iterator[None]:
     """Send what C code writes to file descriptor 1 to /dev/null for the block (qpOASES prints
     its banner, and messages about infeasible QPs, whatever its print level). A few us."""
     global _DEVNULL
@@ -378,7 +379,8 @@ class HorizonPlanner(ABC):
 
     label = "planner"
 
-    def __init__(self, world: World, leader: LeaderSpec, solver: SolverSpec, nlp: HorizonNLP):
+    def __init__(self, world: World, leader: LeaderSpec, solver: SolverSpec,
+                 nlp: HorizonNLP) -> None:
         if solver.jit and leader.target_cost == "geodesic":
             # the B-spline's 10^4 coefficients are compiled into every derivative: 76 s of gcc
             # for the baseline, for a gain of a few ms per step (docs/results.md)
@@ -427,7 +429,7 @@ class HorizonPlanner(ABC):
         lo, hi = control_box(self.world, t)
         ul = np.clip(res.x[:2 * t], lo, hi).reshape(t, 2)
 
-        def predict(x=res.x):
+        def predict(x: np.ndarray = res.x) -> tuple[np.ndarray, np.ndarray]:
             xl_pred = rollout(self.world, xl, ul)
             return xl_pred, self.predict_follower(xl_pred, xf, x)
 

@@ -8,7 +8,7 @@ answer ``plan(xl, xf) -> Plan`` (see ``planners.ocp``).
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -19,6 +19,11 @@ from stackguide.control.ocp import SOLVERS, LeaderSpec, Plan, SolverSpec, rollou
 from stackguide.models.base import FollowerModel
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from stackguide.control.config import PlannerConfig
 
 
 class Planner(Protocol):
@@ -35,14 +40,15 @@ class FixedControls:
     """A leader that applies one control forever, e.g. (0, 0) to stand still (runs of the
     follower alone) or a straight drive (scripted situations). Never fails, no solve time."""
 
-    def __init__(self, world: World, control=(0.0, 0.0), horizon: int = 1):
+    def __init__(self, world: World, control: ArrayLike = (0.0, 0.0), horizon: int = 1) -> None:
         self.world, self.horizon = world, horizon
         self.control = np.asarray(control, dtype=float)
 
     def plan(self, xl: np.ndarray, xf: np.ndarray) -> Plan:
         ul = np.tile(self.control, (self.horizon, 1))
 
-        def predict():  # she knows her path; she predicts nothing of the follower
+        # she knows her path; she predicts nothing of the follower
+        def predict() -> tuple[np.ndarray, np.ndarray]:
             xf_pred = np.full((self.horizon + 1, 4), np.nan)
             xf_pred[0] = xf
             return rollout(self.world, xl, ul), xf_pred
@@ -53,7 +59,7 @@ class FixedControls:
         """Nothing to forget."""
 
 
-def make_planner(cfg, world: World, leader: LeaderSpec, follower: FollowerCost,
+def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower: FollowerCost,
                  model: FollowerModel | None) -> LearnedPlanner | ModelBasedPlanner | LeadPlanner:
     """The planner described by a validated ``PlannerConfig`` for the leader problem
     ``leader`` (the horizon NLP, or our lead planner when ``leader.lead`` is set);

@@ -13,7 +13,7 @@ import logging
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -24,6 +24,9 @@ from stackguide.sim.config import WorldConfig
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.leader import DistanceField, LeaderGenerator, sample_valid_positions
 from stackguide.sim.world import World, heading_state
+
+if TYPE_CHECKING:
+    from stackguide.data.config import LeaderDataConfig
 
 log = logging.getLogger(__name__)
 
@@ -101,8 +104,9 @@ def generate_bytes(n: int, length: int) -> int:
     return 2 * 8 * n * (2 * 4 * (length + 1) + 2 * 2 * length)
 
 
-def _simulate(world, cost, n, length, rng, leader: LeaderGenerator, goal_fraction,
-              half_width, progress) -> dict[str, np.ndarray]:
+def _simulate(world: World, cost: FollowerCost, n: int, length: int, rng: np.random.Generator,
+              leader: LeaderGenerator, goal_fraction: float, half_width: float,
+              progress: bool) -> dict[str, np.ndarray]:
     pl = sample_valid_positions(world, n, rng)
     xl0 = heading_state(pl[:, 0], pl[:, 1], rng.uniform(-np.pi, np.pi, n))
     pf = sample_valid_positions(world, n, rng, centre=pl, half_width=half_width)
@@ -140,7 +144,7 @@ MAX_FILE_BYTES = 160 * MAX_TRANSITIONS + MAX_META_BYTES + (1 << 16)
 WHAT = "data file"
 
 
-def open_data_file(path: str | Path):
+def open_data_file(path: str | Path) -> BinaryIO:
     """The data file at ``path`` opened for reading, if it is a regular file within
     ``MAX_FILE_BYTES`` (``io.open_input``); else DataFileError naming it."""
     return open_input(path, MAX_FILE_BYTES, DataFileError, WHAT)
@@ -240,7 +244,7 @@ def check_meta(path: Path, meta: dict, n: int, length: int) -> World:
     dynamics check off, since every comparison with NaN is false). Raises DataFileError
     naming the file and the field.
     """
-    def bad(field: str, value, expected: str):
+    def bad(field: str, value: object, expected: str) -> DataFileError:
         return DataFileError(f"{path}: meta field {field}={value!r}: expected {expected}")
 
     for field, value in json_floats(meta):
@@ -286,7 +290,7 @@ def dt_of(data: Interactions) -> float:
     return float(world.get("dt", WorldConfig.dt)) if world is not None else World().dt
 
 
-def _is_int(value) -> bool:
+def _is_int(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
@@ -346,7 +350,7 @@ def split(data: Interactions, n: int, seed: int) -> tuple[np.ndarray, np.ndarray
     return np.sort(train), test
 
 
-def make_leader(world: World, cfg) -> LeaderGenerator:
+def make_leader(world: World, cfg: LeaderDataConfig) -> LeaderGenerator:
     """The leader generator described by a ``LeaderDataConfig``."""
     field = DistanceField.compute(world, cfg.field_spacing, cfg.field_clearance)
     return LeaderGenerator(world, field, cfg.lookahead, cfg.n_directions, cfg.turn_gain,

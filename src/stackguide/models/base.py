@@ -24,13 +24,16 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from stackguide.base.errors import ConfigError, ModelFileError
 from stackguide.base.io import atomic_dir, json_floats, read_input
 from stackguide.data.trajectories import Interactions
+
+if TYPE_CHECKING:
+    from stackguide.sim.backend import Sym
 
 log = logging.getLogger(__name__)
 
@@ -101,7 +104,7 @@ class FollowerModel(ABC):
     learner: ClassVar[str]
     header: ModelHeader | None = None  # set when loaded from a folder
 
-    def __init__(self, config: dict[str, Any]):
+    def __init__(self, config: dict[str, Any]) -> None:
         self.config = dict(config)
 
     # ------------------------------------------------------------------ training
@@ -144,7 +147,7 @@ class FollowerModel(ABC):
 
     # ------------------------------------------------------------------ planning (casadi)
     @abstractmethod
-    def step_sym(self, z, xl, ul):
+    def step_sym(self, z: Sym, xl: Sym, ul: Sym) -> Sym:
         """casadi: z (nz, 1), x^L (4, 1), u^L (2, 1) -> z' (nz, 1)."""
 
     def linear(self) -> LinearLift | None:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from stackguide.base.errors import ConfigError, require
 from stackguide.models.mlp import ACTIVATIONS
@@ -219,7 +219,12 @@ class NNConfig:
                 "learner.hidden", list(self.hidden))
 
 
-def from_dict(schema: type, config: dict[str, Any], learner: str, key: str = "learner"):
+# One of the learners' schemas: ``from_dict`` returns an instance of the one it is given.
+_Schema = TypeVar("_Schema", DMDConfig, EDMDcConfig, KoopmanConfig, NNConfig)
+
+
+def from_dict(schema: type[_Schema], config: dict[str, Any], learner: str,
+              key: str = "learner") -> _Schema:
     """A validated ``schema`` instance from a plain dict (defaults fill missing keys, the
     name defaults to ``learner``).
 
@@ -241,6 +246,6 @@ def from_dict(schema: type, config: dict[str, Any], learner: str, key: str = "le
     return obj
 
 
-def to_dict(cfg) -> dict[str, Any]:
+def to_dict(cfg: DMDConfig | EDMDcConfig | KoopmanConfig | NNConfig) -> dict[str, Any]:
     """A learner config as the plain dict stored in model.json."""
     return dataclasses.asdict(cfg)

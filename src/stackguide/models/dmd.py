@@ -8,11 +8,12 @@ It is the lifted model of ``stackguide.models.lifted`` with no observables beyon
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
 from stackguide.data.trajectories import Interactions
-from stackguide.models.base import FitResult
+from stackguide.models.base import FitResult, MetricLogger
 from stackguide.models.config import DMDConfig, from_dict, to_dict
 from stackguide.models.lifted import LiftedLinear
 
@@ -20,7 +21,7 @@ from stackguide.models.lifted import LiftedLinear
 class DMD(LiftedLinear):
     learner = "dmd"
 
-    def __init__(self, config):
+    def __init__(self, config: dict[str, Any]) -> None:
         self.cfg = from_dict(DMDConfig, config, self.learner)
         super().__init__(to_dict(self.cfg))
         self.theta = np.zeros((4, 10))  # [A B1 B2]
@@ -29,11 +30,11 @@ class DMD(LiftedLinear):
     def n_features(self) -> int:
         return 0
 
-    def features(self, xf):
+    def features(self, xf: np.ndarray) -> np.ndarray:
         return np.zeros((*np.shape(xf)[:-1], 0))
 
     def fit(self, train: Interactions, test: Interactions, seed: int, progress: bool = True,
-            log=None) -> FitResult:
+            log: MetricLogger | None = None) -> FitResult:
         start = time.perf_counter()
         self.fit_theta(train, self.cfg.gamma)
         seconds = time.perf_counter() - start
@@ -44,11 +45,11 @@ class DMD(LiftedLinear):
         """Mean over trajectories of the discounted squared one-step residuals."""
         return self.lifted_loss(data, self.cfg.gamma)
 
-    def tensors(self):
+    def tensors(self) -> dict[str, np.ndarray]:
         return {"theta": self.theta}
 
-    def expected_shapes(self):
+    def expected_shapes(self) -> dict[str, tuple[int, ...]]:
         return {"theta": (4, 10)}
 
-    def load_tensors(self, tensors):
+    def load_tensors(self, tensors: dict[str, np.ndarray]) -> None:
         self.theta = tensors["theta"]

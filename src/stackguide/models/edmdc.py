@@ -10,11 +10,12 @@ saved with the model. Theta minimises the paper's gamma-discounted lifted one-st
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
 from stackguide.data.trajectories import Interactions
-from stackguide.models.base import FitResult
+from stackguide.models.base import FitResult, MetricLogger
 from stackguide.models.config import EDMDcConfig, from_dict, to_dict
 from stackguide.models.lifted import N_INPUTS, LiftedLinear
 from stackguide.models.mlp import standardiser
@@ -23,7 +24,7 @@ from stackguide.models.mlp import standardiser
 class EDMDc(LiftedLinear):
     learner = "edmdc"
 
-    def __init__(self, config):
+    def __init__(self, config: dict[str, Any]) -> None:
         self.cfg = from_dict(EDMDcConfig, config, self.learner)
         super().__init__(to_dict(self.cfg))
         d = self.cfg.n_features
@@ -36,7 +37,7 @@ class EDMDc(LiftedLinear):
     def n_features(self) -> int:
         return self.cfg.n_features
 
-    def features(self, xf):
+    def features(self, xf: np.ndarray) -> np.ndarray:
         s = (np.asarray(xf, dtype=float) - self.mean) / self.scale
         if self.cfg.features == "rff":
             return np.sqrt(2.0 / self.n_features) * np.cos(s @ self.centres.T + self.phase)
@@ -44,7 +45,7 @@ class EDMDc(LiftedLinear):
         return np.exp(-np.maximum(sq, 0.0) / (2 * self.cfg.bandwidth**2))
 
     def fit(self, train: Interactions, test: Interactions, seed: int, progress: bool = True,
-            log=None) -> FitResult:
+            log: MetricLogger | None = None) -> FitResult:
         cfg = self.cfg
         start = time.perf_counter()
         rng = np.random.default_rng([seed, 3])
@@ -64,15 +65,15 @@ class EDMDc(LiftedLinear):
                          self.lifted_loss(test, cfg.gamma), seconds,
                          extras=self.diagnostics(train, test))
 
-    def tensors(self):
+    def tensors(self) -> dict[str, np.ndarray]:
         return {"theta": self.theta, "mean": self.mean, "scale": self.scale,
                 "centres": self.centres, "phase": self.phase}
 
-    def expected_shapes(self):
+    def expected_shapes(self) -> dict[str, tuple[int, ...]]:
         d = self.n_features
         return {"theta": (4 + d, 4 + d + N_INPUTS), "mean": (4,), "scale": (4,),
                 "centres": (d, 4), "phase": (d,)}
 
-    def load_tensors(self, tensors):
+    def load_tensors(self, tensors: dict[str, np.ndarray]) -> None:
         for name in ("theta", "mean", "scale", "centres", "phase"):
             setattr(self, name, tensors[name])

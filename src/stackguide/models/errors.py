@@ -17,7 +17,8 @@ from stackguide.models.base import FollowerModel
 HORIZONS = (1, 10, 30)
 
 
-def windows(data: Interactions, horizon: int):
+def windows(data: Interactions,
+            horizon: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """All K-step windows: xf0 (M, 4), xl (M, K, 4), ul (M, K, 2), truth (M, K, 4), with
     M = N (S - K + 1), ordered by trajectory then start."""
     s = data.length

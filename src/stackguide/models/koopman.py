@@ -20,6 +20,7 @@ Both report the collapse measures ``h_scale`` and ``h_nonaffine`` and the paper'
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,11 +31,14 @@ from stackguide.models.config import KoopmanConfig, from_dict, to_dict
 from stackguide.models.lifted import N_INPUTS, LiftedLinear
 from stackguide.models.mlp import MLP, standardiser
 
+if TYPE_CHECKING:
+    import torch
+
 
 class Koopman(LiftedLinear):
     learner = "koopman"
 
-    def __init__(self, config):
+    def __init__(self, config: dict[str, Any]) -> None:
         self.cfg = from_dict(KoopmanConfig, config, self.learner)
         super().__init__(to_dict(self.cfg))
         self.sizes = [4, *self.cfg.hidden, self.cfg.lift_dim]
@@ -47,7 +51,7 @@ class Koopman(LiftedLinear):
     def n_features(self) -> int:
         return self.cfg.lift_dim
 
-    def features(self, xf):
+    def features(self, xf: np.ndarray) -> np.ndarray:
         return self.h(xf)
 
     # ------------------------------------------------------------------ training
@@ -71,7 +75,7 @@ class Koopman(LiftedLinear):
         loss_of = self._rollout_loss if cfg.loss == "rollout" else self._lifted_loss
         tr, te = self._tensors(train, dtype), self._tensors(test, dtype)
 
-        def evaluate():
+        def evaluate() -> dict[str, float]:
             return {"test_loss": float(loss_of(params, te, None)),
                     "h_scale": float(self._h_rms(params, tr))}
 
@@ -87,7 +91,7 @@ class Koopman(LiftedLinear):
         return FitResult(train_loss, test_loss, seconds, curves.as_dict(),
                          self.diagnostics(train, test))
 
-    def _tensors(self, data: Interactions, dtype) -> dict:
+    def _tensors(self, data: Interactions, dtype: torch.dtype) -> dict:
         """Torch views of one data set.
 
         Lifted loss: states xf (N, S+1, 4) and inputs w = [x^L, u^L] (N, S, 6). Rollout loss:
@@ -121,16 +125,17 @@ class Koopman(LiftedLinear):
                 "discount": torch.as_tensor(self.cfg.gamma ** np.arange(hor))})
         return t
 
-    def _lift_t(self, params, x):
+    def _lift_t(self, params: list[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
         import torch
 
         return torch.cat([x, self.h.torch_forward(params[:-1], x)], dim=-1)
 
-    def _h_rms(self, params, t) -> float:
+    def _h_rms(self, params: list[torch.Tensor], t: dict) -> float:
         h = self.h.torch_forward(params[:-1], t["xf"])
         return float((h**2).mean().sqrt())
 
-    def _lifted_loss(self, params, t, idx):
+    def _lifted_loss(self, params: list[torch.Tensor], t: dict,
+                     idx: torch.Tensor | None) -> torch.Tensor:
         """mean_i sum_k gamma^k ||y_{k+1} - Theta [y_k; w_k]||^2 (/ nz with coord_mean), y
         from the true states."""
         import torch
@@ -141,7 +146,8 @@ class Koopman(LiftedLinear):
         sq = (res**2).mean(-1) if self.cfg.coord_mean else (res**2).sum(-1)
         return (sq @ t["discount"]).mean()
 
-    def _rollout_loss(self, params, t, idx):
+    def _rollout_loss(self, params: list[torch.Tensor], t: dict,
+                      idx: torch.Tensor | None) -> torch.Tensor:
         """Mean over windows of sum_{k=1}^L gamma^(k-1) ||x^F_{s+k} - C y_k||^2, where y runs
         open loop from y_0 = g(x^F_s): computed exactly from second moments, not by rolling
         out every window (see ``rollout_loss_from_moments``)."""
@@ -160,14 +166,14 @@ class Koopman(LiftedLinear):
         return total / count
 
     # ------------------------------------------------------------------ persistence
-    def tensors(self):
+    def tensors(self) -> dict[str, np.ndarray]:
         return {"theta": self.theta, **self.h.tensors("h")}
 
-    def expected_shapes(self):
+    def expected_shapes(self) -> dict[str, tuple[int, ...]]:
         nz = self.state_dim
         return {"theta": (nz, nz + N_INPUTS), **MLP.shapes(self.sizes, "h")}
 
-    def load_tensors(self, tensors):
+    def load_tensors(self, tensors: dict[str, np.ndarray]) -> None:
         self.theta = tensors["theta"]
         self.h = MLP.from_tensors(tensors, "h", len(self.sizes) - 1)
 
@@ -178,7 +184,7 @@ class KoopmanPaper(Koopman):
     learner = "koopman_paper"
 
 
-def _window_constants(win_w, win_x) -> dict:
+def _window_constants(win_w: torch.Tensor, win_x: torch.Tensor) -> dict:
     """Data-only second moments of windows: inputs (..., 6H), targets (..., 4H) ->
     Sww (6H, 6H), Sxw (4H, 6H), sxx (H,) = sum ||x_k||^2, and the window count m."""
     ww, xx = win_w.reshape(-1, win_w.shape[-1]), win_x.reshape(-1, win_x.shape[-1])
@@ -186,7 +192,9 @@ def _window_constants(win_w, win_x) -> dict:
         (0, 2)), "m": len(xx)}
 
 
-def rollout_loss_from_moments(theta, y0, win_w, win_x, const: dict, discount):
+def rollout_loss_from_moments(theta: torch.Tensor, y0: torch.Tensor, win_w: torch.Tensor,
+                              win_x: torch.Tensor, const: dict,
+                              discount: torch.Tensor) -> torch.Tensor:
     """The open-loop rollout loss of y' = A y + B w, x = y[:4], from second moments.
 
     theta (nz, nz+6) = [A B] (float64); y0 (M, nz) the lifted window starts; win_w (M, 6H)

@@ -12,12 +12,16 @@ closed-form discounted least squares for Theta are shared here.
 from __future__ import annotations
 
 from abc import abstractmethod
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from stackguide.data.trajectories import Interactions
 from stackguide.models.base import FollowerModel, LinearLift, discount_weights
+
+if TYPE_CHECKING:
+    from stackguide.sim.backend import Sym
 
 N_INPUTS = 6  # x^L (4) and u^L (2)
 PAPER_GAMMA = 0.9  # the discount of the lifted loss whose values the paper's Table 1 lists
@@ -46,10 +50,10 @@ class LiftedLinear(FollowerModel):
         xf = np.asarray(xf, dtype=float)
         return np.concatenate([xf, self.features(xf)], axis=-1)
 
-    def step(self, z, xl, ul):
+    def step(self, z: np.ndarray, xl: np.ndarray, ul: np.ndarray) -> np.ndarray:
         return np.concatenate([z, xl, ul], axis=-1) @ self.theta.T
 
-    def step_sym(self, z, xl, ul):
+    def step_sym(self, z: Sym, xl: Sym, ul: Sym) -> Sym:
         return ca.mtimes(ca.DM(self.theta), ca.vertcat(z, xl, ul))
 
     def linear(self) -> LinearLift:

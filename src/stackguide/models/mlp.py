@@ -12,8 +12,14 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import torch
+
+    from stackguide.sim.backend import Sym
 
 ACTIVATIONS = ("relu", "tanh")
 
@@ -78,7 +84,7 @@ class MLP:
                 a = np.maximum(a, 0.0) if self.activation == "relu" else np.tanh(a)
         return a
 
-    def sym(self, x):
+    def sym(self, x: Sym) -> Sym:
         """casadi: input column (n_in, 1) -> output column (n_out, 1)."""
         import casadi as ca
 
@@ -90,7 +96,7 @@ class MLP:
         return a
 
     # ------------------------------------------------------------------ torch
-    def torch_params(self, dtype) -> list:
+    def torch_params(self, dtype: torch.dtype) -> list:
         """Trainable torch copies [w0, b0, w1, b1, ...] (requires_grad)."""
         import torch
 
@@ -100,7 +106,7 @@ class MLP:
                     torch.tensor(b, dtype=dtype, requires_grad=True)]
         return out
 
-    def torch_forward(self, params: list, x):
+    def torch_forward(self, params: list, x: torch.Tensor) -> torch.Tensor:
         """torch: inputs (..., n_in) -> outputs (..., n_out) with the given trainable params."""
         import torch
 

@@ -11,6 +11,7 @@ casadi, and ``linear()`` is None.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,11 +21,16 @@ from stackguide.models.base import FitResult, FollowerModel, MetricLogger, trans
 from stackguide.models.config import NNConfig, from_dict, to_dict
 from stackguide.models.mlp import MLP, standardiser
 
+if TYPE_CHECKING:
+    import torch
+
+    from stackguide.sim.backend import Sym
+
 
 class NN(FollowerModel):
     learner = "nn"
 
-    def __init__(self, config):
+    def __init__(self, config: dict[str, Any]) -> None:
         self.cfg = from_dict(NNConfig, config, self.learner)
         super().__init__(to_dict(self.cfg))
         self.sizes = [10, *self.cfg.hidden, 4]
@@ -36,14 +42,14 @@ class NN(FollowerModel):
     def state_dim(self) -> int:
         return 4
 
-    def lift(self, xf):
+    def lift(self, xf: np.ndarray) -> np.ndarray:
         return np.asarray(xf, dtype=float)
 
-    def step(self, z, xl, ul):
+    def step(self, z: np.ndarray, xl: np.ndarray, ul: np.ndarray) -> np.ndarray:
         base = z if self.cfg.residual else 0.0
         return base + self.out_mean + self.out_scale * self.net(np.concatenate([z, xl, ul], -1))
 
-    def step_sym(self, z, xl, ul):
+    def step_sym(self, z: Sym, xl: Sym, ul: Sym) -> Sym:
         import casadi as ca
 
         out = ca.DM(self.out_mean) + ca.DM(self.out_scale) * self.net.sym(ca.vertcat(z, xl, ul))
@@ -67,7 +73,7 @@ class NN(FollowerModel):
         params = self.net.torch_params(dtype)
         tr, te = self._tensors(train, dtype), self._tensors(test, dtype)
 
-        def evaluate():
+        def evaluate() -> dict[str, float]:
             return {"test_loss": float(self._loss(params, te, None))}
 
         curves = optim.run(params, lambda idx: self._loss(params, tr, idx), len(inputs),
@@ -79,7 +85,7 @@ class NN(FollowerModel):
             train_loss = float(self._loss(params, tr, None))
         return FitResult(train_loss, curves.evals["test_loss"][-1], seconds, curves.as_dict())
 
-    def _tensors(self, data: Interactions, dtype) -> dict:
+    def _tensors(self, data: Interactions, dtype: torch.dtype) -> dict:
         """Torch arrays of all transitions: inputs (M, 10), x^F (M, 4), x^F' (M, 4)."""
         import torch
 
@@ -89,7 +95,8 @@ class NN(FollowerModel):
                 "mean": torch.as_tensor(self.out_mean, dtype=dtype),
                 "scale": torch.as_tensor(self.out_scale, dtype=dtype)}
 
-    def _loss(self, params, t, idx):
+    def _loss(self, params: list[torch.Tensor], t: dict,
+              idx: torch.Tensor | None) -> torch.Tensor:
         """Mean over transitions of ||x^F' - f(x^F, x^L, u^L)||^2."""
         inp, xf, nxt = (t["inp"], t["xf"], t["next"]) if idx is None else (
             t["inp"][idx], t["xf"][idx], t["next"][idx])
@@ -99,13 +106,13 @@ class NN(FollowerModel):
         return ((pred - nxt) ** 2).sum(-1).mean()
 
     # ------------------------------------------------------------------ persistence
-    def tensors(self):
+    def tensors(self) -> dict[str, np.ndarray]:
         return {"out_mean": self.out_mean, "out_scale": self.out_scale,
                 **self.net.tensors("net")}
 
-    def expected_shapes(self):
+    def expected_shapes(self) -> dict[str, tuple[int, ...]]:
         return {"out_mean": (4,), "out_scale": (4,), **MLP.shapes(self.sizes, "net")}
 
-    def load_tensors(self, tensors):
+    def load_tensors(self, tensors: dict[str, np.ndarray]) -> None:
         self.out_mean, self.out_scale = tensors["out_mean"], tensors["out_scale"]
         self.net = MLP.from_tensors(tensors, "net", len(self.sizes) - 1, self.cfg.activation)

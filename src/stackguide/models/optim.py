@@ -14,12 +14,16 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from stackguide.models.base import MetricLogger
 from stackguide.models.config import LBFGS_HISTORY, LBFGS_ITERATIONS, OptimConfig
+
+if TYPE_CHECKING:
+    import torch
 
 LBFGS_BACKOFF = 10.0  # learning-rate divisor after a step that met a non-finite loss
 log = logging.getLogger(__name__)
@@ -95,7 +99,7 @@ def run(params: list, batch_loss: Callable[[np.ndarray | None], object], n_items
     return curves
 
 
-def _optimizer(params, cfg: OptimConfig):
+def _optimizer(params: list[torch.Tensor], cfg: OptimConfig) -> torch.optim.Optimizer:
     import torch
 
     if cfg.optimizer == "adam":
@@ -116,7 +120,8 @@ class _TrialNotFinite(Exception):
     """An L-BFGS line-search trial point gave a non-finite loss."""
 
 
-def _step(opt, loss_fn, cfg: OptimConfig, epoch: int, desc: str) -> float:
+def _step(opt: torch.optim.Optimizer, loss_fn: Callable[[], torch.Tensor], cfg: OptimConfig,
+          epoch: int, desc: str) -> float:
     """One optimiser step on loss_fn(); returns the loss before the step.
 
     A non-finite loss at the current parameters raises TrainingDiverged. For L-BFGS, a
@@ -127,7 +132,7 @@ def _step(opt, loss_fn, cfg: OptimConfig, epoch: int, desc: str) -> float:
     seen: list[float] = []
     params = opt.param_groups[0]["params"]
 
-    def closure():
+    def closure() -> torch.Tensor:
         opt.zero_grad(set_to_none=True)
         loss = loss_fn()
         value = float(loss.detach())

@@ -17,7 +17,7 @@ import typing
 import warnings
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, TypeVar
 
 import hydra
 import yaml
@@ -47,6 +47,14 @@ log = logging.getLogger("stackguide")
 warnings.filterwarnings("ignore", category=UserWarning,
                         message=r"\s*'hydra/launcher/joblib' is validated against ConfigStore")
 
+
+class _Validates(Protocol):
+    def validate(self) -> None: ...
+
+
+# a stage's config schema (a dataclass with ``validate()``); ``to_validated`` returns one
+_Schema = TypeVar("_Schema", bound=_Validates)
+
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # as a shell reports SIGINT; SIGTERM gives 143
 EXIT_TERMINATED = 143
@@ -56,7 +64,7 @@ EXIT_TERMINATED = 143
 USER_ERRORS = (ConfigError, StageError, OutputError, DataFileError, SplitError, ModelFileError)
 
 
-def stage_main(name: str, schema: type, task: Callable[[Any], Any],
+def stage_main(name: str, schema: type[_Schema], task: Callable[[_Schema], Any],
                config: str | None = None) -> Callable[[], Any]:
     """Entry point running ``task(validated_config)`` for the primary config ``conf/<config>.yaml``
     (``config`` defaults to ``name``; Hydra's ``--config-name`` chooses another).
@@ -113,7 +121,7 @@ def fail(stage: str, err: BaseException) -> None:
     sys.exit(EXIT_BAD_INPUT)
 
 
-def to_validated(cfg: DictConfig, schema: type) -> Any:
+def to_validated(cfg: DictConfig, schema: type[_Schema]) -> _Schema:
     """DictConfig -> validated schema instance (raises ConfigError).
 
     Interpolations are resolved here (``${oc.env:UNSET}`` or ``out=${out}`` fail with the key),

@@ -20,7 +20,7 @@ import time
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from hydra.core.config_store import ConfigStore
@@ -31,6 +31,11 @@ from stackguide.base.errors import ConfigError, require, require_memory
 from stackguide.base.io import check_output_dir
 from stackguide.models.base import STAGE
 from stackguide.models.config import DMDConfig, EDMDcConfig, KoopmanConfig, NNConfig, to_dict
+
+if TYPE_CHECKING:
+    from omegaconf import DictConfig
+
+    from stackguide.data.trajectories import Interactions
 
 log = logging.getLogger(__name__)
 
@@ -184,7 +189,7 @@ def run(cfg: TrainConfig) -> dict[str, float]:
     return metrics
 
 
-def log_data_input(path: str, data: Any, digest: str) -> None:
+def log_data_input(path: str, data: Interactions, digest: str) -> None:
     """Log the data file as the active run's training dataset: its file name, md5 digest, the
     arrays' shapes (schema and profile), and tags N (trajectories) and S (steps)."""
     import warnings
@@ -205,7 +210,7 @@ class BatchLogger:
 
     LIMIT = 1000  # MLflow's maximum metrics per log_batch call
 
-    def __init__(self, run_id: str):
+    def __init__(self, run_id: str) -> None:
         self.run_id = run_id
         self.buffer: list = []
 
@@ -274,7 +279,7 @@ class ParentRunCallback(Callback):
         self.exp_id: str | None = None
         self.status = "FAILED"  # unless the sweep ends or is interrupted
 
-    def on_multirun_start(self, config, **kwargs) -> None:
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         import mlflow
 
         from stackguide.pipeline.tracking import CELL_TAG, experiment_id, kill_stale_runs, run_tags
@@ -290,7 +295,7 @@ class ParentRunCallback(Callback):
         os.environ[PARENT_ENV] = self.run_id  # inherited by joblib's worker processes
         atexit.register(self._end)
 
-    def on_multirun_end(self, config, **kwargs) -> None:
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         self.status = "FINISHED"
         self._end()
 

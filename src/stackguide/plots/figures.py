@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from matplotlib.figure import Figure
 
 from stackguide.sim.world import World
 
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
 
-def draw_world(ax, world: World, resolution: int = 500) -> None:
+
+def draw_world(ax: Axes, world: World, resolution: int = 500) -> None:
     """Obstacles (filled: the shapes, dashed: their margin), the box and the target on ax."""
     g = np.linspace(0.0, 10.0, resolution)
     xx, yy = np.meshgrid(g, g)
@@ -26,7 +31,7 @@ def draw_world(ax, world: World, resolution: int = 500) -> None:
     ax.set_aspect("equal")
 
 
-def draw_paths(ax, xl: np.ndarray, xf: np.ndarray, legend: bool = True) -> None:
+def draw_paths(ax: Axes, xl: np.ndarray, xf: np.ndarray, legend: bool = True) -> None:
     """The leader's and the follower's paths, xl and xf (K+1, 4), with start markers."""
     for x, colour, name in ((xl, "tab:blue", "leader"), (xf, "tab:red", "follower")):
         ok = np.isfinite(x).all(axis=1)

@@ -62,7 +62,7 @@ class Document:
     title: str
     blocks: list = field(default_factory=list)
 
-    def add(self, *blocks) -> Document:
+    def add(self, *blocks: Heading | Paragraph | Bullets | Table | Figure | Code) -> Document:
         self.blocks.extend(blocks)
         return self
 

@@ -15,9 +15,10 @@ import itertools
 import json
 import math
 import re
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -31,6 +32,9 @@ from stackguide.report import claims as cl
 from stackguide.report.document import Bullets, Code, Document, Heading, Paragraph, Table
 from stackguide.report.document import Figure as FigureBlock
 from stackguide.sim.config import WorldConfig
+
+if TYPE_CHECKING:
+    from stackguide.sim.world import World
 
 LEARNERS = ("koopman", "nn", "dmd", "edmdc")
 PAPER_RS, GEODESIC_RS = "random_starts", "random_starts_geodesic"
@@ -113,22 +117,22 @@ def percent(x: float) -> str:
     return "-" if x is None or math.isnan(x) else f"{100 * x:.0f}%"
 
 
-def values(xs) -> str:
+def values(xs: Iterable[float]) -> str:
     """A list of settings as written in the configs: [0.7, 1.3]."""
     return "[" + ", ".join(f"{x:g}" for x in xs) + "]"
 
 
-def seeds_text(seeds) -> str:
+def seeds_text(seeds: Sequence[int]) -> str:
     """'seed 1', 'seeds 1 and 2'."""
     return f"seed{'s' if len(seeds) > 1 else ''} {words(seeds)}"
 
 
-def diag(xs) -> str:
+def diag(xs: Iterable[float]) -> str:
     """A diagonal weight as written in the text: diag(2, 1)."""
     return "diag(" + ", ".join(f"{x:g}" for x in xs) + ")"
 
 
-def words(xs) -> str:
+def words(xs: Iterable[object]) -> str:
     """'a', 'a and b', 'a, b and c'."""
     xs = [str(x) for x in xs]
     return " and ".join(xs) if len(xs) <= 2 else ", ".join(xs[:-1]) + " and " + xs[-1]
@@ -314,14 +318,14 @@ def success_radii(summary: pd.DataFrame) -> list[str]:
             if c.startswith("success_rate_r")]
 
 
-def _rate(r) -> dict:
+def _rate(r: dict) -> dict:
     """successes, runs, rate and its Wilson 95% interval of a summary cell (a mapping)."""
     return {"successes": int(r["successes"]), "runs": int(r["runs"]),
             "rate": float(r["success_rate"]), "lo": float(r["success_lo"]),
             "hi": float(r["success_hi"])}
 
 
-def _rate_cell(r) -> str:
+def _rate_cell(r: dict) -> str:
     return (f"{int(r['successes'])}/{int(r['runs'])} ({percent(r['success_rate'])}) "
             f"{pct(r['success_lo'], r['success_hi'])}")
 
@@ -398,7 +402,8 @@ def fig_error_by_step(steps: pd.DataFrame, n: int) -> Figure:
     return fig
 
 
-def fig_planning(guide: dict, planners: list[str], start: str, leader_r) -> Figure:
+def fig_planning(guide: dict, planners: list[str], start: str,
+                 leader_r: Sequence[float]) -> Figure:
     """Fig. 5: planning time per step (a) and cumulative control cost (b) from one start."""
     fig = Figure(figsize=(10, 3.6), layout="constrained")
     ax_t, ax_c = fig.subplots(1, 2)
@@ -418,7 +423,7 @@ def fig_planning(guide: dict, planners: list[str], start: str, leader_r) -> Figu
     return fig
 
 
-def fig_random_outcomes(world, results: pd.DataFrame, trajectories: dict, planner: str,
+def fig_random_outcomes(world: World, results: pd.DataFrame, trajectories: dict, planner: str,
                         seed: int, problem: str = "") -> Figure:
     """Follower start positions of a random-start study, coloured by the run's outcome
     (``planner`` with the models of ``seed``; ``problem`` names the leader problem)."""
@@ -475,7 +480,8 @@ def claims(inp: Inputs, cfg: ReportConfig, n_max: int) -> list[cl.Claim]:
 
 
 # ---------------------------------------------------------------------------- the lead section
-def lead_section(inp: Inputs, cfg: ReportConfig, save, world) -> tuple[list, dict]:
+def lead_section(inp: Inputs, cfg: ReportConfig, save: Callable[[Figure, str], str],
+                 world: World) -> tuple[list, dict]:
     """Our lead planner against the paper's problem: blocks and numbers (the headline)."""
     lead, paper = inp.guide["lead"], inp.guide["paper"]
     st = inp.studies
@@ -983,7 +989,7 @@ def _planning_table(runs: dict, planners: list[str], starts: list[str]) -> Table
                  rows, caption=f"Planning time per step over starts {words(starts)}")
 
 
-def _cell(v) -> str:
+def _cell(v: object) -> str:
     return num(v) if isinstance(v, float) else str(v)
 
 

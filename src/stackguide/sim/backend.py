@@ -11,9 +11,15 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import casadi as ca
 import numpy as np
+
+# A casadi expression of the ``*_sym`` functions (the planners build SX; MX works alike).
+Sym: TypeAlias = ca.SX | ca.MX
+# A vector or component of a formula written once: a numpy array or a casadi expression.
+Value: TypeAlias = np.ndarray | ca.SX | ca.MX
 
 
 @dataclass(frozen=True)

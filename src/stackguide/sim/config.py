@@ -5,7 +5,9 @@ failure raises ``ConfigError`` naming the full key, the value and what was expec
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -13,8 +15,11 @@ from stackguide.base.errors import require
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import Obstacle, World, paper_obstacles
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
-def pair(key: str, value, positive: bool = False) -> tuple[float, float]:
+
+def pair(key: str, value: Sequence[float], positive: bool = False) -> tuple[float, float]:
     """The 2-list ``value`` of config key ``key`` as a tuple of finite floats."""
     require(len(value) == 2, key, list(value), "a list of 2 numbers")
     out = (float(value[0]), float(value[1]))
@@ -73,7 +78,7 @@ class WorldConfig:
         return world
 
 
-def check_valid_position(world: World, p, key: str) -> None:
+def check_valid_position(world: World, p: ArrayLike, key: str) -> None:
     """ConfigError naming ``key`` unless position p (2,) is in the box and collision-free."""
     p = np.asarray(p, dtype=float)
     require(bool(world.in_box(p)), key, p.tolist(),

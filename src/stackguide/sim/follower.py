@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stackguide.sim.backend import CASADI, NUMPY, Backend
+from stackguide.sim.backend import CASADI, NUMPY, Backend, Sym, Value
 from stackguide.sim.world import World, unicycle
 
 # Candidates that lie on a constraint boundary are moved this far (in v units, relative) into the
@@ -55,12 +55,12 @@ class FollowerCost:
         b = NUMPY
         return self.formula(world, b.split(xf), b.split(xl_next), b.split(u), b)
 
-    def evaluate_sym(self, world: World, xf, xl_next, u):
+    def evaluate_sym(self, world: World, xf: Sym, xl_next: Sym, u: Sym) -> Sym:
         """The same in casadi: xf (4, 1), xl_next (4, 1), u (2, 1) -> scalar."""
         b = CASADI
         return self.formula(world, b.split(xf), b.split(xl_next), b.split(u), b)
 
-    def formula(self, world: World, xf: list, xl_next: list, u: list, b: Backend):
+    def formula(self, world: World, xf: list, xl_next: list, u: list, b: Backend) -> Value:
         """J^F on vector components (``sim.backend``), for numpy and casadi alike."""
         px, py, c, s = unicycle(xf, u, world.dt, b)
         (q1x, q1y), (q2x, q2y), (rv, rw) = self.q_leader, self.q_target, self.r
@@ -93,7 +93,8 @@ def best_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None
     return u, feasible
 
 
-def _best_speed(xf, xl_next, cost: FollowerCost, world: World):
+def _best_speed(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost,
+                world: World) -> tuple[np.ndarray, np.ndarray]:
     """Exact minimiser of the v-part over the valid speeds. -> v (B,), feasible (B,)."""
     p, e = xf[:, :2], world.dt * xf[:, 2:]  # p' = p + v e
     q1, q2 = np.asarray(cost.q_leader), np.asarray(cost.q_target)
@@ -127,7 +128,8 @@ def _backoff(m: int) -> np.ndarray:
     return side
 
 
-def _best_turn(xf, xl_next, cost: FollowerCost, world: World) -> np.ndarray:
+def _best_turn(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost,
+               world: World) -> np.ndarray:
     """Exact minimiser of f(w) = Q3 (alpha cos(w dt) + beta sin(w dt)) + R_w w^2. -> w (B,)."""
     d, dl = xf[:, 2:], xl_next[:, 2:]
     alpha = (dl * d).sum(-1)  # dL' . d
@@ -159,14 +161,16 @@ class _TurnCost:
     rw: float
     dt: float
 
-    def f_df(self, w, alpha, beta) -> tuple[np.ndarray, np.ndarray]:
+    def f_df(self, w: np.ndarray, alpha: np.ndarray,
+             beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """f(w) and f'(w), sharing cos(w dt) and sin(w dt)."""
         phase = w * self.dt
         c, s = np.cos(phase), np.sin(phase)
         f = self.q3 * (alpha * c + beta * s) + self.rw * w * w
         return f, self.q3 * self.dt * (beta * c - alpha * s) + 2.0 * self.rw * w
 
-    def inflection_points(self, alpha, beta, w_lo: float, w_hi: float) -> np.ndarray:
+    def inflection_points(self, alpha: np.ndarray, beta: np.ndarray, w_lo: float,
+                          w_hi: float) -> np.ndarray:
         """Sorted [w_lo, zeros of f'' inside (w_lo, w_hi) ..., w_hi], padded with w_hi: (B, P + 1).
 
         f''(w) = 2 rw - q3 dt^2 rho cos(w dt - psi), (rho, psi) the polar form of (alpha, beta),
@@ -191,7 +195,9 @@ class _TurnCost:
         ends = np.ones((len(w), 1))
         return np.sort(np.concatenate([w_lo * ends, w, w_hi * ends], axis=1), axis=1)
 
-    def stationary_points(self, lo, hi, rising, alpha, beta, max_iter: int = 100) -> np.ndarray:
+    def stationary_points(self, lo: np.ndarray, hi: np.ndarray, rising: np.ndarray,
+                          alpha: np.ndarray, beta: np.ndarray,
+                          max_iter: int = 100) -> np.ndarray:
         """The root of f' in each bracket [lo, hi] where f' is monotone and changes sign.
 
         All inputs (K,); ``rising``: f'(lo) < 0. Safeguarded Newton, a Newton step when it

@@ -10,6 +10,7 @@ the heading (``World.max_free_step``), so each straight Euler step stays in the 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -17,6 +18,9 @@ from scipy.sparse.csgraph import dijkstra
 
 from stackguide.base.errors import StageError
 from stackguide.sim.world import World
+
+if TYPE_CHECKING:
+    import casadi as ca
 
 # Grid offsets of the 16-neighbourhood: the 8 king moves and the 8 knight moves; the knight moves
 # make the grid distance far closer to Euclidean than 8-connectivity alone.
@@ -90,7 +94,7 @@ class DistanceField:
                                                      return_indices=True)
         return np.where(blocked, self.values[i, j] + gap * self.spacing, self.values)
 
-    def smooth_sym(self):
+    def smooth_sym(self) -> ca.Function:
         """casadi Function p (2, 1) -> (1, 1): the cubic B-spline through ``filled()``, twice
         continuously differentiable, for gradient-based planners."""
         import casadi as ca

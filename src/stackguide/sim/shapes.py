@@ -28,7 +28,7 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from stackguide.sim.backend import CASADI, NUMPY, Backend
+from stackguide.sim.backend import CASADI, NUMPY, Backend, Sym, Value
 from stackguide.sim.world import Obstacle, World
 
 Side = Literal["outer", "inner"]
@@ -49,14 +49,15 @@ def smooth_clearance(world: World, p: np.ndarray, order: int, side: Side) -> np.
                      for ob in world.obstacles], -1)
 
 
-def smooth_clearance_sym(world: World, p, order: int, side: Side):
+def smooth_clearance_sym(world: World, p: Sym, order: int, side: Side) -> Sym:
     """The same in casadi: p (2, 1) -> (M, 1)."""
     _check(order, side)
     return ca.vertcat(*[_clearance(p[0], p[1], ob, world.margin, order, side, CASADI)
                         for ob in world.obstacles])
 
 
-def _clearance(px, py, ob: Obstacle, margin: float, order: int, side: str, b: Backend):
+def _clearance(px: Value, py: Value, ob: Obstacle, margin: float, order: int, side: str,
+               b: Backend) -> Value:
     """One expression for numpy arrays and casadi symbols alike (only + - * / ** and b.sqrt)."""
     z1 = (px - ob.centre[0]) / ob.scale[0]
     z2 = (py - ob.centre[1]) / ob.scale[1]

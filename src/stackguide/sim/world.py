@@ -20,12 +20,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import casadi as ca
 import numpy as np
 
-from stackguide.sim.backend import CASADI, NUMPY, Backend
+from stackguide.sim.backend import CASADI, NUMPY, Backend, Sym, Value
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 Norm = Literal["l1", "l2", "linf"]
 
@@ -39,7 +42,7 @@ class Obstacle:
     norm: Norm
     scale: tuple[float, float] = (1.0, 1.0)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.norm not in ("l1", "l2", "linf"):
             raise ValueError(f"obstacle norm must be one of l1, l2, linf, got {self.norm!r}")
         if self.radius <= 0 or min(self.scale) <= 0:
@@ -159,17 +162,17 @@ class World:
         return t
 
     # ------------------------------------------------------------------ casadi, symbolic
-    def step_sym(self, x, u):
+    def step_sym(self, x: Sym, u: Sym) -> Sym:
         """Symbolic Euler step: x (4, 1), u (2, 1) casadi expressions -> (4, 1)."""
         return CASADI.stack(unicycle(CASADI.split(x), CASADI.split(u), self.dt, CASADI))
 
-    def clearance_sym(self, p):
+    def clearance_sym(self, p: Sym) -> Sym:
         """Exact (non-smooth) symbolic clearance of a position p (2, 1): (M, 1)."""
         return ca.vertcat(*[obstacle_clearance(p[0], p[1], ob, self.margin, CASADI)
                             for ob in self.obstacles])
 
 
-def heading_state(px, py, theta) -> np.ndarray:
+def heading_state(px: ArrayLike, py: ArrayLike, theta: ArrayLike) -> np.ndarray:
     """[px, py, th] (angles in radians) -> the 4-D state [px, py, cos th, sin th]."""
     px, py, theta = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (px, py, theta)))
     return np.stack([px, py, np.cos(theta), np.sin(theta)], axis=-1)
@@ -191,7 +194,7 @@ def unicycle(x: list, u: list, dt: float, b: Backend) -> list:
 
 
 # ---------------------------------------------------------------------- per-obstacle geometry
-def scaled_norm(px, py, ob: Obstacle, b: Backend):
+def scaled_norm(px: Value, py: Value, ob: Obstacle, b: Backend) -> Value:
     """||diag(1/scale)(p - centre)||_norm for coordinates px, py (arrays of one shape, or
     casadi scalars).
 
@@ -207,7 +210,7 @@ def scaled_norm(px, py, ob: Obstacle, b: Backend):
     return zx + zy if ob.norm == "l1" else b.maximum(zx, zy)
 
 
-def obstacle_clearance(px, py, ob: Obstacle, margin: float, b: Backend):
+def obstacle_clearance(px: Value, py: Value, ob: Obstacle, margin: float, b: Backend) -> Value:
     """Exact clearance of positions px, py to one obstacle, margin included (shape of px)."""
     return scaled_norm(px, py, ob, b) - (ob.radius + margin)
 
@@ -226,7 +229,7 @@ class _RayGeometry:
     (four half-planes each). Built once per world; each obstacle's interval is computed with
     the same elementwise arithmetic as it would be alone."""
 
-    def __init__(self, obstacles: tuple[Obstacle, ...], margin: float):
+    def __init__(self, obstacles: tuple[Obstacle, ...], margin: float) -> None:
         round_ = [j for j, ob in enumerate(obstacles) if ob.norm == "l2"]
         faceted = [j for j, ob in enumerate(obstacles) if ob.norm != "l2"]
         m = len(obstacles)
@@ -254,7 +257,7 @@ class _RayGeometry:
             lo_rows, hi_rows = self.faceted_rows
             out[lo_rows], out[hi_rows] = self._faceted(p.T, d.T)
 
-    def _round(self, p, d):
+    def _round(self, p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """p, d: (B, 2) -> lo, hi (K, B)."""
         k = len(self.round_centre)
         z0 = ((p - self.round_centre) / self.round_scale).reshape(-1, 2)  # (K B, 2)
@@ -268,7 +271,7 @@ class _RayGeometry:
         empty = (disc <= 0.0) | (a == 0.0)
         return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
 
-    def _faceted(self, p_t, d_t):
+    def _faceted(self, p_t: np.ndarray, d_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """p_t, d_t: (2, B) -> lo, hi (K, B)."""
         z0 = (p_t - self.faceted_centre) / self.faceted_scale  # (K, 2, B)
         e = d_t / self.faceted_scale
