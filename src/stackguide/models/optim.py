@@ -46,7 +46,8 @@ class Curves:
                                                                self.eval_epochs], **self.evals}
 
 
-def run(params: list, batch_loss: Callable[[np.ndarray | None], object], n_items: int,
+def run(params: list[torch.Tensor], batch_loss: Callable[[torch.Tensor | None], torch.Tensor],
+        n_items: int,
         cfg: OptimConfig, rng: np.random.Generator, evaluate: Callable[[], dict[str, float]],
         log: MetricLogger | None = None, progress: bool = True, desc: str = "train") -> Curves:
     """Minimise ``batch_loss`` over ``params`` (torch tensors with requires_grad).
