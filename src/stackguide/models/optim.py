@@ -47,9 +47,9 @@ class Curves:
 
 
 def run(params: list[torch.Tensor], batch_loss: Callable[[torch.Tensor | None], torch.Tensor],
-        n_items: int,
-        cfg: OptimConfig, rng: np.random.Generator, evaluate: Callable[[], dict[str, float]],
-        log: MetricLogger | None = None, progress: bool = True, desc: str = "train") -> Curves:
+        n_items: int, cfg: OptimConfig, rng: np.random.Generator,
+        evaluate: Callable[[], dict[str, float]], log: MetricLogger | None = None,
+        progress: bool = True, desc: str = "train") -> Curves:
     """Minimise ``batch_loss`` over ``params`` (torch tensors with requires_grad).
 
     ``batch_loss(idx)`` returns the scalar loss (a torch tensor) of the items ``idx`` (a torch
