@@ -63,9 +63,16 @@ def _json(path: Path) -> dict:
     return data
 
 
-def _number(value: object, where: str) -> float:
+def _finite_field(path: Path, node: object, where: str, key: str) -> float:
+    """``node[key]`` as a finite float; StageError naming the file and the field
+    ``<where>.<key>`` when ``node`` is not a mapping holding it, or the value is no finite
+    number."""
+    field_name = f"{path}: field {where}.{key}"
+    if not isinstance(node, dict) or key not in node:
+        raise StageError(f"{field_name} is missing")
+    value = node[key]
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise StageError(f"{where}: expected a finite number, got {value!r}")
+        raise StageError(f"{field_name}: expected a finite number, got {value!r}")
     return float(value)
 
 
@@ -81,11 +88,8 @@ def prediction_errors(path: Path) -> dict[str, float]:
         except ValueError:
             raise StageError(f"{path}: field {learner}: sizes must be named n<N>, got "
                              f"{sorted(sizes)}") from None
-        cell = sizes[largest]
-        if not isinstance(cell, dict) or "pos_10_mean" not in cell:
-            raise StageError(f"{path}: field {learner}.{largest}.pos_10_mean is missing")
-        out[learner] = _number(cell["pos_10_mean"], f"{path}: field "
-                               f"{learner}.{largest}.pos_10_mean")
+        out[learner] = _finite_field(path, sizes[largest], f"{learner}.{largest}",
+                                     "pos_10_mean")
     return out
 
 
@@ -93,10 +97,7 @@ def ablation_errors(path: Path) -> dict[str, float]:
     """learner -> err_pos_10_mean of the ablation stage's ablation.json."""
     out = {}
     for learner, row in _json(path).items():
-        if not isinstance(row, dict) or "err_pos_10_mean" not in row:
-            raise StageError(f"{path}: field {learner}.err_pos_10_mean is missing")
-        out[learner] = _number(row["err_pos_10_mean"], f"{path}: field "
-                               f"{learner}.err_pos_10_mean")
+        out[learner] = _finite_field(path, row, learner, "err_pos_10_mean")
     return out
 
 
