@@ -71,12 +71,13 @@ def pytest_collection_modifyitems(config, items):
     whole on one worker, in this order): the end-to-end module, then the modules with slow
     stage runs, then the rest, each group in its collected order."""
 
+    by_module: dict = {}
+    for item in items:
+        by_module.setdefault(item.module, []).append(item)
+
     def rank(item) -> int:
         if item.module.__name__ == "test_e2e":
             return 0
         return 1 if any(i.get_closest_marker("slow") for i in by_module[item.module]) else 2
 
-    by_module: dict = {}
-    for item in items:
-        by_module.setdefault(item.module, []).append(item)
     items.sort(key=rank)

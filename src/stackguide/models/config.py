@@ -175,8 +175,8 @@ class KoopmanConfig:
         self.optim.validate(f"{key}.optim")
 
     def memory_bytes(self, trajectories: int, steps: int) -> tuple[float, str, Any]:
-        """(peak bytes of training, the key that sets them): the lift h over every state of
-        a batch of trajectories, and the lifted states of its rollouts."""
+        """(peak bytes of training, the keys that set them and their values): the lift h over
+        every state of a batch of trajectories, and the lifted states of its rollouts."""
         batch = min(self.optim.batch_size or trajectories, trajectories)
         rows = batch * (steps + 1)
         widths = [STATE, *self.hidden, self.lift_dim]
@@ -210,8 +210,8 @@ class NNConfig:
         self.optim.validate(f"{key}.optim")
 
     def memory_bytes(self, trajectories: int, steps: int) -> tuple[float, str, Any]:
-        """(peak bytes of training, the key that sets them): the MLP on a batch of
-        transitions."""
+        """(peak bytes of training, the key that sets them and its value): the MLP on a batch
+        of transitions."""
         transitions = trajectories * steps
         rows = min(self.optim.batch_size or transitions, transitions)
         widths = [STATE + INPUTS, *self.hidden, STATE]

@@ -182,10 +182,14 @@ class ConfigSearch:
             return CONF_DIR
         return Path(os.path.normpath(Path(__file__).resolve().parent / self.config_path))
 
+    def extra(self) -> Path | None:
+        """The ``--config-dir`` folder, absolute (as Hydra makes it), or None."""
+        return Path(os.path.abspath(self.config_dir)) if self.config_dir else None
+
     def folders(self) -> list[Path]:
         """The folders searched, first first (Hydra's own configs aside)."""
-        extra = [Path(os.path.abspath(self.config_dir))] if self.config_dir else []
-        return [*extra, self.primary()]
+        extra = self.extra()
+        return [self.primary()] if extra is None else [extra, self.primary()]
 
 
 class CommandLine(typing.NamedTuple):
@@ -226,14 +230,14 @@ def _hydra_context(search: ConfigSearch = ConfigSearch()) -> Iterator[Any]:
     from hydra.core.config_search_path import SearchPathQuery
     from hydra.core.global_hydra import GlobalHydra
 
-    folders = search.folders()
-    if search.config_dir and not folders[0].is_dir():
-        raise ConfigError(f"--config-dir={search.config_dir}: no such folder {folders[0]}")
-    if not folders[-1].is_dir():
-        raise ConfigError(f"--config-path={search.config_path}: no such folder {folders[-1]}")
-    path = create_config_search_path(str(folders[-1]))
-    if search.config_dir:
-        path.prepend(provider="command-line", path=f"file://{folders[0]}",
+    extra, primary = search.extra(), search.primary()
+    if extra is not None and not extra.is_dir():
+        raise ConfigError(f"--config-dir={search.config_dir}: no such folder {extra}")
+    if not primary.is_dir():
+        raise ConfigError(f"--config-path={search.config_path}: no such folder {primary}")
+    path = create_config_search_path(str(primary))
+    if extra is not None:
+        path.prepend(provider="command-line", path=f"file://{extra}",
                      anchor=SearchPathQuery(provider="schema"))
     GlobalHydra.instance().clear()
     try:

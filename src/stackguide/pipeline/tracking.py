@@ -259,10 +259,8 @@ def tracked_run(experiment: str, cell: str, run_name: str | None = None,
     except BaseException as err:
         _end_run("FAILED")
         if server_lost(err):
-            raise StageError(f"MLFLOW_TRACKING_URI={tracking_uri()!r}: the tracking server "
-                             f"stopped answering during the run ({first_line(err)}); outputs "
-                             "already written stay, the run is not complete in MLflow"
-                             ) from None
+            raise _server_lost_error(err, "during the run", "outputs already written stay, "
+                                     "the run is not complete in MLflow") from None
         raise
     else:
         try:
@@ -270,10 +268,15 @@ def tracked_run(experiment: str, cell: str, run_name: str | None = None,
         except Exception as err:
             if not server_lost(err):
                 raise
-            raise StageError(f"MLFLOW_TRACKING_URI={tracking_uri()!r}: the tracking server "
-                             f"stopped answering as the run ended ({first_line(err)}); the "
-                             "outputs are written, the run stays RUNNING in MLflow until the "
-                             "next run of this cell marks it KILLED") from None
+            raise _server_lost_error(err, "as the run ended", "the outputs are written, the "
+                                     "run stays RUNNING in MLflow until the next run of this "
+                                     "cell marks it KILLED") from None
+
+
+def _server_lost_error(err: BaseException, when: str, consequence: str) -> StageError:
+    """The one line of a stage whose tracking server stopped answering ``when``."""
+    return StageError(f"MLFLOW_TRACKING_URI={tracking_uri()!r}: the tracking server stopped "
+                      f"answering {when} ({first_line(err)}); {consequence}")
 
 
 def server_lost(err: BaseException) -> bool:
