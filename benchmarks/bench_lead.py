@@ -25,9 +25,10 @@ from omegaconf import OmegaConf
 
 from stackguide import models
 from stackguide.analysis.sampling import sample_start_pairs
-from stackguide.control.config import LeaderConfig
+from stackguide.base import frozen
 from stackguide.control.guidance import TrueFollower, guide
 from stackguide.control.planners import make_planner
+from stackguide.control.problem import LeaderSpec
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World, heading_state
 
@@ -47,8 +48,9 @@ def leader(name: str):
         parents = [d for d in node.pop("defaults", []) if d != "_self_"]
         return [layer for parent in parents for layer in layers(parent)] + [node]
 
-    cfg = OmegaConf.merge(OmegaConf.structured(LeaderConfig), *layers(name))
-    return OmegaConf.to_object(cfg).build()
+    spec = frozen.compose(LeaderSpec, *layers(name))
+    spec.check()
+    return spec
 
 
 def timed_runs(planner, world, starts) -> tuple[list[str], np.ndarray, np.ndarray]:

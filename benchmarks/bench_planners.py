@@ -32,9 +32,10 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from stackguide import models
-from stackguide.control.config import LeaderConfig, PlannerConfig
+from stackguide.base import frozen
+from stackguide.control.config import PlannerConfig
 from stackguide.control.guidance import guide
-from stackguide.control.planners import SOLVERS, SolverSpec, make_planner
+from stackguide.control.planners import SOLVERS, LeaderSpec, SolverSpec, make_planner
 from stackguide.data.trajectories import load, split
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World, heading_state
@@ -45,9 +46,7 @@ log = logging.getLogger("bench_planners")
 
 
 def planner_config(name: str) -> PlannerConfig:
-    merged = OmegaConf.merge(OmegaConf.structured(PlannerConfig),
-                             OmegaConf.load(ROOT / "conf" / "planner" / f"{name}.yaml"))
-    return OmegaConf.to_object(merged)
+    return frozen.compose(PlannerConfig, OmegaConf.load(ROOT / "conf" / "planner" / f"{name}.yaml"))
 
 
 def start_states(name):
@@ -133,9 +132,8 @@ def main():
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     world = World()
-    leader = OmegaConf.to_object(OmegaConf.merge(
-        OmegaConf.structured(LeaderConfig), OmegaConf.load(ROOT / "conf/leader/paper.yaml")))
-    leader = leader.build()
+    leader = frozen.compose(LeaderSpec, OmegaConf.load(ROOT / "conf/leader/paper.yaml"))
+    leader.check()
     print(f"load average before: {os.getloadavg()}, cores: {os.cpu_count()}")
 
     data = load(args.data)

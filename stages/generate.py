@@ -18,7 +18,7 @@ log = logging.getLogger("stackguide.generate")
 
 def run(cfg: GenerateConfig) -> None:
     import mlflow  # heavy: see stackguide.pipeline.tracking
-    world, cost = cfg.world.build(), cfg.follower.build()
+    world, cost = cfg.world, cfg.follower
     record = dataclasses.asdict(cfg)
     del record["data"]["out"]  # the file describes its content, not where it was written
     with tracked_run("generate", cell=f"generate:{cfg.data.out}", run_name="generate",

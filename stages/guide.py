@@ -32,7 +32,7 @@ log = logging.getLogger("stackguide.guide")
 
 def run(cfg: GuideConfig) -> None:
     import mlflow  # heavy: see stackguide.pipeline.tracking
-    world, follower, leader = cfg.world.build(), cfg.follower.build(), cfg.leader.build()
+    world, follower, leader = cfg.world, cfg.follower, cfg.leader
     learned = cfg.planner.kind == "learned"
     record = guide_settings(cfg)
     tags = {"planner": cfg.planner.name, "start": cfg.start.name, "leader": cfg.leader.name,
@@ -54,7 +54,7 @@ def run(cfg: GuideConfig) -> None:
                        progress=True)
         summary = summarize(result, world, leader) | {
             "planner": cfg.planner.name, "start": cfg.start.name, "leader": cfg.leader.name,
-            "solver": "lead" if leader.lead else cfg.planner.solver.name,
+            "solver": "lead" if leader.uses_lead else cfg.planner.solver.name,
             "build_seconds": build_seconds, "mlflow_run_id": active.info.run_id}
         title = (f"{cfg.planner.name} ({cfg.leader.name}), start {cfg.start.name}: "
                  f"{result.reason} after {result.steps} steps")

@@ -36,20 +36,16 @@ from stackguide.base.settings import guide_settings, settings_text, study_settin
 from stackguide.control.config import (
     GuidanceConfig,
     GuideConfig,
-    LeadConfig,
-    LeaderConfig,
     ModelConfig,
     PlannerConfig,
     StartConfig,
 )
 from stackguide.control.guidance import GuidanceRun, summarize
+from stackguide.control.problem import LeaderSpec, LeadSpec
 from stackguide.pipeline.studies import write_study
-from stackguide.sim.config import ObstacleConfig, WorldConfig
 from stackguide.sim.world import World, heading_state
 
 W = World()
-PAPER_WORLD = WorldConfig(obstacles=[ObstacleConfig(list(o.centre), o.radius, o.norm,
-                                                    list(o.scale)) for o in W.obstacles])
 PLANNERS = ("koopman", "nn", "dmd", "edmdc", "model_based")
 STARTS = {"A": ([1.0, 8.0, 1.0], [0.1, 8.5, 0.1]), "B": ([1.0, 2.5, 1.5], [0.5, 3.0, 0.5]),
           "C": ([6.0, 0.5, 2.36], [5.5, 0.1, 3.0])}
@@ -60,11 +56,10 @@ N_MODELS, SEED, SPREAD = 800, 2, [3, 4]
 COUNT, SPREAD_STARTS, ROBUST_COUNT = 40, 10, 12
 PIN = (7.0, 3.11)  # 0.01 from the circle at (7, 2) with its margin: a pinned follower's spot
 GUIDANCE = GuidanceConfig(max_steps=MAX_STEPS, reach_radius=REACH)
-PAPER_LEADER = LeaderConfig(horizon=HORIZON)
-GEODESIC_LEADER = LeaderConfig(name="geodesic", horizon=HORIZON, target_cost="geodesic")
-LEAD_LEADER = LeaderConfig(name="lead", problem="lead", horizon=HORIZON,
-                           lead=LeadConfig(gaps=[1.0, 2.0, 3.0], offsets=[-0.5, 0.0, 0.5],
-                                           horizon=8))
+PAPER_LEADER = LeaderSpec(horizon=HORIZON)
+GEODESIC_LEADER = LeaderSpec(name="geodesic", horizon=HORIZON, target_cost="geodesic")
+LEAD_LEADER = LeaderSpec(name="lead", problem="lead", horizon=HORIZON,
+                         lead=LeadSpec(gaps=(1.0, 2.0, 3.0), offsets=(-0.5, 0.0, 0.5), horizon=8))
 HARD = StartsConfig(kind="hard", count=COUNT, seed=0, leader_radius=2.5, min_goal_distance=2.5)
 PAPER_LIKE = StartsConfig(kind="paper_like", count=COUNT, seed=0, min_goal_distance=2.5,
                           leader_distance=[0.5, 1.2], heading_offset_deg=55.0)
@@ -103,7 +98,7 @@ def study_configs(root: Path) -> dict[str, StudyConfig]:
     spread = SpreadConfig(seeds=list(SPREAD), starts=SPREAD_STARTS)
 
     def study(name, leader, planners, starts=HARD, conditions=None, spread_=None):
-        return StudyConfig(name=name, world=PAPER_WORLD, leader=leader,
+        return StudyConfig(name=name, world=W, leader=leader,
                            planners=planner_configs(planners), starts=starts,
                            spread=spread_ or SpreadConfig(),
                            conditions=conditions or [ConditionConfig("nominal")], models=models,
@@ -188,7 +183,7 @@ def synthetic_run(kind: str, leader0, follower0, rng: np.random.Generator, study
 
 def write_study_outputs(cfg: StudyConfig, index: int) -> None:
     """One study folder, as ``campaign.run_stage`` writes it, from synthetic runs."""
-    world, leader = cfg.world.build(), cfg.leader.build()
+    world, leader = cfg.world, cfg.leader
     planners = sorted({*cfg.planners, "none"})
     conditions = [c.name for c in cfg.conditions]
     rows = []
@@ -207,23 +202,22 @@ def write_study_outputs(cfg: StudyConfig, index: int) -> None:
 
 def write_guide_outputs(root: Path) -> None:
     """runs/guide/<leader>/<planner>/<start>/, as stages/guide.py writes them."""
-    world = PAPER_WORLD.build()
+    world = W
     leaders = {"paper": PAPER_LEADER, "geodesic": GEODESIC_LEADER, "lead": LEAD_LEADER}
-    for li, (name, leader_cfg) in enumerate(leaders.items()):
-        leader = leader_cfg.build()
+    for li, (name, leader) in enumerate(leaders.items()):
         for pi, planner in enumerate(PLANNERS):
             pcfg = planner_configs([planner])[planner]
             for si, (start, (xl0, xf0)) in enumerate(STARTS.items()):
                 kind = GUIDE[name][planner].split()[si]
                 rng = np.random.default_rng([li, pi, si])
                 run = synthetic_run(kind, xl0, xf0, rng, name, planner)
-                cfg = GuideConfig(world=PAPER_WORLD, leader=leader_cfg, planner=pcfg,
+                cfg = GuideConfig(world=world, leader=leader, planner=pcfg,
                                   start=StartConfig(start, list(xl0), list(xf0)),
                                   model=ModelConfig(f"models/{planner}/n{N_MODELS}/s{SEED}"),
                                   guidance=GUIDANCE, out="unused")
                 summary = summarize(run, world, leader) | {
                     "planner": planner, "start": start, "leader": name,
-                    "solver": "lead" if leader.lead else pcfg.solver.name,
+                    "solver": "lead" if leader.uses_lead else pcfg.solver.name,
                     "build_seconds": 0.1, "mlflow_run_id": f"run-{li}{pi}{si}"}
                 out = root / "runs" / "guide" / name / planner / start
                 out.mkdir(parents=True)

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hydra.core.config_store import ConfigStore
 from planning_helpers import FIT_DATA, dmd_model
 
 from stackguide import models
@@ -41,7 +40,7 @@ def schemas():
     """What importing stages/<name>.py does: the primary configs' schemas in the store."""
     training.register_configs()
     for name, schema in SCHEMAS.items():
-        ConfigStore.instance().store(name=f"{name}_schema", node=schema)
+        cli.register_schema(name, schema)
 
 
 # ---------------------------------------------------------------- configs and overrides

@@ -33,14 +33,12 @@ from stackguide.control.config import GuidanceConfig, PlannerConfig
 from stackguide.control.guidance import FAILURES, GuidanceRun, classify_run, guide
 from stackguide.control.planners import FixedControls, LeaderSpec
 from stackguide.pipeline.studies import run_stage
-from stackguide.sim.config import ObstacleConfig, WorldConfig
 from stackguide.sim.world import World, heading_state
 from stages import stage_argv
 
 ROOT = Path(__file__).resolve().parents[1]
 W = World()
-PAPER = WorldConfig(obstacles=[ObstacleConfig(list(o.centre), o.radius, o.norm, list(o.scale))
-                               for o in W.obstacles])
+PAPER = W
 CONDITIONS = [ConditionConfig("nominal"), ConditionConfig("weights", [0.7, 1.3]),
               ConditionConfig("noise", noise=0.05),
               ConditionConfig("both", [0.5, 1.5], noise=0.02)]
@@ -78,7 +76,7 @@ def test_every_planner_faces_the_same_follower_on_the_same_start():
     weights = [next(iter(d1[("weights", i)]))[2] for i in range(6)]
     assert len({w.q_target for w in weights}) == 6
     assert len({next(iter(d1[("noise", i)]))[4] for i in range(6)}) == 6
-    assert next(iter(d1[("nominal", 0)]))[2] == three_cfg.follower.build()
+    assert next(iter(d1[("nominal", 0)]))[2] == three_cfg.follower
     # nor do they depend on the order or the set of the other conditions
     alone = _draws(make_jobs(_study({"a": PlannerConfig("a", "model_based")},
                                     conditions=[CONDITIONS[3], CONDITIONS[1]])))

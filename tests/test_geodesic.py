@@ -8,7 +8,6 @@ import pytest
 from planning_helpers import dmd_model
 
 from stackguide.base.errors import ConfigError
-from stackguide.control.config import LeaderConfig
 from stackguide.control.ocp import geodesic_distance_sym, rollout
 from stackguide.control.planners import LeaderSpec, LearnedPlanner, SolverSpec
 from stackguide.sim.leader import DistanceField
@@ -76,6 +75,6 @@ def test_geodesic_leader_problem_equals_its_definition(world):
 def test_an_unknown_target_cost_is_named():
     with pytest.raises(ConfigError, match=r"leader\.target_cost='manhattan': expected one of "
                                           r"euclidean, geodesic"):
-        LeaderConfig(target_cost="manhattan").build()
+        LeaderSpec(target_cost="manhattan").check()
     with pytest.raises(ConfigError, match=r"leader\.field_spacing=0\.0"):
-        LeaderConfig(target_cost="geodesic", field_spacing=0.0).build()
+        LeaderSpec(target_cost="geodesic", field_spacing=0.0).check()

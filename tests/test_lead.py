@@ -2,6 +2,8 @@
 follower's best responses, clamped predictions and the leader stay valid, and closed loops from
 the paper's starts reach the destination."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
@@ -10,10 +12,10 @@ from omegaconf import OmegaConf
 from planning_helpers import dmd_model
 
 from stackguide.base.errors import ConfigError
-from stackguide.control.config import LeaderConfig, PlannerConfig
+from stackguide.control.config import PlannerConfig
 from stackguide.control.guidance import TrueFollower, guide
-from stackguide.control.lead import LeadSpec, make_lead_planner
-from stackguide.control.planners import LeaderSpec, make_planner
+from stackguide.control.lead import make_lead_planner
+from stackguide.control.planners import LeaderSpec, LeadSpec, make_planner
 from stackguide.models.dmd import DMD
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.world import World, heading_state
@@ -167,15 +169,16 @@ def test_refinement_is_reproducible_and_never_worse():
 
 
 def test_make_planner_dispatches_on_the_leader_problem():
-    lead = LeaderConfig(problem="lead", name="lead").build()
-    assert lead.lead == LeadSpec()
+    lead = LeaderSpec(problem="lead", name="lead")
+    lead.check()
+    assert lead.uses_lead and lead.lead == LeadSpec()
     planner = make_planner(PlannerConfig(name="model_based", kind="model_based", learner=""),
                            W, lead, FollowerCost(), None)
     assert planner.label == "lead" and planner.rollout.clamp is False
     learned = make_planner(PlannerConfig(name="dmd", learner="dmd"), W, lead, FollowerCost(),
                            dmd_model())
     assert learned.rollout.model is dmd_model()
-    assert LeaderSpec().lead is None  # the paper's problem stays the default
+    assert not LeaderSpec().uses_lead  # the paper's problem stays the default
 
 
 @pytest.mark.parametrize("key, value, message", [
@@ -188,10 +191,9 @@ def test_make_planner_dispatches_on_the_leader_problem():
     ("refine_elite", 21, "leader.lead.refine_elite=21: expected an integer in 1..20"),
 ])
 def test_bad_lead_knobs_name_their_key(key, value, message):
-    cfg = LeaderConfig(problem="lead")
-    setattr(cfg.lead, key, value)
+    cfg = LeaderSpec(problem="lead", lead=dataclasses.replace(LeadSpec(), **{key: value}))
     with pytest.raises(ConfigError) as err:
-        cfg.build()
+        cfg.check()
     assert str(err.value).startswith(message), str(err.value)
 
 
@@ -223,5 +225,5 @@ def test_the_sliding_normal_sees_the_box_walls(x, gap, wall):
 
 def test_an_unknown_leader_problem_names_its_key():
     with pytest.raises(ConfigError) as err:
-        LeaderConfig(problem="magic").build()
+        LeaderSpec(problem="magic").check()
     assert str(err.value) == "leader.problem='magic': expected one of horizon, lead"

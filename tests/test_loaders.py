@@ -239,9 +239,7 @@ def test_a_model_folder_records_learner_dt_layout_and_data_md5(tmp_path, data_fi
 
 @pytest.fixture(scope="module", autouse=True)
 def guide_schema():
-    from hydra.core.config_store import ConfigStore
-
-    ConfigStore.instance().store(name="guide_schema", node=GuideConfig)
+    cli.register_schema("guide", GuideConfig)
 
 
 def test_a_planner_refuses_a_model_of_another_learner_or_dt(tmp_path):
@@ -260,12 +258,12 @@ def test_a_planner_refuses_a_model_of_another_learner_or_dt(tmp_path):
 
 
 def test_make_planner_refuses_a_loaded_model_of_another_learner(tmp_path):
-    from stackguide.control.config import LeaderConfig, PlannerConfig
-    from stackguide.control.planners import make_planner
+    from stackguide.control.config import PlannerConfig
+    from stackguide.control.planners import LeaderSpec, make_planner
 
     model = models.load(saved_dmd(tmp_path / "dmd"))
     with pytest.raises(ModelFileError, match="a model of learner dmd, but planner nn plans"):
-        make_planner(PlannerConfig(name="nn", learner="nn"), World(), LeaderConfig().build(),
+        make_planner(PlannerConfig(name="nn", learner="nn"), World(), LeaderSpec(),
                      FollowerCost(), model)
 
 

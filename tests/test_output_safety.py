@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import test_bad_input as bad
-from hydra.core.config_store import ConfigStore
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from planning_helpers import FIT_DATA, dmd_model
@@ -43,8 +42,8 @@ def schemas():
     """What importing stages/<name>.py does: the primary configs' schemas in the store."""
     training.register_configs()
     for name, schema in SCHEMAS.items():
-        ConfigStore.instance().store(name=f"{name}_schema", node=schema)
-    ConfigStore.instance().store(name="study_schema", node=StudyConfig)  # as stages/study.py
+        cli.register_schema(name, schema)
+    cli.register_schema("study", StudyConfig)  # as stages/study.py
 
 
 def state(folder: Path) -> dict[str, object]:

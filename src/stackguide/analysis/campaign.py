@@ -39,7 +39,7 @@ from stackguide.analysis.sampling import (
 )
 from stackguide.base.errors import ConfigError, require, require_memory, require_name
 from stackguide.base.io import check_output_dir
-from stackguide.control.config import GuidanceConfig, LeaderConfig, PlannerConfig, check_model
+from stackguide.control.config import GuidanceConfig, PlannerConfig, check_model
 from stackguide.control.guidance import (
     FAILURES,
     SUCCESS_RADII,
@@ -49,9 +49,8 @@ from stackguide.control.guidance import (
     guide,
     summarize,
 )
-from stackguide.control.ocp import LeaderSpec
 from stackguide.control.planners import Planner
-from stackguide.sim.config import FollowerConfig, WorldConfig
+from stackguide.control.problem import LeaderSpec
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World, heading_state
 
@@ -157,9 +156,9 @@ class StudyConfig:
     """A study stage (conf/random_starts.yaml, no_guidance.yaml, robustness.yaml)."""
 
     name: str = "random_starts"
-    world: WorldConfig = field(default_factory=WorldConfig)
-    follower: FollowerConfig = field(default_factory=FollowerConfig)
-    leader: LeaderConfig = field(default_factory=LeaderConfig)
+    world: World = field(default_factory=World)
+    follower: FollowerCost = field(default_factory=FollowerCost)
+    leader: LeaderSpec = field(default_factory=LeaderSpec)
     planners: dict[str, PlannerConfig] = field(default_factory=dict)
     starts: StartsConfig = field(default_factory=StartsConfig)
     spread: SpreadConfig = field(default_factory=SpreadConfig)
@@ -171,9 +170,10 @@ class StudyConfig:
     out: str = "runs/study"  # a folder written as a whole; its marker names the study's name
 
     def validate(self) -> None:
-        world = self.world.build()
-        self.follower.build()
-        self.leader.build()
+        world = self.world
+        world.check()
+        self.follower.check()
+        self.leader.check()
         self.guidance.validate()
         self.starts.validate(world)
         require(self.spread.starts <= self.starts.count, "spread.starts", self.spread.starts,
@@ -246,8 +246,8 @@ def make_jobs(cfg: StudyConfig) -> list[Job]:
     Paired: every job of one (condition, start), whatever its planner or model seed, has the
     same start pair, follower cost and noise seed (``condition_rng``).
     """
-    world = cfg.world.build()
-    nominal = cfg.follower.build()
+    world = cfg.world
+    nominal = cfg.follower
     leaders, followers = cfg.starts.sample(world)
     jobs = []
     for c in cfg.conditions:
@@ -304,7 +304,7 @@ def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job],
                part: np.ndarray) -> tuple[np.ndarray, list[dict]]:
     """Build the chunk's planner once and run its jobs (in a worker process); a job that
     raises, or every job when the planner cannot be built, gives an error row."""
-    world, leader = cfg.world.build(), cfg.leader.build()
+    world, leader = cfg.world, cfg.leader
     name, seed = key
     start = time.perf_counter()
     try:
@@ -334,7 +334,7 @@ def _build_planner(cfg: StudyConfig, name: str, seed: int | None, world: World,
         return FixedControls(world, (0.0, 0.0), leader.horizon)
     pcfg = cfg.planners[name]
     model = models.load(model_path(cfg, pcfg, seed)) if pcfg.kind == "learned" else None
-    return make_planner(pcfg, world, leader, cfg.follower.build(), model)
+    return make_planner(pcfg, world, leader, cfg.follower, model)
 
 
 def _run_job(job: Job, planner: Planner, world: World, leader: LeaderSpec,

@@ -1,14 +1,15 @@
 """Typed configs of the planners and of the `guide` stage, with validation naming the key.
 
 Hydra merges ``conf/guide.yaml`` and its groups (``leader/``, ``planner/``, ``start/``) into
-:class:`GuideConfig`; ``validate()`` checks ranges and cross-conditions before any work, each
-failure a :class:`stackguide.config.ConfigError` that names the full key.
+:class:`GuideConfig`, whose world, follower, leader, solver and barrier are the frozen domain
+specs themselves (``World``, ``FollowerCost``, ``control.problem``, ``BarrierSpec``);
+``validate()`` checks ranges and cross-conditions before any work, each failure a
+``ConfigError`` that names the full key.
 """
 
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,178 +18,12 @@ from omegaconf import OmegaConf
 
 from stackguide.base.errors import ConfigError, require, require_name
 from stackguide.base.io import check_output_dir
-from stackguide.control.lead import LeadSpec
 from stackguide.control.model_based import BarrierSpec
-from stackguide.control.ocp import SOLVERS, TARGET_COSTS, LeaderSpec, SolverSpec
-from stackguide.sim.config import FollowerConfig, WorldConfig, check_valid_position
-from stackguide.sim.world import World, heading_state
+from stackguide.control.problem import LeaderSpec, SolverSpec
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World, check_valid_position, heading_state
 
 PLANNER_KINDS = ("learned", "model_based")
-LEADER_PROBLEMS = ("horizon", "lead")
-
-
-def _finite(key: str, value: float, lo: float, hi: float, what: str) -> float:
-    """value as a float in [lo, hi], else a ConfigError naming key."""
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and lo <= value <= hi
-    require(ok, key, value, what)
-    return float(value)
-
-
-@dataclass
-class LeadConfig:
-    """The lead planner's knobs (ours; see ``planners.lead``): the candidate family (gaps in m
-    x heading offsets in rad), rollout horizon, policy gains, score weights, the obstacle clamp
-    of learned predictions, the distance field and the cross-entropy refinement."""
-
-    # defaults are LeadSpec's (one place); lists here, as Hydra overrides need them
-    gaps: list[float] = field(default_factory=lambda: list(LeadSpec.gaps))
-    offsets: list[float] = field(default_factory=lambda: list(LeadSpec.offsets))
-    horizon: int = LeadSpec.horizon
-    blend: float = LeadSpec.blend
-    heading_bias: float = LeadSpec.heading_bias
-    speed_gain: float = LeadSpec.speed_gain
-    slide_clearance: float = LeadSpec.slide_clearance
-    slide_push: float = LeadSpec.slide_push
-    path_weight: float = LeadSpec.path_weight
-    terminal_weight: float = LeadSpec.terminal_weight
-    clamp: bool = LeadSpec.clamp
-    keep_previous: bool = LeadSpec.keep_previous
-    switch_margin: float = LeadSpec.switch_margin
-    field_spacing: float = LeadSpec.field_spacing
-    field_clearance: float = LeadSpec.field_clearance
-    refine_iterations: int = LeadSpec.refine_iterations
-    refine_samples: int = LeadSpec.refine_samples
-    refine_elite: int = LeadSpec.refine_elite
-    seed: int = LeadSpec.seed
-
-    def build(self, key: str = "leader.lead") -> LeadSpec:
-        require(1 <= len(self.gaps) <= 50, f"{key}.gaps", list(self.gaps), "1 to 50 gaps")
-        gaps = tuple(_finite(f"{key}.gaps", g, 0.05, 10.0, "gaps in [0.05, 10] m")
-                     for g in self.gaps)
-        require(1 <= len(self.offsets) <= 50, f"{key}.offsets", list(self.offsets),
-                "1 to 50 offsets")
-        offsets = tuple(_finite(f"{key}.offsets", o, -np.pi, np.pi, "offsets in [-pi, pi] rad")
-                        for o in self.offsets)
-        require(1 <= self.horizon <= 100, f"{key}.horizon", self.horizon, "an integer in 1..100")
-        reals = {name: _finite(f"{key}.{name}", getattr(self, name), lo, hi, f"a number in "
-                               f"[{lo}, {hi}]")
-                 for name, lo, hi in (("blend", 0.01, 10.0), ("heading_bias", 0.0, 10.0),
-                                      ("speed_gain", 0.01, 100.0),
-                                      ("slide_clearance", 0.0, 5.0), ("slide_push", 0.0, 10.0),
-                                      ("path_weight", 0.0, 100.0),
-                                      ("terminal_weight", 0.0, 100.0),
-                                      ("switch_margin", 0.0, 100.0),
-                                      ("field_spacing", 0.02, 0.5),
-                                      ("field_clearance", 0.0, 1.0))}
-        require(reals["path_weight"] + reals["terminal_weight"] > 0, f"{key}.terminal_weight",
-                self.terminal_weight, "a positive number when path_weight is 0")
-        require(0 <= self.refine_iterations <= 20, f"{key}.refine_iterations",
-                self.refine_iterations, "an integer in 0..20")
-        require(1 <= self.refine_samples <= 10000, f"{key}.refine_samples", self.refine_samples,
-                "an integer in 1..10000")
-        require(1 <= self.refine_elite <= len(gaps) * len(offsets), f"{key}.refine_elite",
-                self.refine_elite, f"an integer in 1..{len(gaps) * len(offsets)} (the family)")
-        return LeadSpec(gaps, offsets, int(self.horizon),
-                        clamp=bool(self.clamp), keep_previous=bool(self.keep_previous),
-                        refine_iterations=int(self.refine_iterations),
-                        refine_samples=int(self.refine_samples),
-                        refine_elite=int(self.refine_elite), seed=int(self.seed), **reals)
-
-
-def _diag(key: str, value: Sequence[float], nonnegative: bool = True) -> tuple[float, float]:
-    require(len(value) == 2, key, list(value), "a list of 2 numbers (a diagonal)")
-    out = (float(value[0]), float(value[1]))
-    require(all(np.isfinite(out)), key, list(value), "finite numbers")
-    if nonnegative:
-        require(min(out) >= 0, key, list(value), "numbers >= 0")
-    return out
-
-
-@dataclass
-class LeaderConfig:
-    """The leader's problem. ``problem: horizon`` is the paper's horizon NLP (T = 5,
-    Q1 = diag(2,2), R = diag(2,1), Q2 switched at lambda = 1 between diag(1,1) near the
-    follower and diag(0.1,0.1) away from him), with ``target_cost`` the paper's "euclidean" or
-    our "geodesic" (see planners.ocp); ``problem: lead`` is our lead planner (``lead``, see
-    planners.lead), which keeps only R, for the control cost of a run. ``name`` labels the
-    runs (conf/leader/<name>.yaml)."""
-
-    name: str = "paper"
-    problem: str = "horizon"
-    # the problem's defaults are LeaderSpec's (one place); lists here, as Hydra sets them
-    horizon: int = LeaderSpec.horizon
-    q_follower: list[float] = field(default_factory=lambda: list(LeaderSpec.q_follower))
-    r: list[float] = field(default_factory=lambda: list(LeaderSpec.r))
-    q_target_near: list[float] = field(default_factory=lambda: list(LeaderSpec.q_target_near))
-    q_target_far: list[float] = field(default_factory=lambda: list(LeaderSpec.q_target_far))
-    switch_distance: float = LeaderSpec.switch_distance
-    stand_in_order: int = LeaderSpec.stand_in_order
-    safety_margin: float = LeaderSpec.safety_margin
-    target_cost: str = LeaderSpec.target_cost
-    field_spacing: float = LeaderSpec.field_spacing
-    lead: LeadConfig = field(default_factory=LeadConfig)
-
-    def build(self, key: str = "leader") -> LeaderSpec:
-        require(bool(self.name) and self.name.replace("_", "").replace("-", "").isalnum(),
-                f"{key}.name", self.name, "a label of letters, digits, '_' or '-'")
-        require(self.problem in LEADER_PROBLEMS, f"{key}.problem", self.problem,
-                f"one of {', '.join(LEADER_PROBLEMS)}")
-        lead = self.lead.build(f"{key}.lead") if self.problem == "lead" else None
-        require(1 <= self.horizon <= 50, f"{key}.horizon", self.horizon, "an integer in 1..50")
-        r = _diag(f"{key}.r", self.r)
-        require(min(r) > 0, f"{key}.r", list(self.r), "positive numbers")
-        require(self.switch_distance >= 0, f"{key}.switch_distance", self.switch_distance,
-                "a distance >= 0")
-        require(self.stand_in_order >= 2 and self.stand_in_order % 2 == 0,
-                f"{key}.stand_in_order", self.stand_in_order, "an even integer >= 2")
-        require(0 <= self.safety_margin < 0.5, f"{key}.safety_margin", self.safety_margin,
-                "a number in [0, 0.5)")
-        require(self.target_cost in TARGET_COSTS, f"{key}.target_cost", self.target_cost,
-                f"one of {', '.join(TARGET_COSTS)}")
-        require(0.01 <= self.field_spacing <= 0.5, f"{key}.field_spacing", self.field_spacing,
-                "a grid spacing in [0.01, 0.5] m")
-        return LeaderSpec(int(self.horizon), _diag(f"{key}.q_follower", self.q_follower), r,
-                          _diag(f"{key}.q_target_near", self.q_target_near),
-                          _diag(f"{key}.q_target_far", self.q_target_far),
-                          float(self.switch_distance), int(self.stand_in_order),
-                          float(self.safety_margin), self.target_cost,
-                          float(self.field_spacing), lead)
-
-
-@dataclass
-class SolverConfig:
-    """SolverSpec as Hydra sets it; its defaults are SolverSpec's (conf/planner/ sets each)."""
-
-    name: str = SolverSpec.name
-    jit: bool = SolverSpec.jit
-    max_iter: int = SolverSpec.max_iter
-    tol: float = SolverSpec.tol
-    fallback: str = SolverSpec.fallback
-
-    def build(self, key: str) -> SolverSpec:
-        require(self.name in SOLVERS, f"{key}.name", self.name, f"one of {', '.join(SOLVERS)}")
-        require(self.fallback in ("", *SOLVERS), f"{key}.fallback", self.fallback,
-                f"'' (none) or one of {', '.join(SOLVERS)}")
-        require(self.max_iter >= 1, f"{key}.max_iter", self.max_iter, "an integer >= 1")
-        require(0 < self.tol < 1, f"{key}.tol", self.tol, "a tolerance in (0, 1)")
-        return SolverSpec(self.name, bool(self.jit), int(self.max_iter), float(self.tol),
-                          self.fallback)
-
-
-@dataclass
-class BarrierConfig:
-    """The model-based planner's model of the follower: his cost plus -mu sum log(g)."""
-
-    mu: float = BarrierSpec.mu  # defaults: BarrierSpec's
-    relax: float = BarrierSpec.relax
-    stand_in_order: int = BarrierSpec.stand_in_order
-
-    def build(self, key: str) -> BarrierSpec:
-        require(np.isfinite(self.mu) and self.mu > 0, f"{key}.mu", self.mu, "a positive number")
-        require(0 < self.relax < 1, f"{key}.relax", self.relax, "a number in (0, 1)")
-        require(self.stand_in_order >= 2 and self.stand_in_order % 2 == 0,
-                f"{key}.stand_in_order", self.stand_in_order, "an even integer >= 2")
-        return BarrierSpec(float(self.mu), float(self.relax), int(self.stand_in_order))
 
 
 @dataclass
@@ -199,8 +34,8 @@ class PlannerConfig:
     name: str = "koopman"
     kind: str = "learned"
     learner: str = "koopman"
-    solver: SolverConfig = field(default_factory=SolverConfig)
-    barrier: BarrierConfig = field(default_factory=BarrierConfig)
+    solver: SolverSpec = field(default_factory=SolverSpec)
+    barrier: BarrierSpec = field(default_factory=BarrierSpec)
 
     def validate(self, key: str = "planner") -> None:
         require_name(self.name, f"{key}.name")
@@ -208,8 +43,8 @@ class PlannerConfig:
                 f"one of {', '.join(PLANNER_KINDS)}")
         if self.kind == "learned":
             require(bool(self.learner), f"{key}.learner", self.learner, "a learner name")
-        self.solver.build(f"{key}.solver")
-        self.barrier.build(f"{key}.barrier")
+        self.solver.check(f"{key}.solver")
+        self.barrier.check(f"{key}.barrier")
 
 
 @dataclass
@@ -263,9 +98,9 @@ class GuidanceConfig:
 
 @dataclass
 class GuideConfig:
-    world: WorldConfig = field(default_factory=WorldConfig)
-    follower: FollowerConfig = field(default_factory=FollowerConfig)
-    leader: LeaderConfig = field(default_factory=LeaderConfig)
+    world: World = field(default_factory=World)
+    follower: FollowerCost = field(default_factory=FollowerCost)
+    leader: LeaderSpec = field(default_factory=LeaderSpec)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     start: StartConfig = field(default_factory=StartConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
@@ -278,11 +113,11 @@ class GuideConfig:
             from stackguide.base.paths import CONF_DIR
 
             presets = CONF_DIR / "start"
-        world = self.world.build()
-        self.follower.build()
-        self.leader.build()
+        self.world.check()
+        self.follower.check()
+        self.leader.check()
         self.planner.validate()
-        self.start.validate(world, presets=presets)
+        self.start.validate(self.world, presets=presets)
         self.guidance.validate()
         check_output_dir(self.out, "out", "guide")
         if self.planner.kind == "learned":
@@ -290,7 +125,7 @@ class GuideConfig:
             if not (path / "model.json").exists():
                 raise ConfigError(f"model.path={self.model.path!r}: expected a saved model "
                                   f"folder (with model.json); train it first or choose another")
-            check_model(path, self.planner, world)
+            check_model(path, self.planner, self.world)
 
 
 def check_model(folder: Path, planner: PlannerConfig, world: World) -> None:

@@ -32,8 +32,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm.auto import tqdm
 
-from stackguide.control.ocp import LeaderSpec
 from stackguide.control.planners import Planner
+from stackguide.control.problem import LeaderSpec
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.world import World
 

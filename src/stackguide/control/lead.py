@@ -41,11 +41,11 @@ from __future__ import annotations
 
 import functools
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 from stackguide.control.ocp import Plan
+from stackguide.control.problem import LeadSpec
 from stackguide.models.base import FollowerModel
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.world import World
@@ -55,31 +55,6 @@ _EPS = 1e-12
 _PROBES = 1e-6 * np.array([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 _MAX_REFINED_GAP = 5.0  # m: the longest gap the refinement may sample
 _REFINE_MIN_STD = np.array([0.1, 0.1])  # m, rad: the refinement never samples a single point
-
-
-@dataclass(frozen=True)
-class LeadSpec:
-    """Knobs of the lead planner; lengths in m, angles in rad (see the module docstring)."""
-
-    gaps: tuple[float, ...] = (1.0, 1.5, 2.2, 3.0)
-    offsets: tuple[float, ...] = (-0.8, -0.4, 0.0, 0.4, 0.8)
-    horizon: int = 10
-    blend: float = 0.5
-    heading_bias: float = 0.5
-    speed_gain: float = 1.5
-    slide_clearance: float = 0.3
-    slide_push: float = 0.1
-    path_weight: float = 0.05
-    terminal_weight: float = 1.0
-    clamp: bool = True
-    keep_previous: bool = True
-    switch_margin: float = 0.5
-    field_spacing: float = 0.1
-    field_clearance: float = 0.2
-    refine_iterations: int = 0
-    refine_samples: int = 20
-    refine_elite: int = 5
-    seed: int = 0
 
 
 class GridLookup:

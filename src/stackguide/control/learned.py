@@ -25,9 +25,8 @@ from stackguide.control.ocp import (
     HorizonNLP,
     HorizonPlanner,
     LeaderHorizon,
-    LeaderSpec,
-    SolverSpec,
 )
+from stackguide.control.problem import LeaderSpec, SolverSpec
 from stackguide.models.base import FollowerModel, LinearLift
 from stackguide.sim.world import World
 

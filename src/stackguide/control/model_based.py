@@ -30,15 +30,15 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from stackguide.base.errors import require
 from stackguide.control.ocp import (
     HorizonNLP,
     HorizonPlanner,
     LeaderHorizon,
-    LeaderSpec,
-    SolverSpec,
     control_box,
     rollout,
 )
+from stackguide.control.problem import LeaderSpec, SolverSpec
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.shapes import smooth_clearance_sym
 from stackguide.sim.world import World
@@ -52,6 +52,12 @@ class BarrierSpec:
     mu: float = 1.0
     relax: float = 0.01
     stand_in_order: int = 16
+
+    def check(self, key: str = "planner.barrier") -> None:
+        require(np.isfinite(self.mu) and self.mu > 0, f"{key}.mu", self.mu, "a positive number")
+        require(0 < self.relax < 1, f"{key}.relax", self.relax, "a number in (0, 1)")
+        require(self.stand_in_order >= 2 and self.stand_in_order % 2 == 0,
+                f"{key}.stand_in_order", self.stand_in_order, "an even integer >= 2")
 
 
 def relaxed_log(g: ca.SX, tau: float) -> ca.SX:

@@ -20,9 +20,9 @@ meets them to solver tolerance is valid under the exact clearance.
 
 Each problem is built once as a parametric casadi NLP (decision variables laid out step by
 step, see :class:`HorizonNLP`) and solved at every step warm-started from the previous solution
-shifted by one step, primal and dual. Solver candidates are named in ``SOLVERS``. A solver
-compiled with casadi's jit is compiled once per problem and loaded from the jit cache
-afterwards (``planners.jit_cache``).
+shifted by one step, primal and dual. Solver candidates are named in
+``control.problem.SOLVERS``. A solver compiled with casadi's jit is compiled once per problem
+and loaded from the jit cache afterwards (``control.jit_cache``).
 """
 
 from __future__ import annotations
@@ -31,31 +31,24 @@ import contextlib
 import dataclasses
 import functools
 import logging
-import math
 import os
 import sys
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from stackguide.base.interrupts import raise_if_interrupted
 from stackguide.control import jit_cache
-from stackguide.sim.backend import CASADI, NUMPY
+from stackguide.control.problem import SOLVERS, LeaderSpec, SolverSpec
+from stackguide.sim.backend import CASADI
 from stackguide.sim.shapes import smooth_clearance_sym
 from stackguide.sim.world import World
 
-if TYPE_CHECKING:  # planners.lead imports Plan from here
-    from stackguide.control.lead import LeadSpec
-
 log = logging.getLogger(__name__)
-
-SOLVERS = ("sqp_qpoases", "sqp_qpoases_gn", "sqp_osqp", "ipopt", "ipopt_warm", "fatrop")
-TARGET_COSTS = ("euclidean", "geodesic")
 
 
 @functools.lru_cache(maxsize=4)
@@ -65,52 +58,6 @@ def geodesic_distance_sym(world: World, spacing: float) -> ca.Function:
     from stackguide.sim.leader import DistanceField
 
     return DistanceField.compute(world, spacing=spacing, clearance=0.0).smooth_sym()
-
-
-@dataclass(frozen=True)
-class LeaderSpec:
-    """The leader's weights (diagonals), horizon and scenario switch; see the module docstring."""
-
-    horizon: int = 5
-    q_follower: tuple[float, float] = (2.0, 2.0)
-    r: tuple[float, float] = (2.0, 1.0)
-    q_target_near: tuple[float, float] = (1.0, 1.0)
-    q_target_far: tuple[float, float] = (0.1, 0.1)
-    switch_distance: float = 1.0
-    stand_in_order: int = 16
-    safety_margin: float = 1e-3
-    target_cost: str = "euclidean"  # one of TARGET_COSTS
-    field_spacing: float = 0.1  # grid of the geodesic distance field (m)
-    lead: LeadSpec | None = None  # set: our lead planner replaces the horizon NLP (planners.lead)
-
-    def q_target(self, xl: np.ndarray, xf: np.ndarray) -> np.ndarray:
-        """Q2 diagonal (2,) for the current leader and follower states (4,) each."""
-        near = np.hypot(*(xl[:2] - xf[:2])) <= self.switch_distance
-        return np.asarray(self.q_target_near if near else self.q_target_far, dtype=float)
-
-    def control_cost(self, ul: np.ndarray) -> np.ndarray:
-        """u^T R u of leader controls (..., 2) -> (...), as the horizon NLP has it: the squared
-        norm of ``control_residual``."""
-        rv, rw = self.control_residual(NUMPY.split(np.asarray(ul, dtype=float)))
-        return rv * rv + rw * rw
-
-    def control_residual(self, u: list) -> list:
-        """sqrt(R) u on the components [v, w] of a control (numpy arrays or casadi scalars):
-        u^T R u = ||sqrt(R) u||^2, the objective's control block (``LeaderHorizon.residuals``)."""
-        return [math.sqrt(self.r[0]) * u[0], math.sqrt(self.r[1]) * u[1]]
-
-
-@dataclass(frozen=True)
-class SolverSpec:
-    """Which NLP solver (one of ``SOLVERS``), compiled with casadi's jit or not, its limits,
-    and the solver (or "") that retries from the same warm start when it fails (never jitted:
-    it runs rarely, and its build would double the start-up time)."""
-
-    name: str = "sqp_qpoases"
-    jit: bool = False
-    max_iter: int = 100
-    tol: float = 1e-6
-    fallback: str = ""
 
 
 class LeaderHorizon:

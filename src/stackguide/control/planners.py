@@ -12,10 +12,11 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from stackguide.control.lead import LeadPlanner, LeadSpec, make_lead_planner
+from stackguide.control.lead import LeadPlanner, make_lead_planner
 from stackguide.control.learned import LearnedPlanner, condense
 from stackguide.control.model_based import BarrierSpec, ModelBasedPlanner
-from stackguide.control.ocp import SOLVERS, LeaderSpec, Plan, SolverSpec, rollout
+from stackguide.control.ocp import Plan, rollout
+from stackguide.control.problem import SOLVERS, LeaderSpec, LeadSpec, SolverSpec
 from stackguide.models.base import FollowerModel
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World
@@ -62,7 +63,7 @@ class FixedControls:
 def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower: FollowerCost,
                  model: FollowerModel | None) -> LearnedPlanner | ModelBasedPlanner | LeadPlanner:
     """The planner described by a validated ``PlannerConfig`` for the leader problem
-    ``leader`` (the horizon NLP, or our lead planner when ``leader.lead`` is set);
+    ``leader`` (the horizon NLP, or our lead planner when ``leader.problem`` is "lead");
     ``follower`` is the cost the model-based leader believes the follower has, ``model`` the
     learned model (learned kind); a model loaded from a folder must be of ``cfg.learner`` and
     the world's dt (ModelFileError naming its model.json)."""
@@ -70,14 +71,12 @@ def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower:
         raise ValueError("a learned planner needs a model")
     if cfg.kind == "learned" and model.header is not None:  # a model loaded from a folder
         model.header.check_fits(cfg.learner, world.dt, f"planner {cfg.name}")
-    if leader.lead is not None:
+    if leader.uses_lead:
         return make_lead_planner(world, leader.lead, follower,
                                  model if cfg.kind == "learned" else None)
-    solver = cfg.solver.build("planner.solver")
     if cfg.kind == "model_based":
-        return ModelBasedPlanner(world, leader, solver, follower,
-                                 cfg.barrier.build("planner.barrier"))
-    return LearnedPlanner(model, world, leader, solver)
+        return ModelBasedPlanner(world, leader, cfg.solver, follower, cfg.barrier)
+    return LearnedPlanner(model, world, leader, cfg.solver)
 
 
 __all__ = ["SOLVERS", "BarrierSpec", "FixedControls", "LeadPlanner", "LeadSpec", "LeaderSpec",

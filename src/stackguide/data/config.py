@@ -8,7 +8,8 @@ from pathlib import Path
 from stackguide.base.errors import require, require_memory
 from stackguide.base.io import check_output
 from stackguide.data.trajectories import data_file_problem, generate_bytes
-from stackguide.sim.config import FollowerConfig, WorldConfig, pair
+from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import World, pair
 
 
 @dataclass
@@ -73,11 +74,11 @@ class DataFileConfig:
 
 @dataclass
 class GenerateConfig:
-    world: WorldConfig = field(default_factory=WorldConfig)
-    follower: FollowerConfig = field(default_factory=FollowerConfig)
+    world: World = field(default_factory=World)
+    follower: FollowerCost = field(default_factory=FollowerCost)
     data: DataConfig = field(default_factory=DataConfig)
 
     def validate(self) -> None:
-        self.world.build()
-        self.follower.build()
+        self.world.check()
+        self.follower.check()
         self.data.validate()

@@ -18,9 +18,9 @@ from typing import TYPE_CHECKING, Any, BinaryIO
 import numpy as np
 from tqdm.auto import tqdm
 
+from stackguide.base import frozen
 from stackguide.base.errors import ConfigError, DataFileError, SplitError, StageError
 from stackguide.base.io import json_floats, open_input, save_npz
-from stackguide.sim.config import WorldConfig
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.leader import DistanceField, LeaderGenerator, sample_valid_positions
 from stackguide.sim.world import World, heading_state
@@ -269,13 +269,12 @@ def check_meta(path: Path, meta: dict, n: int, length: int) -> World:
             raise bad(f"config.{key}", value, "a mapping")
     if "world" not in config:
         return World()
-    from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
     try:
-        cfg = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(WorldConfig),
-                                                  config["world"]))
-        return cfg.build("config.world")
+        world = frozen.compose(World, config["world"])
+        world.check("config.world")
+        return world
     except OmegaConfBaseException as err:
         where = getattr(err, "full_key", None) or getattr(err, "key", None) or ""
         first = str(err).strip().splitlines()[0]
@@ -287,7 +286,7 @@ def check_meta(path: Path, meta: dict, n: int, length: int) -> World:
 def dt_of(data: Interactions) -> float:
     """The time step [s] of the world of a loaded file (checked by ``check_meta``)."""
     world = data.meta.get("config", {}).get("world")
-    return float(world.get("dt", WorldConfig.dt)) if world is not None else World().dt
+    return float(world.get("dt", World.dt)) if world is not None else World().dt
 
 
 def _is_int(value: object) -> bool:

@@ -25,6 +25,7 @@ from hydra.core.config_store import ConfigStore
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
 
+from stackguide.base import frozen
 from stackguide.base.errors import (
     ConfigError,
     DataFileError,
@@ -73,7 +74,7 @@ def stage_main(name: str, schema: type[_Schema], task: Callable[[_Schema], Any],
     defaults lists; ``task`` receives an instance of it.
     """
     default = config or name
-    ConfigStore.instance().store(name=f"{name}_schema", node=schema)
+    register_schema(name, schema)
 
     @hydra.main(config_path=str(CONF_DIR), config_name=default, version_base="1.3")
     def _hydra_entry(cfg: DictConfig) -> Any:
@@ -115,6 +116,12 @@ def stage_main(name: str, schema: type[_Schema], task: Callable[[_Schema], Any],
     return entry
 
 
+def register_schema(name: str, schema: type) -> None:
+    """Store the stage's schema as ``<name>_schema`` (the name its YAML defaults list uses): its
+    Hydra view (``base.frozen``), in which the frozen specs inside it can be composed."""
+    ConfigStore.instance().store(name=f"{name}_schema", node=frozen.hydra_view(schema))
+
+
 def fail(stage: str, err: BaseException) -> None:
     """Report a user error on one line and exit with status 2."""
     print(f"error: {stage}: {err}", file=sys.stderr)
@@ -133,7 +140,7 @@ def to_validated(cfg: DictConfig, schema: type[_Schema]) -> _Schema:
     if extra is not None:
         raise ConfigError(f"unknown config key '{extra}'")
     try:
-        obj = OmegaConf.to_object(cfg)
+        obj = frozen.from_view(OmegaConf.to_object(cfg))
     except OmegaConfBaseException as err:
         raise ConfigError(describe_composition_error(err)) from None
     if not isinstance(obj, schema):

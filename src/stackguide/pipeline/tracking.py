@@ -309,12 +309,21 @@ def _param(value: Any) -> str:
 
 
 def flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested mapping -> {'a.b.c': value} (lists kept as values)."""
+    """Nested mapping -> {'a.b.c': value}; lists kept as values, and the frozen specs' tuples
+    logged as the lists they are in the YAML (``[1.0, 2.0]``, at any depth)."""
     out: dict[str, Any] = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
         if isinstance(v, Mapping):
             out.update(flatten(v, key + "."))
         else:
-            out[key] = v
+            out[key] = _as_lists(v)
     return out
+
+
+def _as_lists(value: Any) -> Any:
+    if isinstance(value, list | tuple):
+        return [_as_lists(v) for v in value]
+    if isinstance(value, Mapping):
+        return {k: _as_lists(v) for k, v in value.items()}
+    return value

@@ -18,7 +18,7 @@ import re
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -31,10 +31,7 @@ from stackguide.plots.figures import animation_frames, draw_world, guidance_grid
 from stackguide.report import claims as cl
 from stackguide.report.document import Bullets, Code, Document, Heading, Paragraph, Table
 from stackguide.report.document import Figure as FigureBlock
-from stackguide.sim.config import WorldConfig
-
-if TYPE_CHECKING:
-    from stackguide.sim.world import World
+from stackguide.sim.world import World
 
 LEARNERS = ("koopman", "nn", "dmd", "edmdc")
 PAPER_RS, GEODESIC_RS = "random_starts", "random_starts_geodesic"
@@ -62,7 +59,7 @@ class GifConfig:
 class ReportConfig:
     """Stage `report` (conf/report.yaml): where the inputs are and what to show."""
 
-    world: WorldConfig = field(default_factory=WorldConfig)
+    world: World = field(default_factory=World)
     profile: str = "full"
     tables: str = "reports/tables"
     metrics: str = "metrics"
@@ -78,7 +75,7 @@ class ReportConfig:
     out: str = "reports"
 
     def validate(self) -> None:
-        self.world.build()
+        self.world.check()
         require(self.detail_start in self.starts, "detail_start", self.detail_start,
                 f"one of starts={list(self.starts)}")
         require(0 < self.speedup_rule <= 1, "speedup_rule", self.speedup_rule, "in (0, 1]")
@@ -729,7 +726,7 @@ def _range(rates: list[float]) -> str:
 # ---------------------------------------------------------------------------- the document
 def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
     """Write the figures into out/figures and return the document and its numbers."""
-    world = cfg.world.build()
+    world = cfg.world
     figs = out / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     n_max = int(inp.per_model.n.max())

@@ -27,8 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stackguide.base.errors import require
+from stackguide.base.frozen import freeze
 from stackguide.sim.backend import CASADI, NUMPY, Backend, Sym, Value
-from stackguide.sim.world import World, unicycle
+from stackguide.sim.world import World, pair, unicycle
 
 # Candidates that lie on a constraint boundary are moved this far (in v units, relative) into the
 # valid side, so the returned next position is valid in floating point; it costs < 1e-7 in J^F.
@@ -41,12 +43,22 @@ _SCALAR_BELOW = 12
 
 @dataclass(frozen=True)
 class FollowerCost:
-    """Weights of the follower's cost; Q1, Q2 and R are diagonals, Q3 a scalar."""
+    """Weights of the follower's cost; Q1, Q2 and R are diagonals, Q3 a scalar. The defaults
+    are the paper's; Hydra merges ``conf/follower`` into it (key ``follower``)."""
 
     q_leader: tuple[float, float] = (10.0, 10.0)
     q_target: tuple[float, float] = (0.1, 0.1)
     q_align: float = -1.0
     r: tuple[float, float] = (2.0, 0.05)
+
+    def __post_init__(self) -> None:
+        freeze(self)
+
+    def check(self, key: str = "follower") -> None:
+        """ConfigError naming the full key unless every weight is finite (pairs of 2)."""
+        for name in ("q_leader", "q_target", "r"):
+            pair(f"{key}.{name}", getattr(self, name))
+        require(np.isfinite(self.q_align), f"{key}.q_align", self.q_align, "a finite number")
 
     def evaluate(self, world: World, xf: np.ndarray, xl_next: np.ndarray,
                  u: np.ndarray) -> np.ndarray:

@@ -20,33 +20,42 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
+from stackguide.base.errors import require
+from stackguide.base.frozen import freeze
 from stackguide.sim.backend import CASADI, NUMPY, Backend, Sym, Value
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from numpy.typing import ArrayLike
 
-Norm = Literal["l1", "l2", "linf"]
+NORMS = ("l1", "l2", "linf")
 
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A norm ball ``||diag(1/scale)(p - centre)||_norm <= radius`` (before the margin)."""
+    """A norm ball ``||diag(1/scale)(p - centre)||_norm <= radius`` (before the margin); norm
+    is one of ``NORMS``. Hydra sets it as ``world.obstacles[j]``."""
 
-    centre: tuple[float, float]
-    radius: float
-    norm: Norm
+    centre: tuple[float, float] = (5.0, 5.0)
+    radius: float = 1.0
+    norm: str = "l2"
     scale: tuple[float, float] = (1.0, 1.0)
 
     def __post_init__(self) -> None:
-        if self.norm not in ("l1", "l2", "linf"):
-            raise ValueError(f"obstacle norm must be one of l1, l2, linf, got {self.norm!r}")
-        if self.radius <= 0 or min(self.scale) <= 0:
-            raise ValueError(f"obstacle radius and scales must be positive, got {self}")
+        freeze(self)
+
+    def check(self, key: str) -> None:
+        """ConfigError naming ``key.<field>`` unless the obstacle is well-formed."""
+        pair(f"{key}.centre", self.centre)
+        require(self.norm in NORMS, f"{key}.norm", self.norm, f"one of {', '.join(NORMS)}")
+        require(self.radius > 0, f"{key}.radius", self.radius, "a positive number")
+        pair(f"{key}.scale", self.scale, positive=True)
 
 
 def paper_obstacles() -> tuple[Obstacle, ...]:
@@ -61,7 +70,8 @@ def paper_obstacles() -> tuple[Obstacle, ...]:
 
 @dataclass(frozen=True)
 class World:
-    """Workspace, obstacles, unicycle step and control bounds shared by both robots."""
+    """Workspace, obstacles, unicycle step and control bounds shared by both robots; the
+    defaults are the paper's. Hydra merges ``conf/world`` into it (key ``world``)."""
 
     obstacles: tuple[Obstacle, ...] = field(default_factory=paper_obstacles)
     margin: float = 0.1
@@ -71,6 +81,23 @@ class World:
     dt: float = 0.2
     v_max: float = 2.0
     w_max: float = 2.0
+
+    def __post_init__(self) -> None:
+        freeze(self)
+
+    def check(self, key: str = "world") -> None:
+        """ConfigError naming the full key (``world.obstacles[0].norm``) unless every field is
+        in range and the target is a valid position."""
+        for j, ob in enumerate(self.obstacles):
+            ob.check(f"{key}.obstacles[{j}]")
+        require(self.margin >= 0, f"{key}.margin", self.margin, "a number >= 0")
+        require(self.lower < self.upper, f"{key}.lower", self.lower,
+                f"a number below {key}.upper={self.upper}")
+        for name in ("dt", "v_max", "w_max"):
+            require(getattr(self, name) > 0, f"{key}.{name}", getattr(self, name),
+                    "a positive number")
+        pair(f"{key}.target", self.target)
+        check_valid_position(self, self.target, f"{key}.target")
 
     # ------------------------------------------------------------------ numpy, batched
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -170,6 +197,30 @@ class World:
         """Exact (non-smooth) symbolic clearance of a position p (2, 1): (M, 1)."""
         return ca.vertcat(*[obstacle_clearance(p[0], p[1], ob, self.margin, CASADI)
                             for ob in self.obstacles])
+
+
+def pair(key: str, value: Sequence[float], positive: bool = False) -> tuple[float, float]:
+    """The 2-list ``value`` of config key ``key`` as a tuple of finite floats."""
+    require(len(value) == 2, key, list(value), "a list of 2 numbers")
+    out = (float(value[0]), float(value[1]))
+    require(all(np.isfinite(out)), key, list(value), "finite numbers")
+    if positive:
+        require(min(out) > 0, key, list(value), "positive numbers")
+    return out
+
+
+def check_valid_position(world: World, p: ArrayLike, key: str) -> None:
+    """ConfigError naming ``key`` unless position p (2,) is in the box and collision-free."""
+    p = np.asarray(p, dtype=float)
+    require(bool(world.in_box(p)), key, p.tolist(),
+            f"a position inside the box [{world.lower}, {world.upper}]^2")
+    clear = world.clearance(p)
+    if clear.size == 0:  # a world without obstacles
+        return
+    j = int(np.argmin(clear))
+    require(bool(clear[j] >= 0), key, p.tolist(),
+            f"a collision-free position (it lies inside obstacle {j + 1} with its margin, "
+            f"clearance {clear[j]:.3f})")
 
 
 def heading_state(px: ArrayLike, py: ArrayLike, theta: ArrayLike) -> np.ndarray:
