@@ -39,6 +39,7 @@ from stackguide.analysis.sampling import (
 )
 from stackguide.base.errors import ConfigError, require, require_memory, require_name
 from stackguide.base.io import check_output_dir
+from stackguide.base.paths import model_folder
 from stackguide.control.config import GuidanceConfig, PlannerConfig, check_model
 from stackguide.control.guidance import (
     FAILURES,
@@ -211,7 +212,8 @@ class StudyConfig:
 
 
 def model_path(cfg: StudyConfig, planner: PlannerConfig, seed: int) -> Path:
-    return Path(cfg.models.dir) / planner.learner / f"n{cfg.models.n}" / f"s{seed}"
+    """The folder of the model a learned planner of the study plans with."""
+    return model_folder(cfg.models.dir, planner.learner, cfg.models.n, seed)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,7 @@ import numpy as np
 
 from stackguide.base.errors import ConfigError, ModelFileError
 from stackguide.base.io import atomic_dir, json_floats, read_input
+from stackguide.base.paths import MODEL_FOLDERS, parse_model_folder
 from stackguide.data.trajectories import Interactions
 
 if TYPE_CHECKING:
@@ -293,22 +294,19 @@ def read_model(folder: str | Path, registry: dict[str, type[FollowerModel]]) -> 
     return model
 
 
-_N, _SEED = re.compile(r"n(\d+)"), re.compile(r"s(\d+)")
-
-
 def model_folders(root: str | Path, label: str = "*") -> list[tuple[str, int, int, Path]]:
     """(label, N, seed, folder) of every model folder root/<label>/n<N>/s<seed> (one holding
     model.json), sorted; any other folder there (``s0.bak``, ``n10k/s0``) is skipped with a
     warning naming it, never taken for a model."""
     found = []
-    for folder in sorted(Path(root).glob(f"{label}/n*/s*")):
+    for folder in sorted(Path(root).glob(MODEL_FOLDERS.format(learner=label))):
         if not folder.is_dir():
             continue
-        n, seed = _N.fullmatch(folder.parent.name), _SEED.fullmatch(folder.name)
-        if n is None or seed is None:
+        parsed = parse_model_folder(folder)
+        if parsed is None:
             log.warning("skipping %s: not a model folder name (<learner>/n<N>/s<seed>)", folder)
         elif (folder / META_FILE).exists():
-            found.append((folder.parents[1].name, int(n[1]), int(seed[1]), folder))
+            found.append((*parsed, folder))
     return sorted(found)
 
 
