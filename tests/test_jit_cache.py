@@ -101,16 +101,17 @@ def test_cached_solver_solves_as_a_fresh_jit_build(monkeypatch):
 
 
 @pytest.mark.slow
-def test_cached_baseline_solves_as_a_fresh_jit_build(monkeypatch):
+def test_cached_baseline_solves_as_a_fresh_jit_build():
     # the model-based planner's shipped solver (conf/planner/model_based.yaml): ~20-60 s of gcc
     def make():
         return ModelBasedPlanner(W, LeaderSpec(), SolverSpec("fatrop", jit=True),
                                  FollowerCost(), BarrierSpec())
 
-    fresh, cold, warm = uncached(monkeypatch, make), make(), make()
+    # the cold build is a fresh compile (stored as it is built); one gcc run, not two
+    cold, warm = make(), make()
     assert not cold.solver.cache_hit and warm.solver.cache_hit
     assert warm.solver.build_seconds < 3
-    assert_same_solves(fresh, warm)
+    assert_same_solves(cold, warm)
 
 
 def test_a_second_build_loads_without_a_compiler(tmp_path):
