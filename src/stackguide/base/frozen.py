@@ -44,23 +44,21 @@ def hydra_view(cls: type) -> type:
     if not changed:
         _VIEWS[cls] = cls
         return cls
-    fields = []
-    for name, kind, f in specs:
-        if f.default is not dataclasses.MISSING:
-            default = f.default
-            factory = (lambda d=default: to_view(d)) if _holds_frozen(default) else None
-        else:
-            default, factory = dataclasses.MISSING, (
-                (lambda make=f.default_factory: to_view(make()))
-                if f.default_factory is not dataclasses.MISSING else None)
-        spec = (dataclasses.field(default_factory=factory) if factory is not None
-                else dataclasses.field(default=default))
-        fields.append((name, kind, spec))
+    fields = [(name, kind, _view_field(f)) for name, kind, f in specs]
     view = dataclasses.make_dataclass(cls.__name__, fields)
     view.__module__, view.__qualname__ = cls.__module__, f"hydra_view({cls.__qualname__})"
     view.__doc__ = f"Hydra's mutable view of {cls.__qualname__} (stackguide.base.frozen)."
     _VIEWS[cls], _REAL[view] = view, cls
     return view
+
+
+def _view_field(f: dataclasses.Field) -> dataclasses.Field:
+    """The view's field for ``f``: same default, a frozen default made into its view."""
+    if f.default_factory is not dataclasses.MISSING:
+        return dataclasses.field(default_factory=lambda make=f.default_factory: to_view(make()))
+    if f.default is not dataclasses.MISSING and _holds_frozen(f.default):
+        return dataclasses.field(default_factory=lambda d=f.default: to_view(d))
+    return dataclasses.field(default=f.default)
 
 
 def _view_type(kind: Any) -> Any:

@@ -25,6 +25,7 @@ import numpy as np
 from stackguide.base.errors import require
 from stackguide.base.frozen import freeze
 from stackguide.sim.backend import NUMPY
+from stackguide.sim.world import pair
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -34,20 +35,16 @@ TARGET_COSTS = ("euclidean", "geodesic")
 LEADER_PROBLEMS = ("horizon", "lead")
 
 
-def number_in(key: str, value: float, lo: float, hi: float, what: str) -> float:
-    """value as a float in [lo, hi], else a ConfigError naming key."""
+def number_in(key: str, value: float, lo: float, hi: float, what: str) -> None:
+    """A ConfigError naming key unless value is a number in [lo, hi]."""
     ok = isinstance(value, int | float) and not isinstance(value, bool) and lo <= value <= hi
     require(ok, key, value, what)
-    return float(value)
 
 
-def diagonal(key: str, value: Sequence[float]) -> tuple[float, float]:
-    """The 2-list ``value`` of key ``key`` as a diagonal of numbers >= 0, else a ConfigError."""
-    require(len(value) == 2, key, list(value), "a list of 2 numbers (a diagonal)")
-    out = (float(value[0]), float(value[1]))
-    require(all(np.isfinite(out)), key, list(value), "finite numbers")
+def diagonal(key: str, value: Sequence[float]) -> None:
+    """A ConfigError naming key unless the 2-list ``value`` is a diagonal of numbers >= 0."""
+    out = pair(key, value, what="a list of 2 numbers (a diagonal)")
     require(min(out) >= 0, key, list(value), "numbers >= 0")
-    return out
 
 
 # the lead planner's real-valued knobs: (name, lowest, highest)

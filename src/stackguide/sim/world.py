@@ -199,9 +199,11 @@ class World:
                             for ob in self.obstacles])
 
 
-def pair(key: str, value: Sequence[float], positive: bool = False) -> tuple[float, float]:
-    """The 2-list ``value`` of config key ``key`` as a tuple of finite floats."""
-    require(len(value) == 2, key, list(value), "a list of 2 numbers")
+def pair(key: str, value: Sequence[float], positive: bool = False,
+         what: str = "a list of 2 numbers") -> tuple[float, float]:
+    """The 2-list ``value`` of config key ``key`` as a tuple of finite floats; ``what`` names
+    the expected value when the length is wrong."""
+    require(len(value) == 2, key, list(value), what)
     out = (float(value[0]), float(value[1]))
     require(all(np.isfinite(out)), key, list(value), "finite numbers")
     if positive:
