@@ -197,6 +197,20 @@ def test_bad_lead_knobs_name_their_key(key, value, message):
     assert str(err.value).startswith(message), str(err.value)
 
 
+@pytest.mark.parametrize("key, value, message", [
+    ("q_follower", (1.0, 2.0, 3.0), "leader.q_follower=[1.0, 2.0, 3.0]: expected a list of 2 "
+                                    "numbers (a diagonal)"),
+    ("q_target_near", (float("nan"), 1.0), "leader.q_target_near=[nan, 1.0]: expected a list of "
+                                           "2 numbers (a diagonal) (finite)"),
+    ("q_target_far", (-0.1, 0.1), "leader.q_target_far=[-0.1, 0.1]: expected numbers >= 0"),
+    ("r", (0.0, 1.0), "leader.r=[0.0, 1.0]: expected positive numbers"),
+])
+def test_bad_weight_diagonals_name_their_key(key, value, message):
+    with pytest.raises(ConfigError) as err:
+        dataclasses.replace(LeaderSpec(), **{key: value}).check()
+    assert str(err.value).startswith(message), str(err.value)
+
+
 def test_a_leader_stalled_against_the_diamond_now_guides_home():
     """From this random start (hard set, seed 3, pair 8) the leader came to rest on the
     diamond's upper-left face for good: every candidate slid along the tangent of an
