@@ -87,22 +87,21 @@ stages:
       - ${profile.out}/reports/tables/spectrum.csv:
           cache: false
 
-  # Guidance of the true follower: one cell per planner and leader problem (`paper`;
+  # Guidance of the true follower: one cell per planner, its leader problems (`paper`;
   # `geodesic`: ours, the target term measured along the shortest free path; `lead`: ours, the
-  # search over lead policies scored by the follower's progress), its starts A, B, C run one
+  # search over lead policies scored by the follower's progress) and starts A, B, C run one
   # after the other as one Hydra multirun (so planning times are measured on a quiet core),
-  # into runs/guide/<leader>/<planner>/<start>. The learned planners and the model-based
-  # baseline are two matrix stages only because their dependencies differ (the learned ones
-  # depend on their trained models; DVC cannot vary a dependency list by item).
+  # into runs/guide/<planner>/<leader>/<start>. The learned planners and the model-based
+  # baseline are two stages only because their dependencies differ (the learned ones depend on
+  # their trained models; DVC cannot vary a dependency list by item).
   guide:
     wdir: ${profile.wdir}
     matrix:
       planner: ${guide.learned}
-      leader: ${guide.leaders}
     cmd: >-
-      python stages/guide.py -m planner=${item.planner} leader=${item.leader}
+      python stages/guide.py -m planner=${item.planner} leader=${guide.leaders}
       start=${guide.starts} model.path=${profile.out}/models/${item.planner}/n${guide.n}/s${guide.seed}
-      'out=${profile.out}/runs/guide/${item.leader}/${item.planner}/\${start.name}'
+      'out=${profile.out}/runs/guide/${item.planner}/\${leader.name}/\${start.name}'
     deps:
       - stages/guide.py
       - src/stackguide/__init__.py
@@ -128,16 +127,15 @@ stages:
       - ${profile.params}:
           - guide.n
           - guide.seed
+          - guide.leaders
           - guide.starts
     outs:
-      - ${profile.out}/runs/guide/${item.leader}/${item.planner}
+      - ${profile.out}/runs/guide/${item.planner}
   guide_model_based:
     wdir: ${profile.wdir}
-    matrix:
-      leader: ${guide.leaders}
     cmd: >-
-      python stages/guide.py -m planner=model_based leader=${item.leader} start=${guide.starts}
-      'out=${profile.out}/runs/guide/${item.leader}/model_based/\${start.name}'
+      python stages/guide.py -m planner=model_based leader=${guide.leaders} start=${guide.starts}
+      'out=${profile.out}/runs/guide/model_based/\${leader.name}/\${start.name}'
     deps:
       - stages/guide.py
       - src/stackguide/__init__.py
@@ -159,9 +157,10 @@ stages:
       - conf/start
     params:
       - ${profile.params}:
+          - guide.leaders
           - guide.starts
     outs:
-      - ${profile.out}/runs/guide/${item.leader}/model_based
+      - ${profile.out}/runs/guide/model_based
   # Open-loop prediction errors of every trained model on the fixed held-out 20%.
   evaluate:
     wdir: ${profile.wdir}

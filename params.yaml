@@ -22,7 +22,8 @@ train:
 guide:
   learned: [koopman, nn, dmd, edmdc]   # planners with a learned model: models/<learner>/n<n>/s<seed>
   starts: A,B,C                       # conf/start/<name>.yaml, a Hydra sweep: one process
-  leaders: [paper, geodesic, lead]    # conf/leader/<name>.yaml: the paper's problem, and two of ours
+  leaders: paper,geodesic,lead        # conf/leader/<name>.yaml, a Hydra sweep in the same process:
+                                      # the paper's problem, and two of ours
   n: 10000
   seed: 0
 study:

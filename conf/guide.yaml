@@ -16,4 +16,4 @@ model:
 guidance:
   max_steps: 150
   reach_radius: 0.5        # success: the follower within this distance of the destination
-out: runs/guide/${leader.name}/${planner.name}/${start.name}   # as the pipeline's paths
+out: runs/guide/${planner.name}/${leader.name}/${start.name}   # as the pipeline's paths

@@ -19,7 +19,7 @@ train:
 guide:
   learned: [koopman, nn, dmd, edmdc]
   starts: A,B,C
-  leaders: [paper, geodesic, lead]
+  leaders: paper,geodesic,lead
   n: 1000
   seed: 0
 study:

@@ -201,7 +201,7 @@ def write_study_outputs(cfg: StudyConfig, index: int) -> None:
 
 
 def write_guide_outputs(root: Path) -> None:
-    """runs/guide/<leader>/<planner>/<start>/, as stages/guide.py writes them."""
+    """runs/guide/<planner>/<leader>/<start>/, as stages/guide.py writes them."""
     world = W
     leaders = {"paper": PAPER_LEADER, "geodesic": GEODESIC_LEADER, "lead": LEAD_LEADER}
     for li, (name, leader) in enumerate(leaders.items()):
@@ -219,7 +219,7 @@ def write_guide_outputs(root: Path) -> None:
                     "planner": planner, "start": start, "leader": name,
                     "solver": "lead" if leader.uses_lead else pcfg.solver.name,
                     "build_seconds": 0.1, "mlflow_run_id": f"run-{li}{pi}{si}"}
-                out = root / "runs" / "guide" / name / planner / start
+                out = root / "runs" / "guide" / planner / name / start
                 out.mkdir(parents=True)
                 save_npz(out / "trajectory.npz", {
                     "xl": run.xl, "xf": run.xf, "ul": run.ul, "uf": run.uf,

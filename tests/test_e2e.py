@@ -73,7 +73,7 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
         for p in planners:
             times = []
             for s in "ABC":
-                run = q / "runs" / "guide" / leader / p / s
+                run = q / "runs" / "guide" / p / leader / s
                 summary = json.loads((run / "summary.json").read_text())
                 assert numbers["guide" + suffix][p][s] == summary["reason"]
                 with np.load(run / "trajectory.npz") as z:

@@ -108,7 +108,7 @@ def test_the_lead_problem_guides_home_and_is_recorded(tmp_path, model_dir, plann
     res = run_guide(f"planner={planner}", "leader=lead", "start=C", f"model.path={model_dir}",
                     cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    out = tmp_path / "runs" / "guide" / "lead" / planner / "C"  # the default out names it
+    out = tmp_path / "runs" / "guide" / planner / "lead" / "C"  # the default out names it
     summary = json.loads((out / "summary.json").read_text())
     assert summary["reason"] == "reached" and summary["leader"] == "lead"
     assert summary["solver"] == "lead" and summary["failed_solves"] == 0

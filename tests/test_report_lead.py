@@ -58,7 +58,7 @@ def main(df, condition="nominal"):
 
 
 def trajectory(study, leader, planner, start):
-    with np.load(study["root"] / "runs" / "guide" / leader / planner / start /
+    with np.load(study["root"] / "runs" / "guide" / planner / leader / start /
                  "trajectory.npz") as z:
         return {k: z[k] for k in z.files}
 
@@ -79,7 +79,7 @@ def test_the_lead_outcomes_are_the_guide_runs(study):
     lead = study["numbers"]["lead"]["guide"]
     for p in ri.PLANNERS:
         for s in ri.STARTS:
-            summary = json.loads((study["root"] / "runs" / "guide" / "lead" / p / s /
+            summary = json.loads((study["root"] / "runs" / "guide" / p / "lead" / s /
                                   "summary.json").read_text())
             assert lead[p][s] == summary["reason"]
             assert f"{summary['reason']}, {summary['steps']} steps" in study["md"]

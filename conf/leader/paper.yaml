@@ -1,6 +1,6 @@
 # The leader's horizon problem (paper, Sec. V-A):
 #   sum_t u_t^T R u_t + sum_{t=1..T} ||pL_t - pF_t||^2_Q1 + ||pL_t - target||^2_Q2
-name: paper                     # labels the runs (runs/guide/<name>/...)
+name: paper                     # labels the runs (runs/guide/<planner>/<name>/...)
 problem: horizon                # the paper's horizon NLP; `lead` in leader/lead.yaml
 horizon: 5                      # T
 q_follower: [2.0, 2.0]          # Q1 diagonal

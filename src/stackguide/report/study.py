@@ -156,7 +156,7 @@ class Inputs:
         tables, metrics, runs = Path(cfg.tables), Path(cfg.metrics), Path(cfg.runs)
         guide: dict = {leader: {} for leader in cfg.leaders}
         for leader, planner, start in itertools.product(cfg.leaders, cfg.planners, cfg.starts):
-            folder = runs / "guide" / leader / planner / start
+            folder = runs / "guide" / planner / leader / start
             guide[leader][(planner, start)] = {
                 "summary": json.loads((folder / "summary.json").read_text()),
                 "traj": _load_npz(folder / "trajectory.npz"),
@@ -497,8 +497,8 @@ def lead_section(inp: Inputs, cfg: ReportConfig, save: Callable[[Figure, str], s
         "follower, at most "
         f"{max_steps} steps; success is the follower within "
         f"{guide_setting(lead, 'guidance', 'reach_radius'):g} of the destination with no "
-        f"collision; learned planners use {model_label(lead)}. Source: `runs/guide/lead/` "
-        "(stage `guide`, leader `lead`)."))
+        f"collision; learned planners use {model_label(lead)}. Source: "
+        "`runs/guide/<planner>/lead/` (stage `guide`, leader `lead`)."))
     blocks += [FigureBlock(save(guidance_grid(world, _paths(lead), cfg.planners, cfg.starts),
                                 "guidance_lead.png"),
                            "Guidance with our lead planner, one row per planner"),
@@ -841,8 +841,8 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
         f"{guide_setting(paper, 'guidance', 'max_steps')} steps; success is the follower within "
         f"{guide_setting(paper, 'guidance', 'reach_radius'):g} of the destination with no "
         f"collision. The leader's receding horizon is {guide_setting(paper, 'leader', 'horizon')}"
-        f" steps. Learned planners use {model_label(paper)}. Source: `runs/guide/paper/` (stage "
-        "`guide`)."),
+        f" steps. Learned planners use {model_label(paper)}. Source: "
+        "`runs/guide/<planner>/paper/` (stage `guide`)."),
         FigureBlock(save(guidance_grid(world, _paths(paper), cfg.planners, cfg.starts),
                          "fig4_guidance.png"),
                     "Fig. 4: leader (blue) and follower (red) paths, one row per planner"),
@@ -911,7 +911,7 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
         "parks at the diamond's vertex from B). Here the target term is instead the "
         "shortest obstacle-free path length to the destination (a Dijkstra distance field "
         "smoothed by a cubic B-spline, conf/leader/geodesic.yaml); everything else is "
-        "unchanged. Source: `runs/guide/geodesic/`."),
+        "unchanged. Source: `runs/guide/<planner>/geodesic/`."),
         FigureBlock(save(guidance_grid(world, _paths(geo), cfg.planners, cfg.starts),
                          "guidance_geodesic.png"),
                     "Guidance with the geodesic target cost, one row per planner"),
