@@ -41,7 +41,8 @@ stages:
     do:
       wdir: ${profile.wdir}
       cmd: >-
-        python stages/train.py -m hydra/launcher=joblib learner=${item.learner}
+        python stages/train.py -m hydra/launcher=${train.launcher}
+        train.threads=${train.threads} learner=${item.learner}
         train.n=${item.sizes} seed=${item.seeds} models_dir=${profile.out}/models
         data.path=${profile.out}/data/interactions.npz ${item.epochs}
       deps:
@@ -233,7 +234,8 @@ stages:
   random_starts:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts starts.count=${study.starts}
+      python stages/study.py --config-name random_starts workers=${study.workers}
+      starts.count=${study.starts}
       spread.seeds=[${study.spread_seeds}] spread.starts=${study.spread_starts}
       models.dir=${profile.out}/models models.n=${guide.n} models.seed=${guide.seed}
       out=${profile.out}/runs/random_starts
@@ -281,7 +283,7 @@ stages:
   random_starts_geodesic:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts_geodesic
+      python stages/study.py --config-name random_starts_geodesic workers=${study.workers}
       starts.count=${study.starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_geodesic
     deps:
@@ -326,7 +328,7 @@ stages:
   random_starts_lead:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts_lead
+      python stages/study.py --config-name random_starts_lead workers=${study.workers}
       starts.count=${study.starts} spread.seeds=[${study.spread_seeds}]
       spread.starts=${study.spread_starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_lead
@@ -375,7 +377,7 @@ stages:
   random_starts_lead_paper_like:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts_lead_paper_like
+      python stages/study.py --config-name random_starts_lead_paper_like workers=${study.workers}
       starts.count=${study.starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_lead_paper_like
     deps: *lead_study_deps
@@ -398,7 +400,8 @@ stages:
   no_guidance:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name no_guidance starts.count=${study.starts}
+      python stages/study.py --config-name no_guidance workers=${study.workers}
+      starts.count=${study.starts}
       out=${profile.out}/runs/no_guidance
     deps:
       - stages/study.py
@@ -434,7 +437,8 @@ stages:
   robustness:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name robustness starts.count=${study.robustness_starts}
+      python stages/study.py --config-name robustness workers=${study.workers}
+      starts.count=${study.robustness_starts}
       models.dir=${profile.out}/models models.n=${guide.n} models.seed=${guide.seed}
       out=${profile.out}/runs/robustness
     deps:
@@ -478,7 +482,7 @@ stages:
   robustness_lead:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name robustness_lead
+      python stages/study.py --config-name robustness_lead workers=${study.workers}
       starts.count=${study.robustness_starts} models.dir=${profile.out}/models
       models.n=${guide.n} models.seed=${guide.seed} out=${profile.out}/runs/robustness_lead
     deps:

@@ -19,6 +19,8 @@ train:
                                         # full study; three seeds (`dvc repro ablation` after
                                         # setting 0,1,2) for a spread (docs/results.md)
   ablation_epochs: 1000                 # koopman_paper epochs: the authors' 1000
+  launcher: joblib                      # Hydra launcher of a cell's sweep: 2 jobs at once
+  threads: 2                            # torch threads of a cell, shared by its parallel jobs
 guide:
   learned: [koopman, nn, dmd, edmdc]   # planners with a learned model: models/<learner>/n<n>/s<seed>
   starts: A,B,C                       # conf/start/<name>.yaml, a Hydra sweep: one process
@@ -31,3 +33,4 @@ study:
   spread_seeds: 1,2         # random_starts: the learned planners also with these model seeds,
   spread_starts: 30         # on the first this many starts
   robustness_starts: 50     # robustness: start pairs per condition
+  workers: 2                # processes a study's closed loops run on

@@ -16,6 +16,8 @@ train:
   ablation_n: 1000
   ablation_seeds: 0
   ablation_epochs: 50                   # koopman_paper epochs (the authors' 1000 took 104 s of the e2e test)
+  launcher: basic                       # the sweep's jobs one after another in the cell's process
+  threads: 1                            # (no worker processes to start at toy scale)
 guide:
   learned: [koopman, nn, dmd, edmdc]
   starts: A,B,C
@@ -27,3 +29,4 @@ study:
   spread_seeds: 1           # random_starts: the learned planners also with these model seeds,
   spread_starts: 2          # on the first this many starts
   robustness_starts: 3      # robustness: start pairs per condition
+  workers: 1                # the closed loops in the stage's process

@@ -139,7 +139,7 @@ def test_make_mlflow_server_serves_the_store_on_127_0_0_1_only(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_stage_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch):
+def test_a_stage_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch, store_untouched):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
     out = tmp_path / "d.npz"
     res = subprocess.run([sys.executable, str(ROOT / "stages" / "generate.py"), "data.n=30",
@@ -155,12 +155,12 @@ def test_a_stage_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch
     from stackguide.base.io import md5
 
     assert run.data.tags["output_md5"] == md5(out)
-    assert not (tmp_path / "mlflow.db").exists()  # nothing went to a local store
+    assert store_untouched()  # nothing went to a local store
 
 
 @pytest.mark.slow
 def test_a_training_run_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch,
-                                                   interactions_file):
+                                                   interactions_file, store_untouched):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
     res = train(tmp_path, "learner=dmd", "train.n=150", "seed=2", f"data.path={interactions_file}")
     assert res.returncode == 0, res.stderr
@@ -178,7 +178,7 @@ def test_a_training_run_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monk
     got = Path(client.download_artifacts(run.info.run_id, "model", str(tmp_path / "dl")))
     for name in ("model.safetensors", "model.json"):
         assert md5(got / name) == md5(folder / name), name
-    assert not (tmp_path / "mlflow.db").exists() and not (tmp_path / "mlartifacts").exists()
+    assert store_untouched() and not (tmp_path / "mlartifacts").exists()
 
 
 def sh(cmd, cwd, **env):
@@ -200,12 +200,13 @@ def tracked_runs() -> dict[str, int]:
 
 
 def shrink_study(params: Path) -> None:
-    """params.yaml of a clone at toy scale: 60 trajectories, cells of one seed at N = 40."""
+    """params.yaml of a clone at toy scale: 60 trajectories, cells of one seed at N = 40, run
+    in the cell's process (the joblib launcher has its own test above)."""
     import yaml
 
     p = yaml.safe_load(params.read_text())
     p["data"].update(n=60, length=10)
-    p["train"].update(sizes="40", seeds="0")
+    p["train"].update(sizes="40", seeds="0", launcher="basic", threads=1)
     params.write_text(yaml.safe_dump(p, sort_keys=False))
 
 
