@@ -2,6 +2,8 @@
 (``interactions``, and the file ``interactions_file``) is generated once per session."""
 
 import os
+import shutil
+from pathlib import Path
 
 # One torch/OpenMP thread in-process: on this 2-core machine shared with other work, two
 # spinning threads made a small L-BFGS fit 13x slower (9.5 s against 0.7 s). Set before any
@@ -17,13 +19,30 @@ from stackguide.data.trajectories import Interactions
 from stackguide.sim.world import World, heading_state
 
 
-@pytest.fixture(autouse=True)
-def isolated_mlflow(tmp_path, monkeypatch):
-    """Point MLflow at a per-test SQLite file and artifact folder, never the project's store;
-    the jit cache at a per-test folder."""
+@pytest.fixture(scope="session")
+def mlflow_template(tmp_path_factory) -> Path:
+    """An empty MLflow SQLite store with its tables, made once per session (per xdist worker).
+    Creating a store runs every one of MLflow's schema migrations, 2.5 s of a process's 3.6 s
+    with mlflow's import on this machine idle; each test starts from a copy instead. A fresh
+    store is still made by the e2e test's clone and by the test of two stages creating one at
+    once."""
     import mlflow
 
-    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    path = tmp_path_factory.mktemp("mlflow-template") / "mlflow.db"
+    mlflow.MlflowClient(f"sqlite:///{path}").search_experiments()
+    return path
+
+
+@pytest.fixture(autouse=True)
+def mlflow_db(tmp_path, tmp_path_factory, monkeypatch, mlflow_template) -> Path:
+    """The test's own MLflow store, never the project's: a copy of the empty template, in a
+    folder of its own (tests compare what a stage left in tmp_path); artifacts under
+    tmp_path/mlartifacts, the jit cache in tmp_path/jit-cache. Returns the store's file."""
+    import mlflow
+
+    db = tmp_path_factory.mktemp("mlflow") / "mlflow.db"
+    shutil.copyfile(mlflow_template, db)
+    uri = f"sqlite:///{db}"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
     monkeypatch.setenv("STACKGUIDE_ARTIFACT_ROOT", str(tmp_path / "mlartifacts"))
     monkeypatch.setenv("TMPDIR", str(tmp_path))
@@ -31,8 +50,15 @@ def isolated_mlflow(tmp_path, monkeypatch):
     # mlflow.set_tracking_uri (called by in-process helpers) outlives the environment
     # variable: without this, a later test's fluent calls would read an earlier test's store
     mlflow.set_tracking_uri(uri)
-    yield
+    yield db
     os.environ.pop("MLFLOW_RUN_ID", None)
+
+
+@pytest.fixture()
+def store_untouched(mlflow_db, mlflow_template):
+    """A check: True while the test's store is still the empty template, byte for byte:
+    nothing was tracked in it."""
+    return lambda: mlflow_db.read_bytes() == mlflow_template.read_bytes()
 
 
 @pytest.fixture(scope="session")

@@ -277,8 +277,8 @@ def assert_one_line(res, stage_name, message):
     assert res.stderr.strip() == f"error: {stage_name}: {message}", res.stderr
 
 
-def test_guide_on_a_truncated_model_fails_on_one_line_and_keeps_the_old_run(tmp_path,
-                                                                             model_dir):
+def test_guide_on_a_truncated_model_fails_on_one_line_and_keeps_the_old_run(
+        tmp_path, model_dir, store_untouched):
     out = tmp_path / "runs" / "dmd" / "B"
     with atomic_dir(out, stage="guide") as tmp:  # an earlier run, as the stage writes it
         (tmp / "summary.json").write_text('{"from": "an earlier good run"}\n')
@@ -290,11 +290,11 @@ def test_guide_on_a_truncated_model_fails_on_one_line_and_keeps_the_old_run(tmp_
     assert_one_line(res, "guide", f"{weights}: not a readable safetensors file (Error while "
                     "deserializing: invalid header length)")
     assert snapshot(tmp_path / "runs") == before
-    assert not (tmp_path / "mlflow.db").exists()  # stopped before any tracked run
+    assert store_untouched()  # stopped before any tracked run
 
 
 def test_train_on_a_corrupted_data_file_keeps_the_existing_model(tmp_path, interactions_file,
-                                                                  model_dir):
+                                                                  model_dir, store_untouched):
     bad = _with(interactions_file, tmp_path / "bad.npz", xf=_inf_at_2_3_0)
     before = snapshot(model_dir)
     res = stage("train", "learner=dmd", "train.n=100", f"data.path={bad}", f"out={model_dir}",
@@ -302,10 +302,11 @@ def test_train_on_a_corrupted_data_file_keeps_the_existing_model(tmp_path, inter
     assert_one_line(res, "train", f"{bad}: array xf holds non-finite values (first at "
                     "[2, 3, 0])")
     assert snapshot(model_dir) == before
-    assert not (tmp_path / "mlflow.db").exists()
+    assert store_untouched()
 
 
-def test_evaluate_with_a_horizon_beyond_the_data_keeps_the_old_metrics(tmp_path, interactions_file):
+def test_evaluate_with_a_horizon_beyond_the_data_keeps_the_old_metrics(
+        tmp_path, interactions_file, store_untouched):
     metrics = tmp_path / "metrics"
     metrics.mkdir()
     (metrics / "prediction.json").write_text('{"from": "an earlier good run"}\n')
@@ -318,7 +319,7 @@ def test_evaluate_with_a_horizon_beyond_the_data_keeps_the_old_metrics(tmp_path,
     assert_one_line(res, "evaluate", f"single_trajectory=80: expected an index below 80, the "
                     f"test trajectories of {interactions_file}")
     assert snapshot(metrics) == {"prediction.json": b'{"from": "an earlier good run"}\n'}
-    assert not (tmp_path / "mlflow.db").exists()
+    assert store_untouched()
 
 
 def test_an_appended_unknown_key_stops_generate(tmp_path):

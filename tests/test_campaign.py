@@ -186,7 +186,7 @@ def test_an_impossible_draw_fails_fast_naming_the_key(sample, message):
     assert str(err.value) == message
 
 
-def test_the_stage_stops_an_impossible_draw_on_one_line(tmp_path):
+def test_the_stage_stops_an_impossible_draw_on_one_line(tmp_path, store_untouched):
     """Past the pre-flight check (the box allows the distance), the draw itself stops the
     stage: exit status 2, one line, nothing written, no tracked run."""
     out = tmp_path / "runs" / "no_guidance"
@@ -198,7 +198,7 @@ def test_the_stage_stops_an_impossible_draw_on_one_line(tmp_path):
     assert res.stderr.strip() == (
         "error: no_guidance: starts.min_goal_distance=12.55: expected a distance that leaves "
         "valid follower positions (only 0 of 10 found in 8000 uniform draws)")
-    assert not out.exists() and not (tmp_path / "mlflow.db").exists()
+    assert not out.exists() and store_untouched()
 
 
 # ---------------------------------------------------------------- failure kinds

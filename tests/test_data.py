@@ -151,6 +151,5 @@ def test_generate_stage_writes_a_loadable_file_and_tracks_it(tmp_path):
 
     assert runs.loc[0, "tags.output_md5"] == md5(out)
     assert runs.loc[0, "metrics.trajectories"] == 40
-    # the data file, and the tracking store with its creation lock (artifacts: only if logged)
-    assert {p.name for p in tmp_path.iterdir()} - {"mlartifacts"} == {
-        "d.npz", "mlflow.db", "mlflow.db.lock"}
+    # the data file only (the tracking store is elsewhere; artifacts: only if logged)
+    assert {p.name for p in tmp_path.iterdir()} - {"mlartifacts"} == {"d.npz"}

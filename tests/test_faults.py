@@ -111,7 +111,7 @@ def test_exception_inside_an_atomic_block_leaves_no_trace(tmp_path):
     ("{tmp}", "data.out='{tmp}': expected a writable output path (it exists and is not a "
               "regular file)"),
 ])
-def test_generate_fails_cleanly_on_unwritable_outputs(tmp_path, out, message):
+def test_generate_fails_cleanly_on_unwritable_outputs(tmp_path, out, message, store_untouched):
     (tmp_path / "plain.txt").write_text("a regular file, not a folder")
     out = out.format(tmp=tmp_path)
     res = subprocess.run([sys.executable, str(ROOT / "stages" / "generate.py"), "data.n=20",
@@ -122,7 +122,7 @@ def test_generate_fails_cleanly_on_unwritable_outputs(tmp_path, out, message):
     assert last.startswith("error: generate: ") and message.format(tmp=tmp_path) in last, last
     assert Path("/dev/full").is_char_device()
     assert (tmp_path / "plain.txt").read_text() == "a regular file, not a folder"
-    assert not (tmp_path / "mlflow.db").exists()  # rejected before any work or tracking
+    assert store_untouched()  # rejected before any work or tracking
 
 
 # ---------------------------------------------------------------- a training cell

@@ -40,7 +40,8 @@ def model_dir(tmp_path):
     (["guidance.max_steps=0"], "guidance.max_steps=0: expected an integer >= 1"),
     (["model.path=/nonexistent"], "model.path='/nonexistent': expected a saved model folder"),
 ])
-def test_bad_input_stops_before_any_planning(tmp_path, model_dir, overrides, message):
+def test_bad_input_stops_before_any_planning(tmp_path, model_dir, overrides, message,
+                                             store_untouched):
     planner = "model_based" if "barrier" in overrides[0] else "dmd"
     out = tmp_path / "out"
     res = run_guide(f"planner={planner}", f"model.path={model_dir}", f"out={out}", *overrides,
@@ -49,7 +50,7 @@ def test_bad_input_stops_before_any_planning(tmp_path, model_dir, overrides, mes
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1, res.stderr
     assert lines[0].startswith("error: guide: ") and message in lines[0], lines[0]
-    assert not out.exists() and not (tmp_path / "mlflow.db").exists()
+    assert not out.exists() and store_untouched()
 
 
 def test_a_run_writes_its_outputs_and_its_mlflow_run(tmp_path, model_dir):

@@ -226,9 +226,10 @@ def test_a_bad_tracking_uri_stops_the_stage_before_any_work(tmp_path, uri):
 
 
 # ---------------------------------------------------------------------------- concurrency
-def test_two_stages_started_at_once_on_a_fresh_sqlite_store_both_succeed(tmp_path):
+def test_two_stages_started_at_once_on_a_fresh_sqlite_store_both_succeed(tmp_path, mlflow_db):
     # without the lock, the second process's migration failed (`_alembic_tmp_... already
     # exists`, or alembic's `expected to match one row`) in 2 of 2 tries
+    mlflow_db.unlink()  # not the fixture's ready-made store: the two stages create it
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     procs = [subprocess.Popen([sys.executable, str(ROOT / "stages" / "generate.py"),
                                "data.n=5", f"data.out=d{i}.npz"], cwd=tmp_path, env=env,
