@@ -12,9 +12,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import mlflow
 import numpy as np
 import pandas as pd
 import pytest
+import yaml
+
+from stackguide.base.io import md5
+from stackguide.pipeline.tracking import GIT_COMMIT_TAG
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -132,3 +137,53 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
     for fig in ("fig3a_prediction_10.png", "fig3b_single.png", "fig4_guidance.png",
                 "fig5_planning.png"):
         assert (q / "reports" / "figures" / fig).stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_every_stage_run_is_tracked_with_its_data_commit_and_outputs(quick):
+    """The profile's MLflow store (the clone's ./mlflow.db, the default): one FINISHED run per
+    stage and per sweep job (a train cell's sweep also one parent), none left RUNNING; the
+    train runs carry the data file as their dataset input and the commit, table1 and ablation
+    log what their files hold, every experiment is of MLflow's model-training kind."""
+    clone, _ = quick
+    q = clone / "quick"
+    params = yaml.safe_load((q / "params.yaml").read_text())
+    client = mlflow.MlflowClient(f"sqlite:///{clone / 'mlflow.db'}")
+    runs = {e.name: client.search_runs([e.experiment_id], max_results=10_000)
+            for e in client.search_experiments() if e.name != "Default"}
+    assert {r.info.status for every in runs.values() for r in every} == {"FINISHED"}
+    seeds = len(str(params["train"]["seeds"]).split(","))
+    ablation_seeds = len(str(params["train"]["ablation_seeds"]).split(","))
+    guide_runs = ((len(params["guide"]["learned"]) + 1) * len(params["guide"]["leaders"].split(","))
+                  * len(params["guide"]["starts"].split(",")))
+    assert {name: len(every) for name, every in runs.items()} == {
+        "generate": 1, "train": 5 + 4 * seeds + ablation_seeds, "table1": 1, "guide": guide_runs,
+        "evaluate": 1, "ablation": 1, "study": 7, "report": 1, "headline": 1}
+    for name in runs:
+        kind = client.get_experiment_by_name(name).tags["mlflow.experimentKind"]
+        assert kind == "custom_model_development", name
+
+    commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=clone, capture_output=True,
+                            text=True, check=True).stdout.strip()
+    data = q / "data" / "interactions.npz"
+    n, length = params["data"]["n"], params["data"]["length"]
+    jobs = [r for r in runs["train"] if "mlflow.parentRunId" in r.data.tags]
+    assert len(jobs) == 4 * seeds + ablation_seeds
+    for run in jobs:
+        (given,) = run.inputs.dataset_inputs
+        assert given.dataset.name == "interactions.npz" and given.dataset.digest == md5(data)
+        tags = {t.key: t.value for t in given.tags}
+        assert (tags["N"], tags["S"], tags["mlflow.data.context"]) == (
+            str(n), str(length), "training")
+        assert json.loads(given.dataset.profile)["features_shape"]["xf"] == [n, length + 1, 4]
+        assert run.data.tags[GIT_COMMIT_TAG] == commit
+
+    (table1,) = runs["table1"]
+    assert table1.data.metrics["models"] == len(list((q / "models").glob("*/n*/s*/model.json")))
+    assert table1.data.tags[GIT_COMMIT_TAG] == commit
+    assert sorted(a.path for a in client.list_artifacts(table1.info.run_id)) == [
+        "spectrum.csv", "table1.csv", "table1.md"]
+    (ablation,) = runs["ablation"]
+    saved = json.loads((q / "models" / "koopman" / f"n{params['train']['ablation_n']}" / "s0"
+                        / "model.json").read_text())["meta"]["metrics"]
+    assert ablation.data.metrics["koopman.err_pos_10"] == pytest.approx(saved["err_pos_10"])

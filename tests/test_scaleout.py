@@ -4,13 +4,15 @@ SQLite MLflow store, an MLflow tracking server, a DVC remote."""
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
-from servers import free_port, mlflow_server_command, serving
+from servers import free_port, serving
 
 from stackguide.base.io import md5
 
@@ -60,7 +62,8 @@ def test_hydra_launcher_joblib_resolves_to_the_projects_config(tmp_path):
 @pytest.mark.slow
 def test_a_parallel_joblib_multirun_tracks_every_run_in_one_sqlite_store(tmp_path,
                                                                          interactions_file):
-    res = train(tmp_path, "-m", "hydra/launcher=joblib", "learner=dmd,edmdc", "seed=0,1,2",
+    # a linear learner and a torch one (one torch thread per job), in 2 parallel jobs
+    res = train(tmp_path, "-m", "hydra/launcher=joblib", "learner=dmd,nn", "seed=0,1,2",
                 "train.n=200", f"data.path={interactions_file}")
     assert res.returncode == 0, res.stderr
     for bad in DB_ERRORS:
@@ -70,7 +73,7 @@ def test_a_parallel_joblib_multirun_tracks_every_run_in_one_sqlite_store(tmp_pat
     assert len(children) == 6
     assert {r.data.tags["mlflow.parentRunId"] for r in children} == {parent.info.run_id}
     assert {(r.data.tags["learner"], r.data.tags["seed"]) for r in children} == {
-        (learner, str(seed)) for learner in ("dmd", "edmdc") for seed in range(3)}
+        (learner, str(seed)) for learner in ("dmd", "nn") for seed in range(3)}
     for r in children:
         assert_run_matches_its_model(r, tmp_path / r.data.tags["out"])
         assert r.data.tags["torch_threads"] == "1"  # train.threads=2 shared by 2 jobs
@@ -96,14 +99,27 @@ def test_the_slurm_code_path_runs_through_submitit_local(tmp_path, interactions_
     assert len(logs) == 2, list((tmp_path / "stackguide-submitit").rglob("*"))
 
 
+class Server(NamedTuple):
+    url: str
+    port: int
+    store: Path  # the SQLite file it serves
+
+
 @pytest.fixture(scope="module")
-def mlflow_server(tmp_path_factory):
-    """`mlflow server` on 127.0.0.1 with a SQLite backend; stopped by its PID afterwards.
-    Shared by this module's tests, which track to different experiments."""
+def mlflow_server(tmp_path_factory, mlflow_template) -> Server:
+    """The project's own `make mlflow-server` on 127.0.0.1 with its SQLite store (a copy of the
+    empty template) in a temporary folder; stopped by its PID afterwards. Shared by this
+    module's tests, which track to different experiments."""
     tmp_path = tmp_path_factory.mktemp("server")
     port = free_port()
-    with serving(mlflow_server_command(port, tmp_path), port) as (url, _):
-        yield url
+    venv = Path(sys.executable).parents[1]
+    db = tmp_path / "store" / "mlflow.db"
+    db.parent.mkdir()
+    shutil.copyfile(mlflow_template, db)
+    with serving(["make", "-C", str(ROOT), "-o", f"{venv}/.installed", "mlflow-server",
+                  f"VENV={venv}", f"PORT={port}", f"MLFLOW_DB={db}",
+                  f"MLFLOW_ARTIFACTS={tmp_path / 'artifacts'}"], port) as (url, _):
+        yield Server(url, port, db)
 
 
 def listening_addresses(port: int) -> set[str]:
@@ -119,28 +135,21 @@ def listening_addresses(port: int) -> set[str]:
 
 
 @pytest.mark.slow
-def test_make_mlflow_server_serves_the_store_on_127_0_0_1_only(tmp_path):
-    port = free_port()
-    venv = Path(sys.executable).parents[1]
-    db = tmp_path / "store" / "mlflow.db"
-    db.parent.mkdir()
-    with serving(["make", "-C", str(ROOT), "-o", f"{venv}/.installed", "mlflow-server",
-                  f"VENV={venv}", f"PORT={port}", f"MLFLOW_DB={db}",
-                  f"MLFLOW_ARTIFACTS={tmp_path / 'artifacts'}"], port) as (url, _):
-        assert listening_addresses(port) == {"0100007F"}  # 127.0.0.1, no 0.0.0.0 or ::
-        import mlflow
+def test_make_mlflow_server_serves_the_store_on_127_0_0_1_only(mlflow_server):
+    assert listening_addresses(mlflow_server.port) == {"0100007F"}  # 127.0.0.1, no 0.0.0.0 or ::
+    import mlflow
 
-        client = mlflow.MlflowClient(url)
-        exp = client.create_experiment("probe")
-        client.create_run(exp)
-    # the server wrote to the store the Makefile was given (read back without the server)
-    local = mlflow.MlflowClient(f"sqlite:///{db}")
+    client = mlflow.MlflowClient(mlflow_server.url)
+    exp = client.create_experiment("probe")
+    client.create_run(exp)
+    # the server writes to the store the Makefile was given (read beside it, not through it)
+    local = mlflow.MlflowClient(f"sqlite:///{mlflow_server.store}")
     assert len(local.search_runs([local.get_experiment_by_name("probe").experiment_id])) == 1
 
 
 @pytest.mark.slow
 def test_a_stage_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch, store_untouched):
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server.url)
     out = tmp_path / "d.npz"
     res = subprocess.run([sys.executable, str(ROOT / "stages" / "generate.py"), "data.n=30",
                           "data.length=4", f"data.out={out}"], cwd=tmp_path,
@@ -148,7 +157,7 @@ def test_a_stage_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch
     assert res.returncode == 0, res.stderr
     import mlflow
 
-    client = mlflow.MlflowClient(tracking_uri=mlflow_server)
+    client = mlflow.MlflowClient(tracking_uri=mlflow_server.url)
     exp = client.get_experiment_by_name("generate")
     (run,) = client.search_runs([exp.experiment_id])
     assert run.info.status == "FINISHED" and run.data.metrics["trajectories"] == 30
@@ -161,13 +170,13 @@ def test_a_stage_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch
 @pytest.mark.slow
 def test_a_training_run_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch,
                                                    interactions_file, store_untouched):
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server.url)
     res = train(tmp_path, "learner=dmd", "train.n=150", "seed=2", f"data.path={interactions_file}")
     assert res.returncode == 0, res.stderr
     import mlflow
 
-    client = mlflow.MlflowClient(tracking_uri=mlflow_server)
-    ((run,), children) = train_runs(mlflow_server)
+    client = mlflow.MlflowClient(tracking_uri=mlflow_server.url)
+    ((run,), children) = train_runs(mlflow_server.url)
     assert children == []
     folder = tmp_path / "models" / "dmd" / "n150" / "s2"
     assert_run_matches_its_model(run, folder)

@@ -1,10 +1,10 @@
 """MLflow tracking as the stages use it: a bad tracking URI or a silent server stops a stage on
 one line, parallel stages share a fresh SQLite store, and runs carry what people look for in
-MLflow (the experiment's kind, the git commit, the dataset, a run for every stage)."""
+MLflow (the experiment's kind, the git commit). The runs of a whole pipeline (a run for every
+stage, the data as the train runs' dataset input) are checked on the e2e test's quick profile."""
 
 import contextlib
 import http.server
-import json
 import os
 import signal
 import socket
@@ -18,12 +18,8 @@ import pytest
 from servers import free_port, mlflow_server_command, serving
 
 from stackguide.base.errors import ConfigError
-from stackguide.base.io import md5
 from stackguide.data import trajectories as datamod
-from stackguide.data.config import LeaderDataConfig
 from stackguide.pipeline import tracking
-from stackguide.sim.follower import FollowerCost
-from stackguide.sim.world import World
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -271,47 +267,3 @@ def test_a_child_run_names_its_parent_through_mlflow():
         pass
     tags = client().get_run(child.info.run_id).data.tags
     assert tags["mlflow.parentRunId"] == parent.info.run_id
-
-
-@pytest.fixture(scope="module")
-def data_file(tmp_path_factory):
-    world = World()
-    leader = datamod.make_leader(world, LeaderDataConfig())
-    d = datamod.generate(world, FollowerCost(), 60, 12, seed=5, leader=leader,
-                         goal_fraction=0.5, follower_half_width=2.0, progress=False)
-    path = tmp_path_factory.mktemp("data") / "interactions.npz"
-    datamod.save(path, d)
-    return path
-
-
-def test_train_table1_and_ablation_are_tracked_runs_with_the_data_as_input(tmp_path,
-                                                                          data_file):
-    for learner in ("dmd", "edmdc"):
-        res, _ = stage("train", tmp_path, f"learner={learner}", "train.n=40", "seed=0",
-                       f"data.path={data_file}", "train.progress=false")
-        assert res.returncode == 0, res.stderr
-    (train_run,) = [r for r in runs_of("train") if r.data.tags["learner"] == "dmd"]
-    (given,) = train_run.inputs.dataset_inputs
-    assert given.dataset.name == "interactions.npz" and given.dataset.digest == md5(data_file)
-    tags = {t.key: t.value for t in given.tags}
-    assert (tags["N"], tags["S"], tags["mlflow.data.context"]) == ("60", "12", "training")
-    assert json.loads(given.dataset.profile)["features_shape"]["xf"] == [60, 13, 4]
-    assert train_run.data.tags[tracking.GIT_COMMIT_TAG] == head_commit()
-
-    res, _ = stage("table1", tmp_path, "models=models", "out=tables")
-    assert res.returncode == 0, res.stderr
-    res, _ = stage("ablation", tmp_path, "models=models", "learners=[dmd,edmdc]", "n=40",
-                   "seeds=[0]", "out=metrics")
-    assert res.returncode == 0, res.stderr
-    (table1,) = runs_of("table1")
-    assert table1.info.status == "FINISHED" and table1.data.metrics["models"] == 2
-    assert table1.data.tags[tracking.GIT_COMMIT_TAG] == head_commit()
-    assert sorted(a.path for a in client().list_artifacts(table1.info.run_id)) == [
-        "spectrum.csv", "table1.csv", "table1.md"]
-    (ablation,) = runs_of("ablation")
-    saved = json.loads((tmp_path / "models/dmd/n40/s0/model.json").read_text())["meta"]
-    assert ablation.data.metrics["dmd.err_pos_10"] == pytest.approx(
-        saved["metrics"]["err_pos_10"])
-    for name in ("table1", "ablation", "train"):
-        exp = client().get_experiment_by_name(name)
-        assert exp.tags["mlflow.experimentKind"] == "custom_model_development", name

@@ -1,4 +1,5 @@
-"""The train stage end to end: bad input, a tracked run, a failed run, and sweeps."""
+"""The train stage end to end: bad input, a tracked run, a failed run, memory refusals (the
+parallel sweep is in test_scaleout)."""
 
 import json
 import os
@@ -6,7 +7,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,26 +98,6 @@ def test_a_diverging_run_fails_clearly_and_is_marked_failed(tmp_path, interactio
     assert not (tmp_path / "m").exists()
     (run,) = runs()
     assert run.info.status == "FAILED"
-
-
-@pytest.mark.slow
-def test_a_parallel_sweep_has_one_parent_and_a_child_per_job(tmp_path, interactions_file):
-    res = train(tmp_path, "-m", "hydra/launcher=joblib", "learner=koopman,nn", "seed=0,1",
-                "train.n=200", "learner.optim.epochs=2", data=interactions_file)
-    assert res.returncode == 0, res.stderr
-    all_runs = runs()
-    parents = [r for r in all_runs if "mlflow.parentRunId" not in r.data.tags]
-    children = [r for r in all_runs if "mlflow.parentRunId" in r.data.tags]
-    assert len(parents) == 1 and parents[0].info.status == "FINISHED"
-    assert len(children) == 4
-    assert {r.data.tags["mlflow.parentRunId"] for r in children} == {parents[0].info.run_id}
-    assert {(r.data.tags["learner"], r.data.tags["seed"]) for r in children} == {
-        (learner, seed) for learner in ("koopman", "nn") for seed in ("0", "1")}
-    for learner in ("koopman", "nn"):
-        for seed in (0, 1):
-            meta = json.loads((tmp_path / "models" / learner / "n200" / f"s{seed}" /
-                               "model.json").read_text())["meta"]
-            assert np.isfinite(meta["metrics"]["err_pos_10"])
 
 
 @pytest.mark.parametrize(("override", "key"), [
