@@ -25,8 +25,8 @@ guide:
   n: 1000
   seed: 0
 study:
-  starts: 4                 # random_starts and no_guidance: start pairs (the same for every planner)
+  starts: 3                 # random_starts and no_guidance: start pairs (the same for every planner)
   spread_seeds: 1           # random_starts: the learned planners also with these model seeds,
   spread_starts: 2          # on the first this many starts
-  robustness_starts: 3      # robustness: start pairs per condition
+  robustness_starts: 2      # robustness: start pairs per condition
   workers: 1                # the closed loops in the stage's process

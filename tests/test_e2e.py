@@ -124,9 +124,15 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
             assert rate["runs"] == len(rows), key
             assert rate["successes"] == int((rows.reason == "reached").sum()), key
             assert rate["successes"] == int(rows.success.sum()), key
-    assert len(pd.read_csv(q / "runs" / "random_starts" / "results.csv")) == 4 * 5 + 2 * 4
-    assert len(pd.read_csv(q / "runs" / "random_starts_lead" / "results.csv")) == 4 * 5 + 2 * 4
-    assert len(pd.read_csv(q / "runs" / "random_starts_geodesic" / "results.csv")) == 4 * 2
+    # every planner from each start, the learned ones also with the other model seeds on the
+    # first spread_starts; the geodesic study: Koopman and the baseline
+    sizes = yaml.safe_load((q / "params.yaml").read_text())["study"]
+    spread = sizes["spread_starts"] * len(str(sizes["spread_seeds"]).split(","))
+    for study in ("random_starts", "random_starts_lead"):
+        rows = len(pd.read_csv(q / "runs" / study / "results.csv"))
+        assert rows == sizes["starts"] * len(planners) + spread * (len(planners) - 1), study
+    assert len(pd.read_csv(q / "runs" / "random_starts_geodesic" / "results.csv")) == (
+        sizes["starts"] * 2)
     assert f"at most {settings['guidance']['max_steps']} steps" in report
 
     # every claim's row in the report prints the verdict numbers.json records

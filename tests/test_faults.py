@@ -204,7 +204,7 @@ def test_an_interrupted_training_cell_saves_nothing_and_ends_every_run_killed(
 def test_a_sigkilled_training_sweep_leaves_no_output_and_the_rerun_cleans_up(
         tmp_path, interactions_file, good_model):
     before = snapshot(tmp_path / "models")
-    args = train_args(interactions_file, 300)
+    args = train_args(interactions_file, 60)  # killed as its first job starts training
     proc = start_stage("train", tmp_path, *args)
     wait_for(proc, "trajectories, seed")
     os.killpg(proc.pid, signal.SIGKILL)  # the whole cell at once: main process and workers

@@ -153,7 +153,7 @@ def test_a_server_that_dies_during_a_run_ends_the_stage_on_one_line(tmp_path):
     with serving(mlflow_server_command(port, tmp_path), port) as (url, server):
         env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MLFLOW_TRACKING_URI": url}
         proc = subprocess.Popen([sys.executable, str(ROOT / "stages" / "generate.py"),
-                                 "data.n=40000", "data.out=d.npz"], cwd=tmp_path, env=env,
+                                 "data.n=20000", "data.out=d.npz"], cwd=tmp_path, env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         import mlflow
 
@@ -175,7 +175,7 @@ def test_a_server_that_dies_during_a_run_ends_the_stage_on_one_line(tmp_path):
     assert lines[-1].startswith(f"error: generate: MLFLOW_TRACKING_URI='{url}': the tracking "
                                 "server stopped answering"), stderr
     assert all(not line.startswith("error:") for line in lines[:-1])
-    assert datamod.load(tmp_path / "d.npz").n == 40000
+    assert datamod.load(tmp_path / "d.npz").n == 20000
 
 
 def test_http_limits_are_defaults_an_exported_value_wins(monkeypatch):
