@@ -41,7 +41,8 @@ stages:
     do:
       wdir: ${profile.wdir}
       cmd: >-
-        python stages/train.py -m hydra/launcher=joblib learner=${item.learner}
+        python stages/train.py -m hydra/launcher=${train.launcher}
+        train.threads=${train.threads} learner=${item.learner}
         train.n=${item.sizes} seed=${item.seeds} models_dir=${profile.out}/models
         data.path=${profile.out}/data/interactions.npz ${item.epochs}
       deps:
@@ -87,22 +88,21 @@ stages:
       - ${profile.out}/reports/tables/spectrum.csv:
           cache: false
 
-  # Guidance of the true follower: one cell per planner and leader problem (`paper`;
+  # Guidance of the true follower: one cell per planner, its leader problems (`paper`;
   # `geodesic`: ours, the target term measured along the shortest free path; `lead`: ours, the
-  # search over lead policies scored by the follower's progress), its starts A, B, C run one
+  # search over lead policies scored by the follower's progress) and starts A, B, C run one
   # after the other as one Hydra multirun (so planning times are measured on a quiet core),
-  # into runs/guide/<leader>/<planner>/<start>. The learned planners and the model-based
-  # baseline are two matrix stages only because their dependencies differ (the learned ones
-  # depend on their trained models; DVC cannot vary a dependency list by item).
+  # into runs/guide/<planner>/<leader>/<start>. The learned planners and the model-based
+  # baseline are two stages only because their dependencies differ (the learned ones depend on
+  # their trained models; DVC cannot vary a dependency list by item).
   guide:
     wdir: ${profile.wdir}
     matrix:
       planner: ${guide.learned}
-      leader: ${guide.leaders}
     cmd: >-
-      python stages/guide.py -m planner=${item.planner} leader=${item.leader}
+      python stages/guide.py -m planner=${item.planner} leader=${guide.leaders}
       start=${guide.starts} model.path=${profile.out}/models/${item.planner}/n${guide.n}/s${guide.seed}
-      'out=${profile.out}/runs/guide/${item.leader}/${item.planner}/\${start.name}'
+      'out=${profile.out}/runs/guide/${item.planner}/\${leader.name}/\${start.name}'
     deps:
       - stages/guide.py
       - src/stackguide/__init__.py
@@ -128,16 +128,15 @@ stages:
       - ${profile.params}:
           - guide.n
           - guide.seed
+          - guide.leaders
           - guide.starts
     outs:
-      - ${profile.out}/runs/guide/${item.leader}/${item.planner}
+      - ${profile.out}/runs/guide/${item.planner}
   guide_model_based:
     wdir: ${profile.wdir}
-    matrix:
-      leader: ${guide.leaders}
     cmd: >-
-      python stages/guide.py -m planner=model_based leader=${item.leader} start=${guide.starts}
-      'out=${profile.out}/runs/guide/${item.leader}/model_based/\${start.name}'
+      python stages/guide.py -m planner=model_based leader=${guide.leaders} start=${guide.starts}
+      'out=${profile.out}/runs/guide/model_based/\${leader.name}/\${start.name}'
     deps:
       - stages/guide.py
       - src/stackguide/__init__.py
@@ -159,9 +158,10 @@ stages:
       - conf/start
     params:
       - ${profile.params}:
+          - guide.leaders
           - guide.starts
     outs:
-      - ${profile.out}/runs/guide/${item.leader}/model_based
+      - ${profile.out}/runs/guide/model_based
   # Open-loop prediction errors of every trained model on the fixed held-out 20%.
   evaluate:
     wdir: ${profile.wdir}
@@ -234,7 +234,8 @@ stages:
   random_starts:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts starts.count=${study.starts}
+      python stages/study.py --config-name random_starts workers=${study.workers}
+      starts.count=${study.starts}
       spread.seeds=[${study.spread_seeds}] spread.starts=${study.spread_starts}
       models.dir=${profile.out}/models models.n=${guide.n} models.seed=${guide.seed}
       out=${profile.out}/runs/random_starts
@@ -282,7 +283,7 @@ stages:
   random_starts_geodesic:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts_geodesic
+      python stages/study.py --config-name random_starts_geodesic workers=${study.workers}
       starts.count=${study.starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_geodesic
     deps:
@@ -327,7 +328,7 @@ stages:
   random_starts_lead:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts_lead
+      python stages/study.py --config-name random_starts_lead workers=${study.workers}
       starts.count=${study.starts} spread.seeds=[${study.spread_seeds}]
       spread.starts=${study.spread_starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_lead
@@ -376,7 +377,7 @@ stages:
   random_starts_lead_paper_like:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts_lead_paper_like
+      python stages/study.py --config-name random_starts_lead_paper_like workers=${study.workers}
       starts.count=${study.starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_lead_paper_like
     deps: *lead_study_deps
@@ -399,7 +400,8 @@ stages:
   no_guidance:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name no_guidance starts.count=${study.starts}
+      python stages/study.py --config-name no_guidance workers=${study.workers}
+      starts.count=${study.starts}
       out=${profile.out}/runs/no_guidance
     deps:
       - stages/study.py
@@ -435,7 +437,8 @@ stages:
   robustness:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name robustness starts.count=${study.robustness_starts}
+      python stages/study.py --config-name robustness workers=${study.workers}
+      starts.count=${study.robustness_starts}
       models.dir=${profile.out}/models models.n=${guide.n} models.seed=${guide.seed}
       out=${profile.out}/runs/robustness
     deps:
@@ -479,7 +482,7 @@ stages:
   robustness_lead:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name robustness_lead
+      python stages/study.py --config-name robustness_lead workers=${study.workers}
       starts.count=${study.robustness_starts} models.dir=${profile.out}/models
       models.n=${guide.n} models.seed=${guide.seed} out=${profile.out}/runs/robustness_lead
     deps:

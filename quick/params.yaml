@@ -16,14 +16,17 @@ train:
   ablation_n: 1000
   ablation_seeds: 0
   ablation_epochs: 50                   # koopman_paper epochs (the authors' 1000 took 104 s of the e2e test)
+  launcher: basic                       # the sweep's jobs one after another in the cell's process
+  threads: 1                            # (no worker processes to start at toy scale)
 guide:
   learned: [koopman, nn, dmd, edmdc]
   starts: A,B,C
-  leaders: [paper, geodesic, lead]
+  leaders: paper,geodesic,lead
   n: 1000
   seed: 0
 study:
-  starts: 4                 # random_starts and no_guidance: start pairs (the same for every planner)
+  starts: 3                 # random_starts and no_guidance: start pairs (the same for every planner)
   spread_seeds: 1           # random_starts: the learned planners also with these model seeds,
   spread_starts: 2          # on the first this many starts
-  robustness_starts: 3      # robustness: start pairs per condition
+  robustness_starts: 2      # robustness: start pairs per condition
+  workers: 1                # the closed loops in the stage's process

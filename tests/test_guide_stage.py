@@ -40,7 +40,8 @@ def model_dir(tmp_path):
     (["guidance.max_steps=0"], "guidance.max_steps=0: expected an integer >= 1"),
     (["model.path=/nonexistent"], "model.path='/nonexistent': expected a saved model folder"),
 ])
-def test_bad_input_stops_before_any_planning(tmp_path, model_dir, overrides, message):
+def test_bad_input_stops_before_any_planning(tmp_path, model_dir, overrides, message,
+                                             store_untouched):
     planner = "model_based" if "barrier" in overrides[0] else "dmd"
     out = tmp_path / "out"
     res = run_guide(f"planner={planner}", f"model.path={model_dir}", f"out={out}", *overrides,
@@ -49,7 +50,7 @@ def test_bad_input_stops_before_any_planning(tmp_path, model_dir, overrides, mes
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1, res.stderr
     assert lines[0].startswith("error: guide: ") and message in lines[0], lines[0]
-    assert not out.exists() and not (tmp_path / "mlflow.db").exists()
+    assert not out.exists() and store_untouched()
 
 
 def test_a_run_writes_its_outputs_and_its_mlflow_run(tmp_path, model_dir):
@@ -108,7 +109,7 @@ def test_the_lead_problem_guides_home_and_is_recorded(tmp_path, model_dir, plann
     res = run_guide(f"planner={planner}", "leader=lead", "start=C", f"model.path={model_dir}",
                     cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    out = tmp_path / "runs" / "guide" / "lead" / planner / "C"  # the default out names it
+    out = tmp_path / "runs" / "guide" / planner / "lead" / "C"  # the default out names it
     summary = json.loads((out / "summary.json").read_text())
     assert summary["reason"] == "reached" and summary["leader"] == "lead"
     assert summary["solver"] == "lead" and summary["failed_solves"] == 0
