@@ -34,6 +34,11 @@ def sh(cmd: str, cwd: Path) -> str:
     return res.stdout + res.stderr
 
 
+def sweep_size(value: object) -> int:
+    """How many values a Hydra sweep string of params.yaml holds ('0,1,2' -> 3, '0' -> 1)."""
+    return len(str(value).split(","))
+
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     """A clone of this checkout (its committed state plus the working tree's edits) after
@@ -127,7 +132,7 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
     # every planner from each start, the learned ones also with the other model seeds on the
     # first spread_starts; the geodesic study: Koopman and the baseline
     sizes = yaml.safe_load((q / "params.yaml").read_text())["study"]
-    spread = sizes["spread_starts"] * len(str(sizes["spread_seeds"]).split(","))
+    spread = sizes["spread_starts"] * sweep_size(sizes["spread_seeds"])
     for study in ("random_starts", "random_starts_lead"):
         rows = len(pd.read_csv(q / "runs" / study / "results.csv"))
         assert rows == sizes["starts"] * len(planners) + spread * (len(planners) - 1), study
@@ -158,10 +163,11 @@ def test_every_stage_run_is_tracked_with_its_data_commit_and_outputs(quick):
     runs = {e.name: client.search_runs([e.experiment_id], max_results=10_000)
             for e in client.search_experiments() if e.name != "Default"}
     assert {r.info.status for every in runs.values() for r in every} == {"FINISHED"}
-    seeds = len(str(params["train"]["seeds"]).split(","))
-    ablation_seeds = len(str(params["train"]["ablation_seeds"]).split(","))
-    guide_runs = ((len(params["guide"]["learned"]) + 1) * len(params["guide"]["leaders"].split(","))
-                  * len(params["guide"]["starts"].split(",")))
+    seeds = sweep_size(params["train"]["seeds"])
+    ablation_seeds = sweep_size(params["train"]["ablation_seeds"])
+    guide = params["guide"]
+    guide_runs = ((len(guide["learned"]) + 1) * sweep_size(guide["leaders"])
+                  * sweep_size(guide["starts"]))
     assert {name: len(every) for name, every in runs.items()} == {
         "generate": 1, "train": 5 + 4 * seeds + ablation_seeds, "table1": 1, "guide": guide_runs,
         "evaluate": 1, "ablation": 1, "study": 7, "report": 1, "headline": 1}
