@@ -7,7 +7,7 @@ defaults:
   - _self_
 train:
   n: 10000          # data size N: the model trains on 0.8 N trajectories, tests on the fixed 20%
-  threads: 2        # torch threads (the joblib launcher config splits the cores across jobs)
+  threads: 2        # torch threads, shared by the jobs of a sweep that run at once (joblib)
   progress: true
 data:
   path: data/interactions.npz

@@ -2,12 +2,15 @@
 parallel sweep is in test_scaleout)."""
 
 import json
+import math
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -137,3 +140,25 @@ def test_the_edmdc_memory_estimate_bounds_what_its_fit_allocates(interactions):
         tracemalloc.stop()
         estimate, _, _ = model.cfg.memory_bytes(train_set.n, train_set.length)
         assert peak <= estimate <= 10 * peak, (n_features, peak, estimate)
+
+
+@given(st.lists(st.one_of(
+    st.integers(0, 9).map(lambda v: (str(v), 1)),
+    st.lists(st.integers(0, 99), min_size=2, max_size=4, unique=True).map(
+        lambda vs: (",".join(map(str, vs)), len(vs))),
+    st.tuples(st.integers(0, 5), st.integers(1, 6)).map(
+        lambda ab: (f"range({ab[0]},{ab[0] + ab[1]})", ab[1]))), max_size=4))
+@settings(max_examples=40, deadline=None)
+def test_a_sweeps_job_count_is_the_product_of_its_sweeps_lengths(values):
+    # the count a sweep's parent passes its jobs (for their share of train.threads): the
+    # product of each key's number of values, as Hydra's basic sweeper expands them
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    from stackguide.pipeline.training import sweep_jobs
+
+    overrides = [f"key{i}={text}" for i, (text, _) in enumerate(values)]
+    expected = math.prod(n for _, n in values)
+    assert sweep_jobs(overrides) == expected
+    parsed = OverridesParser.create().parse_overrides(overrides)
+    assert len(BasicSweeper.split_arguments(parsed, None)[0]) == expected

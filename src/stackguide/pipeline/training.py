@@ -41,6 +41,7 @@ log = logging.getLogger(__name__)
 
 EXPERIMENT = "train"
 PARENT_ENV = "STACKGUIDE_PARENT_RUN_ID"
+SWEEP_JOBS_ENV = "STACKGUIDE_SWEEP_JOBS"  # the multirun's job count, for its jobs' thread share
 # learner name -> schema; koopman_paper is the koopman schema with other values
 SCHEMAS: dict[str, type] = {"koopman": KoopmanConfig, "koopman_paper": KoopmanConfig,
                             "nn": NNConfig, "dmd": DMDConfig, "edmdc": EDMDcConfig}
@@ -135,7 +136,7 @@ def run(cfg: TrainConfig) -> dict[str, float]:
     from stackguide.models.errors import rollout_errors
     from stackguide.models.lifted import LiftedLinear
     from stackguide.models.optim import TrainingDiverged
-    from stackguide.pipeline.tracking import flatten, tracked_run
+    from stackguide.pipeline.tracking import MetricBatch, flatten, tracked_run
 
     torch.set_num_threads(threads_per_job(cfg.train.threads))
     name, n, seed = cfg.learner.name, cfg.train.n, cfg.seed
@@ -156,7 +157,7 @@ def run(cfg: TrainConfig) -> dict[str, float]:
                      parent_run_id=parent_run_id()) as active:
         run_id = active.info.run_id
         log_data_input(cfg.data.path, data, digest)
-        curves = BatchLogger(run_id)
+        curves = MetricBatch(run_id)
         try:
             fit = model.fit(train, test, seed, progress=cfg.train.progress, log=curves)
         except TrainingDiverged as err:
@@ -205,32 +206,6 @@ def log_data_input(path: str, data: Interactions, digest: str) -> None:
                                                         "S": str(data.length)})
 
 
-class BatchLogger:
-    """MetricLogger that buffers (metrics, step) and writes them with log_batch."""
-
-    LIMIT = 1000  # MLflow's maximum metrics per log_batch call
-
-    def __init__(self, run_id: str) -> None:
-        self.run_id = run_id
-        self.buffer: list = []
-
-    def __call__(self, metrics: dict[str, float], step: int) -> None:
-        from mlflow.entities import Metric
-
-        now = int(time.time() * 1000)
-        self.buffer += [Metric(k, float(v), now, int(step)) for k, v in metrics.items()]
-        if len(self.buffer) >= self.LIMIT:
-            self.flush()
-
-    def flush(self) -> None:
-        import mlflow
-
-        client = mlflow.MlflowClient()
-        for i in range(0, len(self.buffer), self.LIMIT):
-            client.log_batch(self.run_id, metrics=self.buffer[i:i + self.LIMIT])
-        self.buffer = []
-
-
 # ---------------------------------------------------------------------------- the sweep
 def parent_run_id() -> str | None:
     """The parent run of this job when it runs inside a multirun, else None."""
@@ -244,20 +219,38 @@ def parent_run_id() -> str | None:
 
 def parallel_jobs() -> int:
     """How many jobs of this multirun run at once: the launcher's ``n_jobs`` (joblib's
-    convention: -1 = all cores, -2 = all but one, ...), 1 for a single run or the basic
-    launcher."""
+    convention: -1 = all cores, -2 = all but one, ...), but no more than the sweep has jobs
+    (its parent says how many); 1 for a single run or the basic launcher."""
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
     if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
         return 1
     n = int(HydraConfig.get().launcher.get("n_jobs", 1) or 1)
-    return n if n > 0 else max(1, (os.cpu_count() or 1) + 1 + n)
+    n = n if n > 0 else max(1, (os.cpu_count() or 1) + 1 + n)
+    return min(n, int(os.environ.get(SWEEP_JOBS_ENV, n)))
+
+
+def sweep_jobs(overrides: list[str]) -> int:
+    """The number of jobs Hydra's basic sweeper makes of these command-line overrides: the
+    product of the lengths of their sweeps (``a=1,2 b=range(3)`` -> 6; a ``glob`` over a
+    config group needs the running Hydra's config loader)."""
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    hydra = GlobalHydra.instance()
+    parser = OverridesParser.create(hydra.config_loader() if hydra.is_initialized() else None)
+    jobs = 1
+    for override in parser.parse_overrides(overrides):
+        if override.is_sweep_override():
+            jobs *= sum(1 for _ in override.sweep_string_iterator())
+    return jobs
 
 
 def threads_per_job(total: int) -> int:
     """Torch threads of this job: the ``cpus_per_task`` a submitit launcher (SLURM, or its
-    local stand-in) gave the job, else an even share of ``total`` among the parallel jobs."""
+    local stand-in) gave the job, else an even share of ``total`` among the jobs running at
+    once (a one-job sweep, such as the full study's koopman_paper cell, gets all of it)."""
     from hydra.core.hydra_config import HydraConfig
     from hydra.types import RunMode
 
@@ -293,6 +286,7 @@ class ParentRunCallback(Callback):
             tags={CELL_TAG: cell, **run_tags(), "sweep": overrides})
         self.run_id = run.info.run_id
         os.environ[PARENT_ENV] = self.run_id  # inherited by joblib's worker processes
+        os.environ[SWEEP_JOBS_ENV] = str(sweep_jobs(list(config.hydra.overrides.task)))
         atexit.register(self._end)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
@@ -317,3 +311,4 @@ class ParentRunCallback(Callback):
         log.info("sweep parent run %s %s", self.run_id, status)
         self.run_id = None
         os.environ.pop(PARENT_ENV, None)
+        os.environ.pop(SWEEP_JOBS_ENV, None)
