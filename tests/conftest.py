@@ -33,11 +33,19 @@ def mlflow_template(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.fixture(scope="session")
+def jit_cache_dir(tmp_path_factory) -> Path:
+    """One casadi jit cache per session (per xdist worker), never ~/.cache: a jitted problem is
+    compiled once for every test that plans with it, as the pipeline's stages share one cache.
+    The cache's own tests (test_jit_cache) start each from an empty one."""
+    return tmp_path_factory.mktemp("jit-cache")
+
+
 @pytest.fixture(autouse=True)
-def mlflow_db(tmp_path, tmp_path_factory, monkeypatch, mlflow_template) -> Path:
+def mlflow_db(tmp_path, tmp_path_factory, monkeypatch, mlflow_template, jit_cache_dir) -> Path:
     """The test's own MLflow store, never the project's: a copy of the empty template, in a
     folder of its own (tests compare what a stage left in tmp_path); artifacts under
-    tmp_path/mlartifacts, the jit cache in tmp_path/jit-cache. Returns the store's file."""
+    tmp_path/mlartifacts, the session's jit cache. Returns the store's file."""
     import mlflow
 
     db = tmp_path_factory.mktemp("mlflow") / "mlflow.db"
@@ -46,7 +54,7 @@ def mlflow_db(tmp_path, tmp_path_factory, monkeypatch, mlflow_template) -> Path:
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
     monkeypatch.setenv("STACKGUIDE_ARTIFACT_ROOT", str(tmp_path / "mlartifacts"))
     monkeypatch.setenv("TMPDIR", str(tmp_path))
-    monkeypatch.setenv("STACKGUIDE_JIT_CACHE", str(tmp_path / "jit-cache"))  # not ~/.cache
+    monkeypatch.setenv("STACKGUIDE_JIT_CACHE", str(jit_cache_dir))
     # mlflow.set_tracking_uri (called by in-process helpers) outlives the environment
     # variable: without this, a later test's fluent calls would read an earlier test's store
     mlflow.set_tracking_uri(uri)

@@ -46,6 +46,12 @@ print(json.dumps({{"hit": planner.solver.cache_hit, "ul": plan.ul.tolist()}}))
 """
 
 
+@pytest.fixture(autouse=True)
+def empty_cache(monkeypatch, tmp_path):
+    """Each test here starts from an empty cache of its own, not the session's."""
+    monkeypatch.setenv(jit_cache.CACHE_ENV, str(tmp_path / "jit-cache"))
+
+
 def learned(solver=JIT, leader=None):
     return LearnedPlanner(dmd_model(), W, leader or LeaderSpec(), solver)
 
