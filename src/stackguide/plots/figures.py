@@ -70,8 +70,12 @@ def guidance_grid(world: World, runs: dict, planners: list[str], starts: list[st
 
 
 def animation_frames(world: World, xl: np.ndarray, xf: np.ndarray, title: str,
-                     every: int = 2, dpi: int = 70) -> list:
-    """PIL images of the run drawn up to step k for k = 0, every, 2 every, ..., K."""
+                     every: int = 2) -> list:
+    """PIL images of the run drawn up to step k for k = 0, every, 2 every, ..., K.
+
+    The world is drawn once: the layout is made and frozen on the first draw, and each frame
+    restores that background and draws only what moves (the paths, the robots, the legend
+    above them and the title), by matplotlib's blitting."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from PIL import Image
 
@@ -83,11 +87,18 @@ def animation_frames(world: World, xl: np.ndarray, xf: np.ndarray, title: str,
     (line_f,) = ax.plot([], [], color="tab:red", linewidth=1.4, label="follower")
     (dot_l,) = ax.plot([], [], "o", color="tab:blue")
     (dot_f,) = ax.plot([], [], "o", color="tab:red")
-    ax.legend(loc="lower right", fontsize=8)
-    frames = []
+    legend = ax.legend(loc="lower right", fontsize=8)
     steps = list(range(0, len(xl), every))
     if steps[-1] != len(xl) - 1:
         steps.append(len(xl) - 1)
+    ax.set_title(f"{title}, step {steps[-1]}", fontsize=10)  # the layout makes room for it
+    moving = (line_l, line_f, dot_l, dot_f, legend, ax.title)  # in drawing order
+    for artist in moving:
+        artist.set_animated(True)
+    canvas.draw()
+    fig.set_layout_engine("none")  # the layout stays as drawn
+    background = canvas.copy_from_bbox(fig.bbox)
+    frames = []
     for k in steps:
         for line, dot, x in ((line_l, dot_l, xl), (line_f, dot_f, xf)):
             ok = np.isfinite(x[:k + 1]).all(axis=1)
@@ -95,7 +106,9 @@ def animation_frames(world: World, xl: np.ndarray, xf: np.ndarray, title: str,
             if ok[-1]:
                 dot.set_data([x[k, 0]], [x[k, 1]])
         ax.set_title(f"{title}, step {k}", fontsize=10)
-        canvas.draw()
+        canvas.restore_region(background)
+        for artist in moving:
+            ax.draw_artist(artist)
         frames.append(Image.frombuffer("RGBA", canvas.get_width_height(),
                                        canvas.buffer_rgba()).convert("P", palette=Image.ADAPTIVE))
     return frames
