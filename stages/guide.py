@@ -24,7 +24,7 @@ from stackguide.control.config import GuideConfig
 from stackguide.control.guidance import TrueFollower, guide, summarize
 from stackguide.control.planners import make_planner
 from stackguide.pipeline.cli import stage_main
-from stackguide.pipeline.tracking import flatten, tracked_run
+from stackguide.pipeline.tracking import MetricBatch, flatten, tracked_run
 from stackguide.plots.figures import guidance_figure
 
 log = logging.getLogger("stackguide.guide")
@@ -78,19 +78,16 @@ def run(cfg: GuideConfig) -> None:
 
 
 def log_run(run_id: str, summary: dict, solve_time: np.ndarray, control_cost: np.ndarray):
-    """Summary numbers as metrics, and per-step series in batched writes."""
+    """Summary numbers as metrics, and the per-step series (planning time, cumulative control
+    cost) in batched writes."""
     import mlflow  # heavy: see stackguide.pipeline.tracking
-    from mlflow.entities import Metric
     mlflow.log_metrics({k: float(v) for k, v in summary.items()
                         if isinstance(v, int | float) and not isinstance(v, str)})
     mlflow.set_tag("reason", summary["reason"])
-    now = int(time.time() * 1000)
-    series = [Metric("planning_ms", 1e3 * float(t), now, k) for k, t in enumerate(solve_time)]
-    series += [Metric("cumulative_control_cost", float(c), now, k)
-               for k, c in enumerate(control_cost)]
-    client = mlflow.MlflowClient()
-    for i in range(0, len(series), 1000):
-        client.log_batch(run_id, metrics=series[i:i + 1000])
+    batch = MetricBatch(run_id)
+    for k, (t, c) in enumerate(zip(solve_time, control_cost, strict=True)):
+        batch({"planning_ms": 1e3 * t, "cumulative_control_cost": c}, k)
+    batch.flush()
 
 
 main = stage_main("guide", GuideConfig, run)

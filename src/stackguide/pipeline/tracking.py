@@ -273,6 +273,33 @@ def tracked_run(experiment: str, cell: str, run_name: str | None = None,
                                      "cell marks it KILLED") from None
 
 
+class MetricBatch:
+    """Per-step metrics of one run, buffered and written with ``log_batch`` (a
+    :class:`~stackguide.models.base.MetricLogger`): ``batch(metrics, step)``, then ``flush()``."""
+
+    LIMIT = 1000  # MLflow's maximum metrics per log_batch call
+
+    def __init__(self, run_id: str) -> None:
+        self.run_id = run_id
+        self.buffer: list = []
+
+    def __call__(self, metrics: Mapping[str, float], step: int) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        self.buffer += [Metric(k, float(v), now, int(step)) for k, v in metrics.items()]
+        if len(self.buffer) >= self.LIMIT:
+            self.flush()
+
+    def flush(self) -> None:
+        import mlflow
+
+        client = mlflow.MlflowClient()
+        for i in range(0, len(self.buffer), self.LIMIT):
+            client.log_batch(self.run_id, metrics=self.buffer[i:i + self.LIMIT])
+        self.buffer = []
+
+
 def _server_lost_error(err: BaseException, when: str, consequence: str) -> StageError:
     """The one line of a stage whose tracking server stopped answering ``when``."""
     return StageError(f"MLFLOW_TRACKING_URI={tracking_uri()!r}: the tracking server stopped "
