@@ -15,7 +15,7 @@ train:
                                         # (trains on 0.8 N, tests on the fixed 20%)
   seeds: 0,1,2,3,4,5,6,7,8,9            # a Hydra sweep: the seeds of one cell, in one process
   ablation_n: 10000                     # koopman_paper (the authors' protocol) at this N,
-  ablation_seeds: 0                     # with these seeds: one 1000-epoch run (~7 min) in the
+  ablation_seeds: 0                     # with these seeds: one 1000-epoch run (~6 min) in the
                                         # full study; three seeds (`dvc repro ablation` after
                                         # setting 0,1,2) for a spread (docs/results.md)
   ablation_epochs: 1000                 # koopman_paper epochs: the authors' 1000

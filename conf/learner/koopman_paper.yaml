@@ -22,4 +22,5 @@ optim:
   epochs: 1000
   batch_size: 64
   schedule: constant
-  eval_every: 1
+  eval_every: 10      # held-out loss and h's scale every 10 epochs (and after the last): every
+                      # epoch cost 0.29 of its 0.84 s on one thread (the model is the same)
