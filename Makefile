@@ -37,7 +37,7 @@ XDIST := -n 2 --dist loadfile --no-loadscope-reorder
 test: install  ## the test suite (slow end-to-end tests included)
 	$(PY) -m pytest $(XDIST)
 
-test-fast: install  ## the edit loop: every test not marked slow (no end-to-end pipeline runs)
+test-fast: install  ## the edit loop: every test not marked slow (no stage run to completion, no pipeline, no server)
 	$(PY) -m pytest $(XDIST) -m "not slow" -q
 
 lint: install

@@ -137,6 +137,7 @@ def test_generate_rejects_bad_input_without_touching_outputs(tmp_path, override,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["existing.npz"]
 
 
+@pytest.mark.slow
 def test_generate_stage_writes_a_loadable_file_and_tracks_it(tmp_path):
     out = tmp_path / "d.npz"
     res = run_generate("data.n=40", "data.length=5", f"data.out={out}", cwd=tmp_path)

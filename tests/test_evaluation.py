@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 from planning_helpers import FIT_DATA
 from scipy import stats
 
@@ -44,6 +45,7 @@ def test_mean_interval_is_the_t_interval():
     assert all(np.isnan(r).all() and r.shape == (2,) for r in rest)
 
 
+@pytest.mark.slow
 def test_evaluate_stage_summarizes_every_model(interactions_file, interactions, tmp_path):
     path, d = interactions_file, interactions
     _, test_idx = datamod.split(d, d.n, 0)

@@ -102,6 +102,7 @@ def test_the_model_based_stage_runs(tmp_path):
     assert summary["steps"] == 4 and summary["failed_solves"] == 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("planner", ["dmd", "model_based"])
 def test_the_lead_problem_guides_home_and_is_recorded(tmp_path, model_dir, planner):
     """leader=lead through the stage: the run reaches from the paper's start C, its summary and

@@ -73,6 +73,7 @@ def test_a_bad_source_is_one_line_naming_file_and_field(tmp_path, name, content,
     assert "\n" not in str(err.value)
 
 
+@pytest.mark.slow
 def test_the_stage_writes_the_numbers_of_its_sources_or_nothing(tmp_path):
     """The stage on the full study's committed outputs: each file's numbers recomputed from
     the detail files; then one source damaged, and the old output stays as it was."""

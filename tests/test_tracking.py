@@ -6,6 +6,7 @@ stage, the data as the train runs' dataset input) are checked on the e2e test's 
 import contextlib
 import http.server
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -145,11 +146,13 @@ def test_a_server_that_stalls_after_its_health_check_is_bounded_by_the_http_limi
 
 
 @pytest.mark.slow
-def test_a_server_that_dies_during_a_run_ends_the_stage_on_one_line(tmp_path):
+def test_a_server_that_dies_during_a_run_ends_the_stage_on_one_line(tmp_path, mlflow_template):
     """The server is killed while the stage's run is RUNNING: the stage's next call to it
     fails (after the bounded retries) and the stage ends with one line and exit 2, not a
-    traceback; the output it had already written stays."""
+    traceback; the output it had already written stays. The server's store is a copy of the
+    empty template (no migrations at its start)."""
     port = free_port()
+    shutil.copyfile(mlflow_template, tmp_path / "server.db")
     with serving(mlflow_server_command(port, tmp_path), port) as (url, server):
         env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MLFLOW_TRACKING_URI": url}
         proc = subprocess.Popen([sys.executable, str(ROOT / "stages" / "generate.py"),
@@ -222,6 +225,7 @@ def test_a_bad_tracking_uri_stops_the_stage_before_any_work(tmp_path, uri):
 
 
 # ---------------------------------------------------------------------------- concurrency
+@pytest.mark.slow
 def test_two_stages_started_at_once_on_a_fresh_sqlite_store_both_succeed(tmp_path, mlflow_db):
     # without the lock, the second process's migration failed (`_alembic_tmp_... already
     # exists`, or alembic's `expected to match one row`) in 2 of 2 tries

@@ -59,6 +59,7 @@ def test_missing_data_file_is_one_line(tmp_path):
                                   "no such data file")
 
 
+@pytest.mark.slow
 def test_a_run_saves_the_model_with_its_run_and_tracks_it(tmp_path, interactions_file):
     from stackguide import models
     from stackguide.base.io import md5
