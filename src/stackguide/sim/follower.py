@@ -189,7 +189,7 @@ class _TurnCost:
         vanishes where cos(w dt - psi) = kappa: w dt = psi +- arccos(kappa) + 2 pi k.
         """
         rho = np.hypot(alpha, beta)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # inf: |kappa| > 1
             kappa = 2.0 * self.rw / (self.q3 * self.dt**2 * rho)
         has = np.isfinite(kappa) & (np.abs(kappa) <= 1.0)
         phi_lo, phi_hi = w_lo * self.dt, w_hi * self.dt
