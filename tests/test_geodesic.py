@@ -5,6 +5,8 @@ the leader problem built on it against its numpy definition."""
 import casadi as ca
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from planning_helpers import dmd_model
 
 from stackguide.base.errors import ConfigError
@@ -78,3 +80,37 @@ def test_an_unknown_target_cost_is_named():
         LeaderSpec(target_cost="manhattan").check()
     with pytest.raises(ConfigError, match=r"leader\.field_spacing=0\.0"):
         LeaderSpec(target_cost="geodesic", field_spacing=0.0).check()
+
+
+@settings(max_examples=12, deadline=None)
+@given(lower=st.floats(-30.0, 20.0), side=st.floats(3.0, 25.0),
+       where=st.tuples(st.floats(0.05, 0.95), st.floats(0.05, 0.95)),
+       spacing=st.sampled_from([0.05, 0.1, 0.25]))
+def test_the_field_covers_any_box_and_is_zero_at_its_target(lower, side, where, spacing):
+    """Wherever the box lies and however large it is, the field's grid covers it, its zero sits
+    at the target and, with nothing in the way, it is the straight-line distance (closed form;
+    both the data stage's interpolation and the lead planner's look-up)."""
+    from stackguide.control.lead import LeadField
+
+    upper = lower + side
+    target = tuple(lower + f * side for f in where)
+    world = World(obstacles=(), lower=lower, upper=upper, target=target)
+    field = DistanceField.compute(world, spacing=spacing, clearance=0.0)
+    nodes = field.nodes
+    assert nodes[0] <= lower - 0.1 + 1e-9 and nodes[-1] >= upper + 0.1 - 1e-9
+    assert nodes[1] - nodes[0] == pytest.approx(spacing)
+    assert float(field(np.asarray(target))) <= spacing  # the nearest node is the Dijkstra root
+    rng = np.random.default_rng(0)
+    p = rng.uniform(lower + spacing, upper - spacing, (200, 2))  # cells of free nodes only
+    straight = np.hypot(*(p - np.asarray(target)).T)
+    np.testing.assert_allclose(field(p), straight, rtol=0.03, atol=2 * spacing)
+    lead = LeadField(world, spacing, 0.0, 2.0)
+    np.testing.assert_allclose(lead.distance(p), straight, rtol=0.03, atol=2 * spacing)
+
+
+def test_the_paper_box_keeps_the_grid_it_always_had(world):
+    """The paper's box [0.1, 9.9] at the study's spacings is the grid over [0, 10] of before
+    (the data stage's bytes depend on it)."""
+    for spacing in (0.05, 0.1):
+        nodes = DistanceField.compute(world, spacing=spacing, clearance=0.15).nodes
+        np.testing.assert_array_equal(nodes, np.arange(round(10 / spacing) + 1) * spacing)

@@ -58,16 +58,17 @@ _REFINE_MIN_STD = np.array([0.1, 0.1])  # m, rad: the refinement never samples a
 
 
 class GridLookup:
-    """Bilinear interpolation of K channels sampled on a square grid of spacing h from (0, 0).
+    """Bilinear interpolation of K channels sampled on a square grid of spacing h from
+    (origin, origin).
 
-    ``table`` (G, G, K): value at position (i h, j h). Each cell stores the four coefficients of
-    its bilinear patch, so a look-up is one gather and three multiply-adds. Positions outside
-    the grid are clamped to its edge.
+    ``table`` (G, G, K): value at position origin + (i h, j h). Each cell stores the four
+    coefficients of its bilinear patch, so a look-up is one gather and three multiply-adds.
+    Positions outside the grid are clamped to its edge.
     """
 
-    def __init__(self, table: np.ndarray, spacing: float) -> None:
+    def __init__(self, table: np.ndarray, spacing: float, origin: float) -> None:
         t = np.asarray(table, dtype=float)
-        self.n, self.spacing = t.shape[0], float(spacing)
+        self.n, self.spacing, self.origin = t.shape[0], float(spacing), float(origin)
         a, bx, by = t[:-1, :-1], t[1:, :-1] - t[:-1, :-1], t[:-1, 1:] - t[:-1, :-1]
         bxy = t[1:, 1:] - t[1:, :-1] - t[:-1, 1:] + t[:-1, :-1]
         self.coef = np.stack([a, bx, by, bxy], axis=2).reshape((self.n - 1) ** 2, 4, t.shape[2])
@@ -75,7 +76,8 @@ class GridLookup:
 
     def __call__(self, p: np.ndarray) -> np.ndarray:
         """Channels at positions p (B, 2) -> (B, K)."""
-        g = np.minimum(np.maximum(p * (1.0 / self.spacing), 0.0), self.n - 1 - 1e-9)
+        g = np.minimum(np.maximum((p - self.origin) * (1.0 / self.spacing), 0.0),
+                       self.n - 1 - 1e-9)
         i = g.astype(np.intp)
         f = g - i
         c = self.coef[i @ self._stride]
@@ -98,12 +100,12 @@ class LeadField:
                  max_gap: float) -> None:
         from stackguide.sim.leader import DistanceField
 
-        dist = DistanceField.compute(world, spacing=spacing, clearance=clearance).filled()
+        field = DistanceField.compute(world, spacing=spacing, clearance=clearance)
+        dist, axis = field.filled(), field.nodes
         n = dist.shape[0]
-        nodes = (np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), axis=-1)
-                 * spacing).reshape(-1, 2)
-        self.n, self.spacing = n, float(spacing)
-        self._distance = GridLookup(_with_gradient(dist, spacing), spacing)
+        nodes = np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2)
+        self.n, self.spacing, self.origin = n, float(spacing), field.origin
+        self._distance = GridLookup(_with_gradient(dist, spacing), spacing, field.origin)
         self.walk_step = max(self.spacing, max_gap / 100.0)
         self.max_steps = int(np.ceil(max_gap / self.walk_step - 1e-9))
         walk = np.empty((self.max_steps + 1, n * n, 2))
@@ -130,7 +132,8 @@ class LeadField:
     def lead(self, p: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lead points and descent directions, (B, 2) each, for positions p (B, 2) and walk
         steps k (B,)."""
-        node = np.minimum(np.maximum(np.rint(p * (1.0 / self.spacing)), 0), self.n - 1)
+        node = np.minimum(np.maximum(np.rint((p - self.origin) * (1.0 / self.spacing)), 0),
+                          self.n - 1)
         node = node.astype(np.intp) @ self._stride
         return self._walk[k, node], self._delta[node]
 

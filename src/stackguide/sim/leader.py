@@ -9,6 +9,7 @@ the heading (``World.max_free_step``), so each straight Euler step stays in the 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -27,25 +28,42 @@ if TYPE_CHECKING:
 _OFFSETS = np.array([(1, 0), (0, 1), (1, 1), (1, -1), (1, 2), (2, 1), (2, -1), (1, -2)])
 
 
+# Beyond the box on each side (m), so the grid has nodes outside every wall and the
+# interpolation at a wall reads nodes on both sides of it: the paper's box [0.1, 9.9] gets the
+# grid over [0, 10] at the spacings 0.05 and 0.1.
+_GRID_PAD = 0.1
+
+
+def grid_range(world: World, spacing: float) -> tuple[int, int]:
+    """Indices (i_lo, i_hi) of the grid nodes ``i h`` (h = ``spacing``) that cover the box
+    ``[lower - pad, upper + pad]`` on both axes; the nodes are multiples of h so that a box
+    and a spacing give the same grid wherever the box lies."""
+    lo = math.floor((world.lower - _GRID_PAD) / spacing + 1e-9)
+    hi = math.ceil((world.upper + _GRID_PAD) / spacing - 1e-9)
+    return lo, hi
+
+
 @dataclass(frozen=True)
 class DistanceField:
-    """Shortest free-space path length to the target on a square grid.
+    """Shortest free-space path length to the target on a square grid over the world's box.
 
-    ``values[i, j]`` is the distance at position ``(i h, j h)``; blocked or unreachable nodes
-    hold ``blocked_value`` so interpolation near obstacles rises steeply.
+    ``values[i, j]`` is the distance at position ``origin + (i h, j h)``; blocked or
+    unreachable nodes hold ``blocked_value`` so interpolation near obstacles rises steeply.
     """
 
     values: np.ndarray  # (G, G)
     spacing: float
     blocked_value: float
+    origin: float = 0.0  # m, the first node's coordinate on both axes
 
     @classmethod
-    def compute(cls, world: World, spacing: float = 0.05, clearance: float = 0.15,
-                size: float = 10.0) -> DistanceField:
+    def compute(cls, world: World, spacing: float = 0.05,
+                clearance: float = 0.15) -> DistanceField:
         """One Dijkstra pass from the target over nodes with clearance >= ``clearance``."""
-        n = round(size / spacing) + 1
+        i_lo, i_hi = grid_range(world, spacing)
+        n = i_hi - i_lo + 1
         ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        pts = np.stack([ii, jj], axis=-1) * spacing
+        pts = (np.stack([ii, jj], axis=-1) + i_lo) * spacing
         free = world.in_box(pts) & (world.min_clearance(pts) >= clearance)
         flat_pts, flat_free = pts.reshape(-1, 2), free.ravel()
         i, j = ii.ravel(), jj.ravel()
@@ -63,16 +81,25 @@ class DistanceField:
             costs.append(np.full(ok.sum(), spacing * np.hypot(di, dj)))
         graph = coo_matrix((np.concatenate(costs), (np.concatenate(rows), np.concatenate(cols))),
                            shape=(n * n, n * n)).tocsr()
-        tx, ty = (round(c / spacing) for c in world.target)
+        tx, ty = (round(c / spacing) - i_lo for c in world.target)
         if not free[tx, ty]:
-            raise ValueError(f"target {world.target} is not in the free space of the grid")
+            raise StageError(f"world.target={list(world.target)}: its nearest node of the "
+                             f"distance field's {spacing:g} m grid is within {clearance:g} m "
+                             "of an obstacle or outside the box; move the target or lower "
+                             "the field's clearance")
         dist = dijkstra(graph, directed=False, indices=tx * n + ty).reshape(n, n)
         blocked = 2.0 * float(np.nanmax(np.where(np.isfinite(dist), dist, 0.0))) + 10.0
-        return cls(np.where(np.isfinite(dist), dist, blocked), spacing, blocked)
+        return cls(np.where(np.isfinite(dist), dist, blocked), spacing, blocked,
+                   i_lo * spacing)
+
+    @property
+    def nodes(self) -> np.ndarray:
+        """Coordinates (G,) of the grid nodes on either axis (m)."""
+        return self.origin + np.arange(self.values.shape[0]) * self.spacing
 
     def __call__(self, p: np.ndarray) -> np.ndarray:
         """Bilinear interpolation at positions p (..., 2) -> (...); outside the grid: blocked."""
-        g = p / self.spacing
+        g = (p - self.origin) / self.spacing
         n = self.values.shape[0]
         i0 = np.clip(np.floor(g[..., 0]).astype(int), 0, n - 2)
         j0 = np.clip(np.floor(g[..., 1]).astype(int), 0, n - 2)
@@ -99,7 +126,7 @@ class DistanceField:
         continuously differentiable, for gradient-based planners."""
         import casadi as ca
 
-        grid = list(np.arange(self.values.shape[0]) * self.spacing)
+        grid = list(self.nodes)
         return ca.interpolant("geodesic", "bspline", [grid, grid],
                               self.filled().ravel(order="F"))
 
