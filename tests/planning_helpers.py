@@ -84,5 +84,5 @@ def relaxed_log(g: np.ndarray, tau: float) -> np.ndarray:
 
 
 # what save records of the data behind a model fit in memory (the train stage records the
-# data file's dt and md5)
-FIT_DATA = {"dt": World().dt, "data_md5": "0123456789abcdef0123456789abcdef"}
+# data file's world and md5)
+FIT_DATA = {"world": World(), "data_md5": "0123456789abcdef0123456789abcdef"}

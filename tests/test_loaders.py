@@ -202,9 +202,19 @@ def _edit_json(path: Path, change):
 
 
 MODEL_JSON_CASES = [
-    ("NaN dt", lambda r: r.update(dt=float("nan")), "field dt=nan: expected a finite number"),
-    ("no dt", lambda r: r.pop("dt"),
-     "field dt=None: expected the time step of its data, a positive number [s]"),
+    ("NaN dt", lambda r: r["world"].update(dt=float("nan")),
+     "field world.dt=nan: expected a finite number"),
+    ("no world", lambda r: r.pop("world"),
+     "field world=None: expected a world's fields " + repr(sorted(World().fingerprint()))),
+    ("an edited world", lambda r: r["world"].update(target=[5.0, 5.0]),
+     "field world_sha256: not the sha256 of field world (the file was edited)"),
+    ("no world hash", lambda r: r.pop("world_sha256"),
+     "field world_sha256=None: expected the sha256 of its world, 64 hex digits"),
+    ("another dtype", lambda r: r.update(dtype="float16"),
+     "field dtype='float16': expected 'float64'"),
+    ("an unknown field", lambda r: r.update(dt=0.2, notes="mine"),
+     "fields ['dt', 'notes']: unknown (a model.json holds " + ", ".join(models.base.FIELDS)
+     + ")"),
     ("a list for meta", lambda r: r.update(meta=[1, 2]), "field meta=[1, 2]: expected a mapping"),
     ("a list for config", lambda r: r.update(config=["dmd"]),
      "field config=['dmd']: expected a mapping"),
@@ -230,10 +240,15 @@ def test_every_model_json_field_is_checked_naming_the_file(tmp_path, name, chang
     assert str(err.value) == f"{folder / 'model.json'}: {message}"
 
 
-def test_a_model_folder_records_learner_dt_layout_and_data_md5(tmp_path, data_file):
-    folder = saved_dmd(tmp_path / "m", dt=0.2, data_md5="ab" * 16)
+def test_a_model_folder_records_learner_world_layout_and_data_md5(tmp_path, data_file):
+    world = World(target=(8.0, 8.5), dt=0.25)
+    folder = saved_dmd(tmp_path / "m", world=world, data_md5="ab" * 16)
     record = json.loads((folder / "model.json").read_text())
-    assert (record["learner"], record["dt"], record["data_md5"]) == ("dmd", 0.2, "ab" * 16)
+    assert (record["learner"], record["data_md5"], record["dtype"]) == ("dmd", "ab" * 16,
+                                                                         "float64")
+    assert record["world"]["target"] == [8.0, 8.5] and record["world"]["dt"] == 0.25
+    assert len(record["world"]["obstacles"]) == 4 and record["world"]["margin"] == 0.1
+    assert models.header(folder).dt == 0.25
     assert record["layout"] == {"state": ["px", "py", "cos", "sin"], "control": ["v", "w"]}
 
 
@@ -242,18 +257,28 @@ def guide_schema():
     cli.register_schema("guide", GuideConfig)
 
 
-def test_a_planner_refuses_a_model_of_another_learner_or_dt(tmp_path):
+def test_a_planner_refuses_a_model_of_another_learner_or_world(tmp_path):
     folder = saved_dmd(tmp_path / "dmd")
     meta = folder / "model.json"
     with pytest.raises(ModelFileError) as err:
         cli.preflight("guide", GuideConfig, ["planner=nn", f"model.path={folder}"])
     assert str(err.value) == (f"{meta}: a model of learner dmd, but planner nn plans with nn "
                               "models; give it a nn model folder")
-    with pytest.raises(ModelFileError) as err:
-        cli.preflight("guide", GuideConfig, ["planner=dmd", "world.dt=0.25",
-                                             f"model.path={folder}"])
-    assert str(err.value) == (f"{meta}: a model of dt 0.2 s, but planner dmd steps the world "
-                              "with dt 0.25 s")
+    for override, name, theirs, mine in [
+            ("world.dt=0.25", "dt", 0.2, 0.25), ("world.target=[5,5]", "target", [9.0, 9.0],
+                                                 [5.0, 5.0]),
+            ("world.margin=0.05", "margin", 0.1, 0.05), ("world.upper=9.5", "upper", 9.9, 9.5),
+            ("world.obstacles.0.radius=0.8", "obstacles", None, None),
+            ("world.v_max=1.5", "v_max", 2.0, 1.5)]:
+        with pytest.raises(ModelFileError) as err:
+            cli.preflight("guide", GuideConfig, ["planner=dmd", override,
+                                                 f"model.path={folder}"])
+        assert str(err.value).startswith(f"{meta}: a model of another world (world.{name}=")
+        if theirs is not None:
+            assert str(err.value) == (
+                f"{meta}: a model of another world (world.{name}={theirs!r}), but planner "
+                f"dmd plans in world.{name}={mine!r}; train a model in this world or plan "
+                "in its")
     cli.preflight("guide", GuideConfig, ["planner=dmd", f"model.path={folder}"])  # its own
 
 
@@ -265,6 +290,27 @@ def test_make_planner_refuses_a_loaded_model_of_another_learner(tmp_path):
     with pytest.raises(ModelFileError, match="a model of learner dmd, but planner nn plans"):
         make_planner(PlannerConfig(name="nn", learner="nn"), World(), LeaderSpec(),
                      FollowerCost(), model)
+
+
+@pytest.mark.parametrize("dtype", ["int64", "bool", "float16", "float32", "complex64"])
+def test_weights_of_any_dtype_but_the_recorded_one_are_refused(tmp_path, dtype):
+    """The weights' bytes replaced by the same tensors in another dtype (each a readable
+    safetensors file) are refused by name: none is silently cast to float64."""
+    from safetensors.numpy import load_file, save_file
+
+    folder = saved_dmd(tmp_path / "m")
+    weights = folder / "model.safetensors"
+    tensors = load_file(str(weights))
+    if dtype == "complex64":  # safetensors has no complex dtype: its bytes as float32 pairs
+        cast = {k: (v.astype(np.complex64).view(np.float32)) for k, v in tensors.items()}
+    else:
+        cast = {k: v.astype(dtype) for k, v in tensors.items()}
+    save_file(cast, str(weights))
+    with pytest.raises(ModelFileError) as err:
+        models.load(folder)
+    assert str(err.value).startswith(f"{weights}: tensor ")
+    assert str(err.value).endswith(f"is {'float32' if dtype == 'complex64' else dtype}, but "
+                                   "model.json records float64")
 
 
 def test_a_stray_folder_among_the_models_is_skipped_with_a_warning(tmp_path, caplog):
@@ -289,7 +335,7 @@ def test_a_model_in_the_folder_of_another_learner_is_refused_by_name(tmp_path, d
     cfg = prediction.EvaluateConfig(data=DataFileConfig(str(data_file)), models=str(root),
                                     learners=["nn"], horizon=10, paper_horizon=10)
     with pytest.raises(ModelFileError) as err:
-        prediction.evaluate(cfg, d, d.subset(test_idx))
+        prediction.evaluate(cfg, d, d.subset(test_idx), FIT_DATA["data_md5"])
     assert str(err.value) == f"{folder / 'model.json'}: a model of learner dmd in the folder " \
                              "of learner nn"
 

@@ -66,11 +66,11 @@ def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower:
     ``leader`` (the horizon NLP, or our lead planner when ``leader.problem`` is "lead");
     ``follower`` is the cost the model-based leader believes the follower has, ``model`` the
     learned model (learned kind); a model loaded from a folder must be of ``cfg.learner`` and
-    the world's dt (ModelFileError naming its model.json)."""
+    fit in the world (ModelFileError naming its model.json)."""
     if cfg.kind == "learned" and model is None:
         raise ValueError("a learned planner needs a model")
     if cfg.kind == "learned" and model.header is not None:  # a model loaded from a folder
-        model.header.check_fits(cfg.learner, world.dt, f"planner {cfg.name}")
+        model.header.check_fits(cfg.learner, world, f"planner {cfg.name}")
     if leader.uses_lead:
         return make_lead_planner(world, leader.lead, follower,
                                  model if cfg.kind == "learned" else None)

@@ -283,10 +283,10 @@ def check_meta(path: Path, meta: dict, n: int, length: int) -> World:
         raise DataFileError(f"{path}: meta field {err}") from None
 
 
-def dt_of(data: Interactions) -> float:
-    """The time step [s] of the world of a loaded file (checked by ``check_meta``)."""
+def world_of(data: Interactions) -> World:
+    """The world of a loaded file (checked by ``check_meta``; ``World()`` without one)."""
     world = data.meta.get("config", {}).get("world")
-    return float(world.get("dt", World.dt)) if world is not None else World().dt
+    return frozen.compose(World, world) if world is not None else World()
 
 
 def _is_int(value: object) -> bool:

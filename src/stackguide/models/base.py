@@ -9,10 +9,13 @@ EDMDc, z = x^F for the NN and DMD):
 models that are linear in z, x^L and u^L expose their matrices through ``linear()`` so planners
 can condense the prediction. A model is saved as ``model.safetensors`` (tensors only) plus
 ``model.json``: schema_version, learner, config, the time step ``dt`` [s] of the data it was
-fit on, the state ``layout`` and the data file's ``data_md5``, and ``meta`` (the MLflow run id,
-the metrics, ...). Loading never executes code, reads regular files of bounded size only, and
-checks every field of model.json (``read_header``) and every tensor's shape and finiteness; a
-planner refuses a loaded model of another learner or dt (``ModelHeader.check_fits``).
+fit on, the state ``layout``, the ``world`` it was fit in (``World.fingerprint``: obstacles,
+margin, box, target, dt, control bounds) with its sha256 ``world_sha256``, the tensors'
+``dtype``, the data file's ``data_md5``, and ``meta`` (the MLflow run id, the metrics, ...).
+Loading never executes code, reads regular files of bounded size only, and checks every field
+of model.json (``read_header``: no field unknown, none missing) and every tensor's dtype,
+shape and finiteness; a planner refuses a loaded model of another learner or world
+(``ModelHeader.check_fits``), naming the first field that differs.
 """
 
 from __future__ import annotations
@@ -32,13 +35,14 @@ from stackguide.base.errors import ConfigError, ModelFileError
 from stackguide.base.io import atomic_dir, json_floats, read_input
 from stackguide.base.paths import MODEL_FOLDERS, parse_model_folder
 from stackguide.data.trajectories import Interactions
+from stackguide.sim.world import World, fingerprint_sha256
 
 if TYPE_CHECKING:
     from stackguide.sim.backend import Sym
 
 log = logging.getLogger(__name__)
 
-SCHEMA_VERSION = 2  # 2: dt, layout and data_md5 recorded
+SCHEMA_VERSION = 3  # 2: dt, layout and data_md5 recorded; 3: the world and the dtype
 STAGE = "train"  # model folders are outputs of the train stage (their marker names it)
 WEIGHTS_FILE = "model.safetensors"
 META_FILE = "model.json"
@@ -49,6 +53,10 @@ LAYOUT = {"state": ["px", "py", "cos", "sin"], "control": ["v", "w"]}
 MAX_META_BYTES = 16 << 20
 MAX_WEIGHTS_BYTES = 1 << 30
 _MD5 = re.compile(r"[0-9a-f]{32}")
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+DTYPE = "float64"  # every tensor is saved, and must load, as this
+FIELDS = ("config", "data_md5", "dtype", "layout", "learner", "meta", "schema_version", "world",
+          "world_sha256")
 
 
 @dataclass(frozen=True)
@@ -57,21 +65,31 @@ class ModelHeader:
 
     folder: Path
     learner: str
-    dt: float  # [s], of the data the model was fit on
+    world: dict[str, Any]  # World.fingerprint of the world it was fit in
+    world_sha256: str
     data_md5: str
     config: dict[str, Any]
     meta: dict[str, Any]
 
-    def check_fits(self, learner: str, dt: float, who: str) -> None:
-        """ModelFileError naming the file unless the model is of ``learner`` and time step
-        ``dt`` [s]; ``who`` names the planner in the message."""
+    @property
+    def dt(self) -> float:
+        """The time step [s] of the world the model was fit in."""
+        return float(self.world["dt"])
+
+    def check_fits(self, learner: str, world: World, who: str) -> None:
+        """ModelFileError naming the file unless the model is of ``learner`` and was fit in
+        ``world`` (its fingerprint's sha256); ``who`` names the planner in the message, and
+        the first field that differs is named."""
         where = self.folder / META_FILE
         if self.learner != learner:
             raise ModelFileError(f"{where}: a model of learner {self.learner}, but {who} plans "
                                  f"with {learner} models; give it a {learner} model folder")
-        if abs(self.dt - dt) > 1e-12 * max(1.0, abs(dt)):
-            raise ModelFileError(f"{where}: a model of dt {self.dt:g} s, but {who} steps the "
-                                 f"world with dt {dt:g} s")
+        mine = world.fingerprint()
+        if fingerprint_sha256(mine) != self.world_sha256:
+            name = next(k for k in sorted(mine) if mine[k] != self.world.get(k))
+            raise ModelFileError(f"{where}: a model of another world (world.{name}="
+                                 f"{self.world.get(name)!r}), but {who} plans in world.{name}="
+                                 f"{mine[name]!r}; train a model in this world or plan in its")
 
 
 @dataclass(frozen=True)
@@ -168,11 +186,11 @@ class FollowerModel(ABC):
     def load_tensors(self, tensors: dict[str, np.ndarray]) -> None:
         """Set the parameters from tensors already checked against ``expected_shapes``."""
 
-    def save(self, folder: str | Path, meta: dict[str, Any] | None = None, *, dt: float,
+    def save(self, folder: str | Path, meta: dict[str, Any] | None = None, *, world: World,
              data_md5: str) -> None:
         """Write model.safetensors + model.json into folder, atomically as a whole (an existing
-        folder only if it is an earlier model folder or empty, see ``io.atomic_dir``); ``dt``
-        [s] and ``data_md5`` describe the data it was fit on.
+        folder only if it is an earlier model folder or empty, see ``io.atomic_dir``);
+        ``world`` and ``data_md5`` describe the data it was fit on.
 
         A model with a non-finite parameter or meta number is useless: ModelFileError naming
         it, and nothing is written.
@@ -180,20 +198,23 @@ class FollowerModel(ABC):
         from safetensors.numpy import save_file
 
         folder = Path(folder)
-        tensors = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in self.tensors().items()}
+        tensors = {k: np.ascontiguousarray(v, dtype=DTYPE) for k, v in self.tensors().items()}
         for name, t in tensors.items():
             if not np.isfinite(t).all():
                 raise ModelFileError(f"{folder}: not saved: tensor {name} holds non-finite "
                                      "values (training gave no usable model)")
+        fingerprint = world.fingerprint()
         record = {"schema_version": SCHEMA_VERSION, "learner": self.learner,
-                  "config": self.config, "dt": float(dt), "layout": LAYOUT,
-                  "data_md5": data_md5, "meta": meta or {}}
+                  "config": self.config, "world": fingerprint,
+                  "world_sha256": fingerprint_sha256(fingerprint), "dtype": DTYPE,
+                  "layout": LAYOUT, "data_md5": data_md5, "meta": meta or {}}
         problem = _record_problem(record)
         if problem is not None:
             raise ModelFileError(f"{folder}: not saved: {problem}")
         with atomic_dir(folder, stage=STAGE) as tmp:
             save_file(tensors, str(tmp / WEIGHTS_FILE))
-            (tmp / META_FILE).write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
+            (tmp / META_FILE).write_text(json.dumps(record, indent=2, sort_keys=True,
+                                                    allow_nan=False) + "\n")
 
 
 def _record_problem(record: Any) -> str | None:
@@ -201,12 +222,17 @@ def _record_problem(record: Any) -> str | None:
     Leaves the learner's config to its schema (``models.config.from_dict``)."""
     if not isinstance(record, dict):
         return f"the record is {type(record).__name__}, expected a mapping"
+    unknown = sorted(set(record) - set(FIELDS))
+    if unknown:
+        return f"fields {unknown}: unknown (a model.json holds {', '.join(FIELDS)})"
     for key, value in json_floats(record):
         if not np.isfinite(value):
             return f"field {key}={value!r}: expected a finite number"
-    dt = record.get("dt")
-    if not isinstance(dt, int | float) or isinstance(dt, bool) or not dt > 0:
-        return f"field dt={dt!r}: expected the time step of its data, a positive number [s]"
+    problem = _world_problem(record.get("world"), record.get("world_sha256"))
+    if problem is not None:
+        return problem
+    if record.get("dtype") != DTYPE:
+        return f"field dtype={record.get('dtype')!r}: expected {DTYPE!r}"
     if record.get("layout") != LAYOUT:
         return f"field layout={record.get('layout')!r}: expected {LAYOUT}"
     md5 = record.get("data_md5")
@@ -229,6 +255,22 @@ def _record_problem(record: Any) -> str | None:
             isinstance(z, list) and len(z) == 2 and all(isinstance(v, int | float) for v in z)
             for z in spectrum):
         return f"field meta.spectrum={spectrum!r}: expected a list of [real, imag] pairs"
+    return None
+
+
+def _world_problem(world: Any, sha256: Any) -> str | None:
+    """Why a recorded world and its hash are not a world's fingerprint, or None."""
+    if not isinstance(sha256, str) or not _SHA256.fullmatch(sha256):
+        return (f"field world_sha256={sha256!r}: expected the sha256 of its world, 64 hex "
+                "digits")
+    fields = sorted(World().fingerprint())
+    if not isinstance(world, dict) or sorted(world) != fields:
+        return f"field world={world!r}: expected a world's fields {fields}"
+    dt = world["dt"]
+    if not isinstance(dt, int | float) or isinstance(dt, bool) or not dt > 0:
+        return f"field world.dt={dt!r}: expected the time step of its data, a positive number [s]"
+    if fingerprint_sha256(world) != sha256:
+        return "field world_sha256: not the sha256 of field world (the file was edited)"
     return None
 
 
@@ -256,8 +298,8 @@ def read_header(folder: str | Path, registry: dict[str, type[FollowerModel]]) ->
     problem = _record_problem(record)
     if problem is not None:
         raise ModelFileError(f"{meta_path}: {problem}")
-    return ModelHeader(folder, learner, float(record["dt"]), record["data_md5"],
-                       record["config"], record["meta"])
+    return ModelHeader(folder, learner, record["world"], record["world_sha256"],
+                       record["data_md5"], record["config"], record["meta"])
 
 
 def read_model(folder: str | Path, registry: dict[str, type[FollowerModel]]) -> FollowerModel:
@@ -284,12 +326,15 @@ def read_model(folder: str | Path, registry: dict[str, type[FollowerModel]]) -> 
         raise ModelFileError(f"{weights_path}: tensors {sorted(tensors)}, expected "
                              f"{sorted(expected)} for learner {header.learner}")
     for name, shape in expected.items():
+        if tensors[name].dtype != np.dtype(DTYPE):
+            raise ModelFileError(f"{weights_path}: tensor {name} is {tensors[name].dtype}, "
+                                 f"but model.json records {DTYPE}")
         if tuple(tensors[name].shape) != tuple(shape):
             raise ModelFileError(f"{weights_path}: tensor {name} has shape "
                                  f"{tuple(tensors[name].shape)}, expected {tuple(shape)}")
         if not np.isfinite(tensors[name]).all():
             raise ModelFileError(f"{weights_path}: tensor {name} holds non-finite values")
-    model.load_tensors({k: np.asarray(v, dtype=np.float64) for k, v in tensors.items()})
+    model.load_tensors(tensors)
     model.header, model.meta = header, header.meta
     return model
 

@@ -18,6 +18,8 @@ components and a ``sim.backend.Backend`` (``unicycle``, ``obstacle_clearance``);
 
 from __future__ import annotations
 
+import hashlib
+import json
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING
@@ -98,6 +100,17 @@ class World:
                     "a positive number")
         pair(f"{key}.target", self.target)
         check_valid_position(self, self.target, f"{key}.target")
+
+    def fingerprint(self) -> dict:
+        """What a learned model of the follower depends on, as plain JSON values: the fields
+        his best response is computed from (obstacles, margin, box, target, dt, control
+        bounds). A model records it; a planner refuses a model of another world."""
+        return {"obstacles": [{"centre": [float(c) for c in ob.centre],
+                               "radius": float(ob.radius), "norm": ob.norm,
+                               "scale": [float(c) for c in ob.scale]} for ob in self.obstacles],
+                "margin": float(self.margin), "lower": float(self.lower),
+                "upper": float(self.upper), "target": [float(c) for c in self.target],
+                "dt": float(self.dt), "v_max": float(self.v_max), "w_max": float(self.w_max)}
 
     # ------------------------------------------------------------------ numpy, batched
     def step(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -197,6 +210,12 @@ class World:
         """Exact (non-smooth) symbolic clearance of a position p (2, 1): (M, 1)."""
         return ca.vertcat(*[obstacle_clearance(p[0], p[1], ob, self.margin, CASADI)
                             for ob in self.obstacles])
+
+
+def fingerprint_sha256(fingerprint: dict) -> str:
+    """The sha256 (hex) of a ``World.fingerprint`` in canonical JSON (sorted keys)."""
+    text = json.dumps(fingerprint, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def pair(key: str, value: Sequence[float], positive: bool = False,
