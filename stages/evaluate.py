@@ -36,13 +36,14 @@ def run(cfg: prediction.EvaluateConfig) -> None:
             f"at most {data.length}, the steps per trajectory in {cfg.data.path}")
     require(cfg.single_trajectory < test.n, "single_trajectory", cfg.single_trajectory,
             f"an index below {test.n}, the test trajectories of {cfg.data.path}")
-    out = Path(cfg.out)
+    out, digest = Path(cfg.out), md5(cfg.data.path)
+    prediction.check_own_data(cfg, digest)
     with tracked_run("evaluate", cell=f"evaluate:{out.resolve()}", run_name="evaluate",
-                     tags={"data_md5": md5(cfg.data.path)},
+                     tags={"data_md5": digest, "allow_other_data": cfg.allow_other_data},
                      params={"horizon": cfg.horizon, "learners": cfg.learners,
                              "test_trajectories": test.n}):
         start = time.perf_counter()
-        result = prediction.evaluate(cfg, data, test)
+        result = prediction.evaluate(cfg, data, test, digest)
         per_model = result["per_model"]
         if per_model.empty:
             raise StageError(f"models={cfg.models!r}: no saved models of {cfg.learners}")

@@ -9,11 +9,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from planning_helpers import FIT_DATA
+from planning_helpers import FIT_DATA, dmd_model
 from scipy import stats
 
 from stackguide import models
 from stackguide.analysis import prediction
+from stackguide.base.io import md5
 from stackguide.data import trajectories as datamod
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -55,14 +56,15 @@ def test_evaluate_stage_summarizes_every_model(interactions_file, interactions, 
             train_idx, _ = datamod.split(d, n, seed)
             m = models.create("dmd", {})
             m.fit(d.subset(train_idx), test, seed, progress=False)
-            m.save(tmp_path / "models" / "dmd" / f"n{n}" / f"s{seed}", **FIT_DATA)
+            m.save(tmp_path / "models" / "dmd" / f"n{n}" / f"s{seed}", world=FIT_DATA["world"],
+                   data_md5=md5(path))
     out = tmp_path / "metrics"
     res = subprocess.run([sys.executable, str(ROOT / "stages" / "evaluate.py"), f"data.path={path}",
                           f"models={tmp_path / 'models'}", "learners=[dmd]", f"out={out}"],
                          capture_output=True, text=True, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     per_model = pd.read_csv(out / "prediction_models.csv")
-    assert len(per_model) == 4
+    assert len(per_model) == 4 and per_model.own_data.all()
     steps = pd.read_csv(out / "prediction_steps.csv")
     # the summary is the mean over seeds of each model's test-set mean error
     for n in (100, 200):
@@ -78,6 +80,30 @@ def test_evaluate_stage_summarizes_every_model(interactions_file, interactions, 
                       steps[(steps.n == 200) & (steps.k == 10)].pos_mean.iloc[0])
     single = pd.read_csv(out / "prediction_single.csv")
     assert set(single.k) == set(range(1, 11))
+
+
+def test_evaluate_refuses_data_its_models_were_not_fit_on_unless_asked(interactions_file,
+                                                                      tmp_path):
+    """A model whose data_md5 is not the md5 of data.path is named, exit 2, nothing written;
+    asked explicitly (allow_other_data=true), it is scored and its row says own_data False."""
+    folder = tmp_path / "models" / "dmd" / "n100" / "s0"
+    dmd_model().save(folder, **FIT_DATA)  # fit on another file
+    out = tmp_path / "metrics"
+    args = [sys.executable, str(ROOT / "stages" / "evaluate.py"), f"data.path={interactions_file}",
+            f"models={tmp_path / 'models'}", "learners=[dmd]", f"out={out}", "horizon=10",
+            "paper_horizon=10"]
+    res = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.strip().splitlines()[-1] == (
+        f"error: evaluate: {folder / 'model.json'}: fit on the data file of md5 "
+        f"{FIT_DATA['data_md5']}, but data.path={interactions_file} has md5 "
+        f"{md5(interactions_file)}; evaluate it on its own data, or set allow_other_data=true "
+        "(recorded in the outputs)")
+    assert not out.exists()
+    res = subprocess.run([*args, "allow_other_data=true"], capture_output=True, text=True,
+                         cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert not pd.read_csv(out / "prediction_models.csv").own_data.any()
 
 
 def test_evaluate_rejects_unknown_learners_before_any_work(tmp_path):

@@ -38,6 +38,9 @@ class EvaluateConfig:
     paper_trajectories: int = 20  # the paper's Fig. 3a: 10-step predictions of 20 trajectories
     paper_horizon: int = 10
     single_trajectory: int = 0  # the paper's Fig. 3b: step-wise errors of one test trajectory
+    # score models on data other than the file they were fit on (its md5 differs from their
+    # data_md5); recorded per model as the column own_data and in the MLflow run
+    allow_other_data: bool = False
     out: str = "metrics"
 
     def validate(self) -> None:
@@ -106,10 +109,26 @@ def summarize(per_model: pd.DataFrame, horizon: int) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def evaluate(cfg: EvaluateConfig, data: Interactions, test: Interactions) -> dict:
-    """Errors of every saved model of cfg.learners. Returns {"per_model": DataFrame (one row per
-    model: learner, n, seed, pos_k / head_k test-set means, paper_* and single-trajectory
-    errors), "single": DataFrame (learner, n, seed, k, position, heading, state)}."""
+def check_own_data(cfg: EvaluateConfig, data_md5: str) -> None:
+    """ModelFileError naming the first model of cfg.learners fit on another data file than the
+    one of md5 ``data_md5`` (its model.json's data_md5), unless ``cfg.allow_other_data``."""
+    if cfg.allow_other_data:
+        return
+    for learner in cfg.learners:
+        for _, _, folder in model_folders(cfg.models, learner):
+            fit_on = models.header(folder).data_md5
+            if fit_on != data_md5:
+                raise models.ModelFileError(
+                    f"{folder / models.base.META_FILE}: fit on the data file of md5 {fit_on}, "
+                    f"but data.path={cfg.data.path} has md5 {data_md5}; evaluate it on its "
+                    "own data, or set allow_other_data=true (recorded in the outputs)")
+
+
+def evaluate(cfg: EvaluateConfig, data: Interactions, test: Interactions, data_md5: str) -> dict:
+    """Errors of every saved model of cfg.learners on the data file of md5 ``data_md5``.
+    Returns {"per_model": DataFrame (one row per model: learner, n, seed, own_data (fit on this
+    file), pos_k / head_k test-set means, paper_* and single-trajectory errors), "single":
+    DataFrame (learner, n, seed, k, position, heading, state)}."""
     rows, single = [], []
     if cfg.single_trajectory >= test.n:
         raise ValueError(f"single_trajectory={cfg.single_trajectory}: the test set has "
@@ -123,7 +142,8 @@ def evaluate(cfg: EvaluateConfig, data: Interactions, test: Interactions) -> dic
                     f"{folder / models.base.META_FILE}: a model of learner {model.learner} in "
                     f"the folder of learner {learner}")
             err = open_loop_errors(model, test, cfg.horizon)
-            row = {"learner": learner, "n": n, "seed": seed, "folder": str(folder)}
+            row = {"learner": learner, "n": n, "seed": seed, "folder": str(folder),
+                   "own_data": model.header.data_md5 == data_md5}
             row.update({f"pos_{k + 1}": float(v) for k, v in enumerate(err.position.mean(0))})
             row.update({f"head_{k + 1}": float(v) for k, v in enumerate(err.heading.mean(0))})
             p = open_loop_errors(model, paper, cfg.paper_horizon)
