@@ -103,20 +103,41 @@ def ablation_errors(path: Path) -> dict[str, float]:
 
 def success_rates(path: Path) -> dict[str, float]:
     """planner -> successes / runs over every row (condition, model seed) of a study's
-    summary.csv."""
+    summary.csv. Every cell read must hold a value: an empty, non-numeric or fractional count
+    is a StageError naming the file, the row (1 = the first under the header) and the column,
+    never a count of 0."""
     try:
         table = pd.read_csv(io.BytesIO(read_input(path, MAX_INPUT_BYTES, StageError,
                                                   "summary file")),
-                            usecols=["planner", "runs", "successes"])
+                            usecols=["planner", "runs", "successes"], dtype=str,
+                            keep_default_na=False)
     except ValueError as err:  # a missing column, not CSV, not text
         raise StageError(f"{path}: {str(err).splitlines()[0]}") from None
     if table.empty:
         raise StageError(f"{path}: no rows")
+    for column in ("runs", "successes"):
+        table[column] = [_count(path, row, column, text)
+                         for row, text in enumerate(table[column], start=1)]
+    for row, planner in enumerate(table.planner, start=1):
+        if not planner.strip():
+            raise StageError(f"{path}: row {row}, column planner: empty, expected a planner")
     totals = table.groupby("planner", sort=True)[["runs", "successes"]].sum()
     if (totals.runs <= 0).any() or (totals.successes < 0).any() or (
             totals.successes > totals.runs).any():
         raise StageError(f"{path}: runs and successes must satisfy 0 <= successes <= runs")
     return {str(p): float(row.successes / row.runs) for p, row in totals.iterrows()}
+
+
+def _count(path: Path, row: int, column: str, text: str) -> int:
+    """The integer count >= 0 written in one cell; StageError naming file, row and column."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0 and value == int(value)):
+        raise StageError(f"{path}: row {row}, column {column}: {text!r} is not a count "
+                         "(expected an integer >= 0)")
+    return int(value)
 
 
 def claim_counts(path: Path) -> dict[str, int]:
