@@ -11,14 +11,13 @@ iterations (K,); status (K,) strings; fallback (K,) bools), ``<out>/summary.json
 planning time and cumulative control cost, and the plot.
 """
 
-import json
 import logging
 import time
 
 import numpy as np
 
 from stackguide import models
-from stackguide.base.io import atomic_dir, md5, save_npz
+from stackguide.base.io import atomic_dir, json_text, md5, save_npz
 from stackguide.base.settings import SETTINGS_FILE, guide_settings, settings_text
 from stackguide.control.config import GuideConfig
 from stackguide.control.guidance import TrueFollower, guide, summarize
@@ -64,7 +63,7 @@ def run(cfg: GuideConfig) -> None:
                 "xl": result.xl, "xf": result.xf, "ul": result.ul, "uf": result.uf,
                 "solve_time": result.solve_time, "iterations": result.iterations,
                 "status": result.status, "fallback": result.fallback})
-            (tmp / "summary.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+            (tmp / "summary.json").write_text(json_text(summary))
             (tmp / SETTINGS_FILE).write_text(settings_text(record))
             figure.savefig(tmp / "trajectory.png", dpi=120)
         log_run(active.info.run_id, summary, result.solve_time,

@@ -5,12 +5,11 @@ number the report prints and the figures under reports/figures/.
     python stages/report.py [tables=...] [metrics=...] [runs=...] [out=reports]
 """
 
-import json
 import logging
 from pathlib import Path
 
 from stackguide.base.errors import StageError
-from stackguide.base.io import atomic_files, write_text
+from stackguide.base.io import atomic_files, json_text, write_text
 from stackguide.pipeline.cli import stage_main
 from stackguide.pipeline.tracking import tracked_run
 from stackguide.report.study import Inputs, ReportConfig, build
@@ -36,7 +35,7 @@ def write(cfg: ReportConfig) -> None:
         doc, numbers = build(cfg, inputs, tmp)
         write_text(tmp / "study.md", doc.to_markdown())
         write_text(tmp / "study.html", doc.to_html(tmp))
-        write_text(tmp / "numbers.json", json.dumps(numbers, indent=2, sort_keys=True) + "\n")
+        write_text(tmp / "numbers.json", json_text(numbers))
     verdicts = list(numbers["claims"].values())
     mlflow.log_metrics({"claims": len(verdicts), "reproduced": verdicts.count("reproduced"),
                         "partly_reproduced": verdicts.count("partly reproduced")})

@@ -14,6 +14,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+from stackguide.base.io import json_text
+
 SETTINGS_FILE = "config.json"
 
 
@@ -43,8 +45,8 @@ def study_settings(cfg: Any) -> dict:
 
 
 def settings_text(settings: dict) -> str:
-    """The JSON text of ``settings`` (key-sorted, indented, newline-terminated)."""
-    return json.dumps(settings, indent=2, sort_keys=True) + "\n"
+    """The JSON text of ``settings`` (``io.json_text``: key-sorted, indented, strict)."""
+    return json_text(settings)
 
 
 def load_settings(folder: str | Path) -> dict:

@@ -147,7 +147,8 @@ def summarize(run: GuidanceRun, world: World, leader: LeaderSpec) -> dict:
     """The numbers of a run: outcome, distances, clearances, control cost, planning times.
 
     Distances and clearances in workspace units (clearance: exact, margin included, minimum
-    over obstacles and time); control cost sum_k u_k^T R u_k with the leader's R; times in ms.
+    over obstacles and time; +inf without obstacles, written as null in JSON); control cost
+    sum_k u_k^T R u_k with the leader's R; times in ms.
     """
     finite = np.isfinite(run.xf).all(axis=1)
     last_f = run.xf[finite][-1]

@@ -131,7 +131,8 @@ def _simulate(world: World, cost: FollowerCost, n: int, length: int, rng: np.ran
 
 def save(path: str | Path, data: Interactions) -> None:
     """Write the data file atomically; identical data gives identical bytes."""
-    save_npz(path, {**data.arrays(), "meta": np.array(json.dumps(data.meta, sort_keys=True))})
+    meta = json.dumps(data.meta, sort_keys=True, allow_nan=False)
+    save_npz(path, {**data.arrays(), "meta": np.array(meta)})
 
 
 # The largest data file the schema allows: N x S transitions, 67 times the paper's 10^4 x 30

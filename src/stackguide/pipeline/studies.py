@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import time
 from dataclasses import asdict, is_dataclass
@@ -12,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from stackguide.analysis.campaign import ERROR, StudyConfig, make_jobs, run_jobs, summarize_runs
-from stackguide.base.io import atomic_dir, save_npz
+from stackguide.base.io import atomic_dir, json_text, save_npz
 from stackguide.base.settings import SETTINGS_FILE, settings_text, study_settings
 from stackguide.pipeline.tracking import flatten, tracked_run
 
@@ -44,7 +43,7 @@ def write_study(out: str | Path, rows: list[dict], settings: dict, stage: str) -
     with atomic_dir(out, stage=stage) as tmp:
         table.to_csv(tmp / "results.csv", index=False, float_format="%.6g")
         pd.DataFrame(summary).to_csv(tmp / "summary.csv", index=False, float_format="%.6g")
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (tmp / "summary.json").write_text(json_text(summary, sort_keys=False))
         save_npz(tmp / "trajectories.npz", {"xl": xl, "xf": xf,
                                             "steps": table["steps"].to_numpy()})
         (tmp / SETTINGS_FILE).write_text(settings_text(settings))

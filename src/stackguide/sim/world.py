@@ -190,7 +190,7 @@ class World:
         t = np.minimum(np.full(p.shape[0], float(t_max)), box_hi)
         # obstacles entered ahead of the start: the free run ends at the entry
         ahead = (obs_lo < obs_hi) & (obs_lo >= 0.0)
-        t = np.minimum(t, np.where(ahead, obs_lo, np.inf).min(axis=-1))
+        t = np.minimum(t, np.where(ahead, obs_lo, np.inf).min(axis=-1, initial=np.inf))
         t = np.clip(t * (1.0 - 1e-9) - 1e-12, 0.0, None)
         bad = np.flatnonzero(~self.is_valid(p + t[:, None] * d))
         for _ in range(64):  # 2^-64 of any step is below the position's resolution
