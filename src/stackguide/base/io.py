@@ -18,6 +18,7 @@ import functools
 import hashlib
 import io
 import json
+import math
 import os
 import shutil
 import stat
@@ -329,10 +330,31 @@ def save_npz(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> None:
             zf.writestr(info, buf.getvalue())
 
 
+def json_text(obj: Any, sort_keys: bool = True) -> str:
+    """Indented JSON of obj, newline-terminated, that any strict parser reads: every float that
+    is not finite becomes null, which in every JSON file of ours means "no number": undefined
+    (the spread of one seed, a median over no runs) or unbounded (the clearance in a world
+    without obstacles). Numpy scalars are written as the numbers they are."""
+    return json.dumps(_finite_or_null(obj), indent=2, sort_keys=sort_keys,
+                      allow_nan=False) + "\n"
+
+
+def _finite_or_null(node: Any) -> Any:
+    if isinstance(node, Mapping):
+        return {k: _finite_or_null(v) for k, v in node.items()}
+    if isinstance(node, list | tuple):
+        return [_finite_or_null(v) for v in node]
+    if isinstance(node, np.generic):
+        node = node.item()
+    if isinstance(node, float) and not math.isfinite(node):
+        return None
+    return node
+
+
 def write_json(path: str | os.PathLike, obj: Any) -> None:
-    """Write obj as indented, key-sorted JSON atomically."""
+    """Write obj atomically as ``json_text`` (key-sorted)."""
     with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
+        tmp.write_text(json_text(obj))
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:
