@@ -130,7 +130,7 @@ class GuideConfig:
 
 def check_model(folder: Path, planner: PlannerConfig, world: World) -> None:
     """ModelFileError naming the file unless the model folder's model.json is sound and of the
-    planner's learner and the world's dt (read before any work; the tensors are read later)."""
+    planner's learner and fit in the world (read before any work; the tensors are read later)."""
     from stackguide import models
 
-    models.header(folder).check_fits(planner.learner, world.dt, f"planner {planner.name}")
+    models.header(folder).check_fits(planner.learner, world, f"planner {planner.name}")

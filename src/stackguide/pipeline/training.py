@@ -179,7 +179,7 @@ def run(cfg: TrainConfig) -> dict[str, float]:
         if isinstance(model, LiftedLinear):
             meta["spectrum"] = [[float(z.real), float(z.imag)] for z in model.spectrum()]
         try:
-            model.save(cfg.out, meta, dt=datamod.dt_of(data), data_md5=digest)
+            model.save(cfg.out, meta, world=datamod.world_of(data), data_md5=digest)
         except models.ModelFileError as err:
             raise StageError(str(err)) from err
         mlflow.log_metrics(metrics)
