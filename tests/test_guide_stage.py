@@ -61,7 +61,9 @@ def test_a_run_writes_its_outputs_and_its_mlflow_run(tmp_path, model_dir):
     assert sorted(p.name for p in out.iterdir()) == [".stackguide-output.json", "config.json",
                                                     "summary.json", "trajectory.npz",
                                                     "trajectory.png"]
-    assert json.loads((out / ".stackguide-output.json").read_text()) == {"stage": "guide"}
+    assert json.loads((out / ".stackguide-output.json").read_text()) == {
+        "files": ["config.json", "summary.json", "trajectory.npz", "trajectory.png"],
+        "stage": "guide"}
     # the run's resolved settings, as the report reads them
     settings = json.loads((out / "config.json").read_text())
     assert settings["guidance"] == {"max_steps": 6, "reach_radius": 0.5}

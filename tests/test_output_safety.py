@@ -231,7 +231,7 @@ def test_an_empty_folder_is_accepted(tmp_path, interactions_file):
     with sio.atomic_dir(out, stage="guide") as tmp:
         (tmp / "summary.json").write_text("{}\n")
     assert state(tmp_path) == {"empty": "folder", "empty/summary.json": b"{}\n",
-                               f"empty/{MARKER}": b'{\n  "stage": "guide"\n}\n'}
+                               f"empty/{MARKER}": sio.marker_bytes("guide", ["summary.json"])}
 
 
 def test_an_earlier_output_of_the_same_stage_is_replaced_atomically(tmp_path, interactions_file):
@@ -240,7 +240,8 @@ def test_an_earlier_output_of_the_same_stage_is_replaced_atomically(tmp_path, in
         (tmp / "summary.json").write_text('{"run": 1}\n')
         (tmp / "old-only.txt").write_text("gone with the old run")
     first = state(tmp_path)
-    assert first[f"runs/C/{MARKER}"] == sio.marker_bytes("guide")
+    assert first[f"runs/C/{MARKER}"] == sio.marker_bytes("guide", ["old-only.txt",
+                                                                   "summary.json"])
     args, _ = base_args("guide")
     cli.preflight("guide", SCHEMAS["guide"], [*args, f"out={out}"])  # accepted up front
     for failure in (RuntimeError("boom"), KeyboardInterrupt(), OSError(28, "No space left")):
@@ -252,7 +253,7 @@ def test_an_earlier_output_of_the_same_stage_is_replaced_atomically(tmp_path, in
     with sio.atomic_dir(out, stage="guide") as tmp:
         (tmp / "summary.json").write_text('{"run": 2}\n')
     assert state(tmp_path) == {"runs": "folder", "runs/C": "folder",
-                               f"runs/C/{MARKER}": sio.marker_bytes("guide"),
+                               f"runs/C/{MARKER}": sio.marker_bytes("guide", ["summary.json"]),
                                "runs/C/summary.json": b'{"run": 2}\n'}
 
 
@@ -267,16 +268,21 @@ def test_a_study_rerun_replaces_its_own_output(tmp_path):
             MARKER, "config.json", "results.csv", "summary.csv", "summary.json",
             "trajectories.npz"]
         assert len((out / "results.csv").read_text().splitlines()) == 1 + count
-    assert json.loads((out / MARKER).read_text()) == {"stage": "no_guidance"}
+    assert json.loads((out / MARKER).read_text()) == {
+        "files": ["config.json", "results.csv", "summary.csv", "summary.json",
+                  "trajectories.npz"], "stage": "no_guidance"}
     assert sorted(p.name for p in out.parent.iterdir()) == ["alone"]  # nothing left beside
 
 
 def test_a_model_folder_is_byte_deterministic(tmp_path):
-    """DVC hashes model folders: the marker adds a fixed file, nothing run-specific."""
+    """DVC hashes model folders: the marker adds a fixed file (the stage and the names of the
+    files it wrote), nothing run-specific."""
     for name in ("a", "b"):
         dmd_model().save(tmp_path / name, meta={"note": "same"}, **FIT_DATA)
     assert state(tmp_path / "a") == state(tmp_path / "b")
-    assert (tmp_path / "a" / MARKER).read_bytes() == b'{\n  "stage": "train"\n}\n'
+    assert (tmp_path / "a" / MARKER).read_bytes() == (
+        b'{\n  "files": [\n    "model.json",\n    "model.safetensors"\n  ],\n'
+        b'  "stage": "train"\n}\n')
 
 
 # ---------------------------------------------------------------- any foreign content
@@ -286,8 +292,9 @@ FILES = st.dictionaries(st.lists(NAMES, min_size=1, max_size=3).map("/".join),
                         st.binary(max_size=40), max_size=6).filter(
     lambda fs: not any(b.startswith(a + "/") for a in fs for b in fs))
 STAGE = st.sampled_from(["guide", "train", "no_guidance"])
-OTHER_MARKER = st.one_of(st.none(), st.sampled_from(["guide", "train", "no_guidance",
-                                                     "generate"]).map(sio.marker_bytes),
+OTHER_MARKER = st.one_of(st.none(),
+                         st.sampled_from(["guide", "train", "no_guidance", "generate"]).map(
+                             lambda stage: sio.marker_bytes(stage, [])),
                          st.binary(max_size=40))
 
 
@@ -307,7 +314,7 @@ def test_a_folder_without_the_stages_marker_is_never_changed(stage, files, marke
         if marker is not None:
             (folder / MARKER).write_bytes(marker)
             if sio.marker_stage(folder) == stage:  # the stage's own marker: the accepted case
-                (folder / MARKER).write_bytes(sio.marker_bytes("generate"))
+                (folder / MARKER).write_bytes(sio.marker_bytes("generate", files))
         before = state(Path(base))
         problem = sio.output_dir_problem(folder, stage)
         found = sio.marker_stage(folder)

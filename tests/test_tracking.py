@@ -13,6 +13,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.parse
 from pathlib import Path
 
 import pytest
@@ -271,3 +272,52 @@ def test_a_child_run_names_its_parent_through_mlflow():
         pass
     tags = client().get_run(child.info.run_id).data.tags
     assert tags["mlflow.parentRunId"] == parent.info.run_id
+
+
+# ---------------------------------------------------------------------------- where artifacts go
+def artifact_of_a_run(tmp_path: Path) -> Path:
+    """Track one run logging the file a.txt; returns where MLflow put it."""
+    import mlflow
+
+    (tmp_path / "a.txt").write_text("an artifact\n")
+    with tracking.tracked_run("t", cell="t:artifact") as run:
+        mlflow.log_artifact(str(tmp_path / "a.txt"))
+    return Path(urllib.parse.urlsplit(run.info.artifact_uri).path) / "a.txt"
+
+
+@pytest.mark.parametrize("where", ["store elsewhere", "default store", "artifact root"])
+def test_artifacts_go_beside_the_store_unless_the_root_is_set(tmp_path, monkeypatch,
+                                                               mlflow_template, where):
+    work, elsewhere = tmp_path / "work", tmp_path / "elsewhere"
+    for folder in (work, elsewhere):
+        folder.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.delenv("STACKGUIDE_ARTIFACT_ROOT")
+    db = work / "mlflow.db" if where == "default store" else elsewhere / "m.db"
+    shutil.copyfile(mlflow_template, db)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{db}")
+    if where == "default store":
+        monkeypatch.delenv("MLFLOW_TRACKING_URI")
+    expected = db.parent / "mlartifacts"
+    if where == "artifact root":
+        expected = tmp_path / "root"
+        monkeypatch.setenv("STACKGUIDE_ARTIFACT_ROOT", str(expected))
+    artifact = artifact_of_a_run(tmp_path)
+    assert artifact.read_text() == "an artifact\n"
+    assert artifact.is_relative_to(expected / "t"), artifact
+    assert (work / "mlartifacts").exists() == (expected == work / "mlartifacts")
+
+
+@pytest.mark.parametrize("uri, beside", [
+    ("sqlite:///{tmp}/stores/m.db", "{tmp}/stores"),
+    ("sqlite:///m.db", "{cwd}"),
+    ("sqlite://", "{cwd}"),
+    ("file://{tmp}/stores/mlruns", "{tmp}/stores"),
+    ("{tmp}/stores/mlruns", "{tmp}/stores"),
+    ("mlruns", "{cwd}"),
+])
+def test_the_artifact_root_of_each_local_store(tmp_path, monkeypatch, uri, beside):
+    monkeypatch.delenv("STACKGUIDE_ARTIFACT_ROOT")
+    monkeypatch.chdir(tmp_path)
+    fill = {"tmp": tmp_path, "cwd": Path.cwd()}
+    assert tracking.artifact_root(uri.format(**fill)) == Path(beside.format(**fill)) / "mlartifacts"

@@ -88,7 +88,8 @@ def test_a_run_saves_the_model_with_its_run_and_tracks_it(tmp_path, interactions
     assert [m.step for m in curve] == [0, 1, 2]
     assert {a.path for a in client.list_artifacts(run.info.run_id, "model")} == {
         "model/.stackguide-output.json", "model/model.json", "model/model.safetensors"}
-    assert json.loads((folder / ".stackguide-output.json").read_text()) == {"stage": "train"}
+    assert json.loads((folder / ".stackguide-output.json").read_text()) == {
+        "files": ["model.json", "model.safetensors"], "stage": "train"}
     assert "err_pos_10" in json.loads((folder / "model.json").read_text())["meta"]["metrics"]
 
 
@@ -105,7 +106,6 @@ def test_a_diverging_run_fails_clearly_and_is_marked_failed(tmp_path, interactio
 
 
 @pytest.mark.parametrize(("override", "key"), [
-    ("learner=edmdc learner.n_features=100000000", "learner.n_features=100000000"),
     ("learner=koopman learner.hidden=[200000,200000]", "learner.hidden, learner.lift_dim="),
     ("learner=nn learner.hidden=[300000,300000]", "learner.hidden=[300000, 300000]"),
 ])

@@ -27,7 +27,7 @@ from pathlib import Path
 import pandas as pd
 
 from stackguide.base.errors import StageError, require
-from stackguide.base.io import read_input
+from stackguide.base.io import check_output, read_input
 
 MAX_INPUT_BYTES = 64 << 20  # the full study's numbers.json is about 40 kB
 VERDICTS = {"reproduced": "reproduced", "partly reproduced": "partly",
@@ -50,7 +50,7 @@ class HeadlineConfig:
         require(len(set(self.studies)) == len(self.studies) and all(
             s and Path(s).name == s and s not in (".", "..") for s in self.studies),
             "studies", list(self.studies), "distinct study folder names")
-        require(bool(self.out), "out", self.out, "an output folder")
+        check_output(str(Path(self.out) / "claims.json"), "out")
 
 
 def _json(path: Path) -> dict:

@@ -5,10 +5,12 @@ into place, so an interrupted or failed run never leaves a half-written file tha
 could take for a good one, and an existing good file is replaced only by a complete new one.
 
 A folder output (``atomic_dir``) carries a marker file, ``.stackguide-output.json``, naming the
-stage that wrote it. An existing folder is replaced only if it is an earlier output of the same
-stage or empty; anything else, and the folders a mistyped ``out`` could wipe (``/``, the current
-folder, ``$HOME``, the project checkout and their ancestors), is refused
-(``output_dir_problem``, the one rule used by the stages' pre-flight checks and by the write).
+stage that wrote it and the files it wrote there. An existing folder is replaced only if it is
+empty or an earlier output of the same stage holding no file but those its marker lists;
+anything else, and the folders a mistyped ``out`` could wipe (``/``, the current folder,
+``$HOME``, the project checkout and their ancestors), is refused (``output_dir_problem``, the
+one rule used by the stages' pre-flight checks and by the write). No output, file or folder,
+is written inside a folder output (``inside_output``): a stage never writes into another's.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import shutil
 import stat
 import tempfile
 import zipfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -48,7 +50,7 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """
     path = Path(path)
     _refuse_special(path)
-    _refuse_file_ancestor(path)
+    _refuse_writes_in(path.parent, path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -72,12 +74,13 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 def atomic_dir(path: str | os.PathLike, *, stage: str) -> Iterator[Path]:
     """Yield a temporary folder next to ``path``; on success it replaces ``path`` as a whole.
 
-    The folder gets the marker file naming ``stage`` (written last, before the rename). An
-    existing ``path`` is replaced only if it is an earlier output of the same stage (its marker
-    names ``stage``) or an empty folder (nothing to lose); anything else raises OutputError and
-    is left as it was (``output_dir_problem``). The rule is checked on entry and again just
-    before the rename, since the folder may appear while the block runs. On any exception the
-    temporary folder is removed and ``path`` is left as it was.
+    The folder gets the marker file naming ``stage`` and the files written in the block
+    (written last, before the rename). An existing ``path`` is replaced only if it is an
+    earlier output of the same stage holding only the files its marker lists, or an empty
+    folder (nothing to lose); anything else raises OutputError and is left as it was
+    (``output_dir_problem``). The rule is checked on entry and again just before the rename,
+    since the folder may appear or change while the block runs. On any exception the temporary
+    folder is removed and ``path`` is left as it was.
     """
     path = Path(path)
     _refuse_dir(path, stage)
@@ -88,7 +91,7 @@ def atomic_dir(path: str | os.PathLike, *, stage: str) -> Iterator[Path]:
         raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
     try:
         yield tmp
-        (tmp / MARKER).write_bytes(marker_bytes(stage))
+        (tmp / MARKER).write_bytes(marker_bytes(stage, _entries(tmp)))
         os.chmod(tmp, 0o777 & ~_UMASK)
         _refuse_dir(path, stage)
         old = None
@@ -119,7 +122,7 @@ def atomic_files(folder: str | os.PathLike) -> Iterator[Path]:
     file system, so every move is a rename) and removed in all cases.
     """
     folder = Path(folder)
-    _refuse_file_ancestor(folder / "x")
+    _refuse_writes_in(folder, folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
         staging = Path(tempfile.mkdtemp(prefix=".staging-", dir=folder))
@@ -163,27 +166,80 @@ def atomic_files(folder: str | os.PathLike) -> Iterator[Path]:
             shutil.rmtree(staging, ignore_errors=True)
 
 
-MARKER = ".stackguide-output.json"  # in every folder output: {"stage": <the stage that wrote it>}
+# in every folder output: {"files": [<what the stage wrote, relative>], "stage": <its name>}
+MARKER = ".stackguide-output.json"
+MARKER_MAX_BYTES = 1 << 20
 
 
-def marker_bytes(stage: str) -> bytes:
-    """The marker file of a folder written by ``stage``: deterministic (DVC hashes the folder)."""
+def marker_bytes(stage: str, files: Iterable[str]) -> bytes:
+    """The marker file of a folder written by ``stage`` holding ``files`` (relative posix
+    paths): deterministic, the files sorted (DVC hashes the folder)."""
     if not isinstance(stage, str) or not stage:
         raise ValueError(f"stage must be a non-empty name, got {stage!r}")
-    return (json.dumps({"stage": stage}, indent=2, sort_keys=True) + "\n").encode()
+    record = {"files": sorted(files), "stage": stage}
+    return (json.dumps(record, indent=2, sort_keys=True) + "\n").encode()
 
 
-def marker_stage(folder: str | os.PathLike) -> str | None:
-    """The stage named by the marker in ``folder``; None if it has none or it is unreadable."""
+def read_marker(folder: str | os.PathLike) -> tuple[str, frozenset[str] | None] | None:
+    """(stage, files) of the marker in ``folder``, files None if it lists none (a marker of an
+    older version, or a list that is not one of names); None if it has no readable marker
+    naming a stage."""
     marker = Path(folder) / MARKER
     try:
-        if not marker.is_file() or marker.stat().st_size > 4096:
+        if not marker.is_file() or marker.stat().st_size > MARKER_MAX_BYTES:
             return None
         record = json.loads(marker.read_bytes())
     except (OSError, ValueError):
         return None
     stage = record.get("stage") if isinstance(record, dict) else None
-    return stage if isinstance(stage, str) and stage else None
+    if not isinstance(stage, str) or not stage:
+        return None
+    files = record.get("files")
+    listed = isinstance(files, list) and all(isinstance(f, str) for f in files)
+    return stage, frozenset(files) if listed else None
+
+
+def marker_stage(folder: str | os.PathLike) -> str | None:
+    """The stage named by the marker in ``folder``; None if it has none or it is unreadable."""
+    found = read_marker(folder)
+    return None if found is None else found[0]
+
+
+def _entries(folder: Path) -> list[str]:
+    """Everything under ``folder`` but its subfolders (files, links, ...), as sorted relative
+    posix paths, the marker excepted; OSError if a subfolder cannot be read."""
+    def fail(err: OSError) -> None:
+        raise err
+
+    found = []
+    for top, dirs, files in os.walk(folder, onerror=fail):
+        rel = Path(top).relative_to(folder)
+        found += [(rel / name).as_posix() for name in files]
+        found += [(rel / name).as_posix() for name in dirs if Path(top, name).is_symlink()]
+    return sorted(set(found) - {MARKER})
+
+
+def name_few(names: Sequence[str], limit: int = 3) -> str:
+    """At most ``limit`` of ``names``, comma-separated, then "and N more" for the rest."""
+    shown = ", ".join(names[:limit])
+    return shown if len(names) <= limit else f"{shown} and {len(names) - limit} more"
+
+
+def inside_output(folder: str | os.PathLike) -> str | None:
+    """Why nothing may be written in ``folder``: it or a folder above it (symlinks resolved) is
+    a folder output, its marker naming a stage; None if none is. The temporary folder
+    ``atomic_dir`` fills gets its marker only just before its rename, so the writes into it
+    stay allowed."""
+    try:
+        target = Path(folder).resolve()
+    except (OSError, RuntimeError):  # e.g. a symlink loop: the folders as written
+        target = Path(os.path.abspath(folder))
+    for above in (target, *target.parents):
+        stage = marker_stage(above)
+        if stage is not None:
+            return (f"{above} is an output of stage {stage}, nothing may be written inside it; "
+                    "choose a path outside it")
+    return None
 
 
 def output_problem(path: str | os.PathLike) -> str | None:
@@ -202,15 +258,15 @@ def output_problem(path: str | os.PathLike) -> str | None:
 def parent_problem(path: Path) -> str | None:
     """Why nothing can be created at ``path``: its nearest existing ancestor is not a folder, or
     this process may not write into it (``os.access``: for a new entry or the rename of a
-    temporary one); None if it can."""
+    temporary one), or it lies inside a folder output (``inside_output``); None if it can."""
     for parent in path.parents:
         if parent.exists():
             if not parent.is_dir():
                 return f"{parent} is not a folder"
             if not os.access(parent, os.W_OK | os.X_OK):
                 return f"{parent} is not writable by this user"
-            return None
-    return None
+            break
+    return inside_output(path.parent)
 
 
 def output_dir_problem(path: str | os.PathLike, stage: str) -> str | None:
@@ -219,10 +275,13 @@ def output_dir_problem(path: str | os.PathLike, stage: str) -> str | None:
     Refused whatever their content: ``/``, the current folder, ``$HOME``, the project checkout
     and every ancestor of those (symlinks resolved), and a symbolic link as the folder itself.
     An existing folder is accepted only if it is empty (nothing to lose) or an earlier output
-    of the same stage (its marker names ``stage``); its nearest existing ancestor must be a
-    writable folder (``parent_problem``).
+    of the same stage (its marker names ``stage``) holding no file but those its marker lists.
+    A marker without a list (written by an older version) cannot tell the stage's files from
+    anyone else's, so its folder is accepted only if it holds nothing but the marker. The
+    nearest existing ancestor must be a writable folder outside any folder output
+    (``parent_problem``).
     """
-    marker_bytes(stage)  # a bad stage name is a programming error, not bad input
+    marker_bytes(stage, ())  # a bad stage name is a programming error, not bad input
     path = Path(path)
     problem = _protected(path)
     if problem is not None:
@@ -241,12 +300,27 @@ def output_dir_problem(path: str | os.PathLike, stage: str) -> str | None:
         return f"it cannot be read ({err.strerror or err})"
     if empty:
         return None
-    found = marker_stage(path)
-    if found == stage:
-        return None
-    why = f"it holds no valid {MARKER}" if found is None else f"its {MARKER} names stage {found}"
-    return (f"it exists and is not an earlier output of stage {stage}: {why}; remove it "
-            "yourself or choose another out")
+    found, listed = read_marker(path) or (None, None)
+    if found != stage:
+        why = (f"it holds no valid {MARKER}" if found is None
+               else f"its {MARKER} names stage {found}")
+        return (f"it exists and is not an earlier output of stage {stage}: {why}; remove it "
+                "yourself or choose another out")
+    try:
+        entries = _entries(path)
+    except OSError as err:
+        return f"it cannot be read ({err.strerror or err})"
+    if listed is None:
+        if not entries:
+            return None
+        return (f"its {MARKER} is from an older version and lists no files, so what stage "
+                f"{stage} wrote cannot be told from anything else it holds "
+                f"({name_few(entries)}); remove it yourself or choose another out")
+    foreign = [e for e in entries if e not in listed]
+    if foreign:
+        return (f"it holds files stage {stage} did not write: {name_few(foreign)}; move them "
+                "or choose another out")
+    return None
 
 
 def _refuse_dir(path: Path, stage: str) -> None:
@@ -295,13 +369,18 @@ def _refuse_special(path: Path) -> None:
         raise OutputError(f"cannot write {path}: it exists and is not a regular file")
 
 
-def _refuse_file_ancestor(path: Path) -> None:
-    """A path under a regular file cannot be created; mkdir would only say 'File exists'."""
-    for parent in path.parents:
+def _refuse_writes_in(folder: Path, target: Path) -> None:
+    """OutputError naming ``target`` unless entries can be made in ``folder``: not under a
+    regular file (mkdir would only say 'File exists'), not inside a folder output
+    (``inside_output``)."""
+    for parent in (folder, *folder.parents):
         if parent.exists():
             if not parent.is_dir():
-                raise OutputError(f"cannot write {path}: {parent} is not a folder")
-            return
+                raise OutputError(f"cannot write {target}: {parent} is not a folder")
+            break
+    problem = inside_output(folder)
+    if problem is not None:
+        raise OutputError(f"cannot write {target}: {problem}")
 
 
 def _current_umask() -> int:

@@ -1,13 +1,16 @@
 """MLflow helpers: one experiment per stage kind, runs that never stay RUNNING.
 
 Tracking URI: ``MLFLOW_TRACKING_URI`` if set, else a SQLite store ``mlflow.db`` in the working
-folder with artifacts in ``mlartifacts/`` beside it. :func:`check_tracking` checks the URI and
-probes a server before a stage does any work, and bounds MLflow's HTTP timeouts and retries; a
-SQLite store is created under a file lock beside it, so parallel stages can start on a fresh
-store. Every run carries the tag ``stackguide.cell`` naming what it produced, and the project's
-git commit; a new run of the same cell first marks any stale RUNNING run of that cell (left by a
-killed process) as KILLED. Experiments are tagged as model development, the view MLflow 3's UI
-opens them in.
+folder. The experiments of a local store keep their artifacts in ``mlartifacts/`` beside it
+(beside the database file of a SQLite store, beside the folder of a file store), or under
+``STACKGUIDE_ARTIFACT_ROOT`` if that is set (:func:`artifact_root`). :func:`check_tracking`
+checks the URI and probes a server before a stage does any work, and bounds MLflow's HTTP
+timeouts and retries; an existing SQLite file must be an MLflow store (no table MLflow did not
+create: someone else's database is refused, not extended). A SQLite store is created under a
+file lock beside it, so parallel stages can start on a fresh store. Every run carries the tag
+``stackguide.cell`` naming what it produced, and the project's git commit; a new run of the same
+cell first marks any stale RUNNING run of that cell (left by a killed process) as KILLED.
+Experiments are tagged as model development, the view MLflow 3's UI opens them in.
 
 mlflow is a heavy import (about 4 s on this machine, most of a refused command's time), so it
 is imported inside the functions that track, here and in the stage scripts: a command the
@@ -22,6 +25,7 @@ import functools
 import http.client
 import logging
 import os
+import sqlite3
 import subprocess
 import time
 import urllib.error
@@ -33,6 +37,7 @@ from typing import Any
 
 from stackguide.base.errors import ConfigError, StageError, first_line
 from stackguide.base.interrupts import Terminated
+from stackguide.base.io import name_few
 from stackguide.base.paths import CONF_DIR
 
 log = logging.getLogger(__name__)
@@ -104,6 +109,62 @@ def _check_sqlite(where: str, uri: str) -> None:
         raise ConfigError(f"{where}: no folder {db.parent} for the store")
     if not os.access(db if db.exists() else db.parent, os.W_OK):
         raise ConfigError(f"{where}: {db if db.exists() else db.parent} is not writable")
+    if db.exists():
+        _check_store_file(where, db)
+
+
+def _check_store_file(where: str, db: Path) -> None:
+    """Refuse an existing database file that is not an MLflow store: empty, not SQLite, or
+    holding a table MLflow did not create (:func:`mlflow_tables`). Read only: the check writes
+    nothing, and an empty file being made a store by a parallel stage is waited for."""
+    lock = db.with_name(db.name + ".lock")
+    if db.stat().st_size == 0 and lock.exists():
+        with _locked(lock):
+            pass
+    if db.stat().st_size == 0:
+        raise ConfigError(f"{where}: {db} is an empty file, not an MLflow store; remove it or "
+                          "choose another file")
+    try:
+        names = _schema_names(db)
+    except sqlite3.Error as err:
+        raise ConfigError(f"{where}: {db} cannot be read as an SQLite database "
+                          f"({first_line(err)})") from None
+    # sqlite_*: SQLite's own (sqlite_sequence, sqlite_stat1), in any database
+    foreign = [n for n in names if n not in mlflow_tables() and not n.startswith("sqlite_")]
+    if foreign:
+        raise ConfigError(f"{where}: {db} holds tables MLflow did not create "
+                          f"({name_few(foreign)}), so it is not an MLflow store; choose "
+                          "another file")
+
+
+def _schema_names(db: Path) -> list[str]:
+    """The sorted names of the tables and views of ``db``, opened read-only. A journal left by a
+    killed writer needs a rollback only a writer may do: then the file is read as it is
+    (``immutable``), which is enough for its names."""
+    uri = f"{db.resolve().as_uri()}?mode=ro"
+    query = "SELECT name FROM sqlite_master WHERE type IN ('table', 'view') ORDER BY name"
+    try:
+        with contextlib.closing(sqlite3.connect(uri, uri=True)) as con:
+            return [row[0] for row in con.execute(query)]
+    except sqlite3.OperationalError as err:
+        if err.sqlite_errorname != "SQLITE_READONLY_ROLLBACK":
+            raise
+    with contextlib.closing(sqlite3.connect(uri + "&immutable=1", uri=True)) as con:
+        return [row[0] for row in con.execute(query)]
+
+
+@functools.cache
+def mlflow_tables() -> frozenset[str]:
+    """The tables MLflow makes in a SQLite store: those its SQLAlchemy models declare (all
+    registered by ``mlflow.store.db.utils``, which reads the same set to tell whether a store
+    is complete), alembic's version table, and the temporary copies alembic's batch migrations
+    make (left behind by an interrupted migration). MLflow's migrations never drop a table, so
+    a store of an older MLflow holds a subset."""
+    import mlflow.store.db.utils  # noqa: F401  (registers every model's table)
+    from mlflow.store.db.base_sql_model import Base
+
+    own = {*Base.metadata.tables, "alembic_version"}
+    return frozenset(own | {f"_alembic_tmp_{name}" for name in own})
 
 
 def _probe(where: str, uri: str) -> None:
@@ -180,8 +241,7 @@ def experiment_id(name: str) -> str:
     if exp is None:
         location = None
         if _is_local_store(uri):
-            root = os.environ.get("STACKGUIDE_ARTIFACT_ROOT") or str(Path.cwd() / "mlartifacts")
-            location = (Path(root) / name).resolve().as_uri()
+            location = (artifact_root(uri) / name).resolve().as_uri()
         try:
             return mlflow.create_experiment(name, artifact_location=location,
                                             tags=dict([EXPERIMENT_KIND]))
@@ -193,6 +253,23 @@ def experiment_id(name: str) -> str:
     if exp.tags.get(key) != kind:  # an experiment of an earlier version of this project
         mlflow.MlflowClient().set_experiment_tag(exp.experiment_id, key, kind)
     return exp.experiment_id
+
+
+def artifact_root(uri: str) -> Path:
+    """The folder of the artifacts of the local store at ``uri``: ``STACKGUIDE_ARTIFACT_ROOT``
+    if set, else ``mlartifacts/`` beside the store (beside a SQLite database file, beside a
+    file store's folder; in the working folder for an in-memory database)."""
+    from mlflow.utils.file_utils import local_file_uri_to_path
+
+    root = os.environ.get("STACKGUIDE_ARTIFACT_ROOT")
+    if root:
+        return Path(root)
+    if uri.startswith("sqlite:"):
+        db = _sqlite_path(uri)
+        beside = Path() if db is None else db.parent
+    else:
+        beside = Path(local_file_uri_to_path(uri)).parent
+    return beside.resolve() / "mlartifacts"
 
 
 def git_sha() -> str:
