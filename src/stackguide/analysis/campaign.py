@@ -22,6 +22,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import logging
+import os
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -52,12 +53,17 @@ from stackguide.control.guidance import (
 )
 from stackguide.control.planners import Planner
 from stackguide.control.problem import LeaderSpec
+from stackguide.data.config import box_diagonal, check_seed, check_world_length
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World, heading_state
 
 log = logging.getLogger(__name__)
 
 NO_LEADER = "none"  # the planner name of runs without guidance: the leader stands still
+MAX_STARTS = 10000  # start pairs of a study (the full study has 100)
+MAX_MODEL_N = 10**9
+MAX_WORKERS = max(32, 4 * (os.cpu_count() or 1))  # processes of a study
+WEIGHT_FACTORS = (1e-3, 1e3)  # the range a condition may scale the follower's weights in
 START_KINDS = ("hard", "paper_like")
 ERROR = "error"  # reason and failure of a run that raised
 
@@ -89,8 +95,13 @@ class StartsConfig:
         # a sampling round draws 4 x count candidate positions (2 float64 each), ~4 temporaries
         require_memory(4 * 4 * self.count * 2 * 8, f"{key}.count", self.count,
                        f"the sampling rounds of {self.count} starts")
+        require(self.count <= MAX_STARTS, f"{key}.count", self.count,
+                f"an integer in 1..{MAX_STARTS} (start pairs, each a run of every planner and "
+                "condition)")
+        check_seed(f"{key}.seed", self.seed)
         require(self.leader_radius > 0, f"{key}.leader_radius", self.leader_radius,
                 "a positive distance")
+        check_world_length(f"{key}.leader_radius", self.leader_radius, world, "a distance")
         corners = np.array([[a, b] for a in (world.lower, world.upper)
                             for b in (world.lower, world.upper)])
         far = float(world.distance_to_target(corners).max())
@@ -101,6 +112,9 @@ class StartsConfig:
         d = list(self.leader_distance)
         require(len(d) == 2 and all(np.isfinite(d)) and 0 < d[0] <= d[1],
                 f"{key}.leader_distance", d, "[lo, hi] with 0 < lo <= hi")
+        diag = box_diagonal(world)
+        require(d[1] <= diag, f"{key}.leader_distance", d,
+                f"[lo, hi] with 0 < lo <= hi <= {diag:.4g} m (the diagonal of the box)")
         require(0 <= self.heading_offset_deg <= 180, f"{key}.heading_offset_deg",
                 self.heading_offset_deg, "an angle in [0, 180] degrees")
 
@@ -122,6 +136,23 @@ class SpreadConfig:
 
     seeds: list[int] = field(default_factory=list)
     starts: int = 0
+
+    def validate(self, count: int, model_seed: int, key: str = "spread") -> None:
+        """``starts`` in 0..``count`` (the study's start pairs; 0: no spread runs, then with no
+        seeds), at least 1 when there are seeds; the seeds distinct seeds other than the
+        study's ``model_seed`` (whose runs every start has already)."""
+        require(0 <= self.starts <= count, f"{key}.starts", self.starts,
+                f"0..starts.count={count} (the first starts the spread runs on; 0: none)")
+        seeds = list(self.seeds)
+        for seed in seeds:
+            check_seed(f"{key}.seeds", seed)
+        require(len(set(seeds)) == len(seeds), f"{key}.seeds", seeds, "distinct seeds")
+        require(model_seed not in seeds, f"{key}.seeds", seeds,
+                f"seeds other than models.seed={model_seed} (its runs are the study's own)")
+        require(self.starts >= 1 or not seeds, f"{key}.starts", self.starts,
+                f"1..starts.count={count} for the spread.seeds={seeds} (0 runs none of them)")
+        require(self.starts == 0 or bool(seeds), f"{key}.starts", self.starts,
+                "0 without spread.seeds (there is no model seed to spread over)")
 
 
 @dataclass
@@ -151,6 +182,11 @@ class ModelsConfig:
     n: int = 10000
     seed: int = 0
 
+    def validate(self, key: str = "models") -> None:
+        require(1 <= self.n <= MAX_MODEL_N, f"{key}.n", self.n,
+                f"a data size in 1..{MAX_MODEL_N} (the N of the models' folders n<N>)")
+        check_seed(f"{key}.seed", self.seed)
+
 
 @dataclass
 class StudyConfig:
@@ -174,12 +210,18 @@ class StudyConfig:
         world = self.world
         world.check()
         self.follower.check()
-        self.leader.check()
-        self.guidance.validate()
+        self.leader.check(world=world)
         self.starts.validate(world)
+        self.guidance.validate(world=world, start_distance=(
+            self.starts.min_goal_distance, "starts.min_goal_distance"))
+        self.models.validate()
         require(self.spread.starts <= self.starts.count, "spread.starts", self.spread.starts,
                 f"at most starts.count={self.starts.count}")
+        self.spread.validate(self.starts.count, self.models.seed)
+        check_seed("seed", self.seed)
         require(self.workers >= 1, "workers", self.workers, "at least 1")
+        require(self.workers <= MAX_WORKERS, "workers", self.workers,
+                f"an integer in 1..{MAX_WORKERS} (processes, each building its planners)")
         require(bool(self.conditions), "conditions", self.conditions, "at least one condition")
         names = [c.name for c in self.conditions]
         require(len(set(names)) == len(names), "conditions", names, "distinct condition names")
@@ -207,6 +249,10 @@ class StudyConfig:
             if c.weight_range:
                 require(len(c.weight_range) == 2 and 0 < c.weight_range[0] <= c.weight_range[1],
                         f"{key}.weight_range", list(c.weight_range), "[lo, hi] with 0 < lo <= hi")
+                lo, hi = WEIGHT_FACTORS
+                require(lo <= c.weight_range[0] and c.weight_range[1] <= hi,
+                        f"{key}.weight_range", list(c.weight_range),
+                        f"[lo, hi] with {lo:g} <= lo <= hi <= {hi:g} (factors of the weights)")
         require_name(self.name, "name")  # the study's outputs carry it
         check_output_dir(self.out, "out", self.name)
 

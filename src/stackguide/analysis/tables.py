@@ -18,7 +18,10 @@ import pandas as pd
 
 from stackguide import models
 from stackguide.analysis.spread import seed_std
-from stackguide.base.errors import require
+from stackguide.base.errors import require, require_name
+from stackguide.base.io import check_output
+from stackguide.base.paths import model_folder
+from stackguide.data.config import check_seed
 
 # The loss each learner optimises, as Table 1 names it
 LOSS_NAMES = {"koopman": "state-space rollout loss", "koopman_paper": "lifted loss (paper)",
@@ -31,6 +34,7 @@ COLUMNS = {  # column -> metric key in model.json
     "train_seconds": "train_seconds", "h_scale": "h_scale", "h_nonaffine": "h_nonaffine",
     "spectral_radius": "spectral_radius"}
 ORDER = ["koopman", "koopman_paper", "edmdc", "dmd", "nn"]
+MAX_MODEL_N = 10**9  # the largest data size N a model folder n<N> may name
 
 
 @dataclass
@@ -40,7 +44,7 @@ class Table1Config:
 
     def validate(self) -> None:
         require(Path(self.models).is_dir(), "models", self.models, "a folder of saved models")
-        require(bool(self.out), "out", self.out, "an output folder")
+        check_output(str(Path(self.out) / "table1.csv"), "out")
 
 
 def collect(models_dir: str | Path) -> list[dict]:
@@ -129,9 +133,28 @@ class AblationConfig:
     out: str = "metrics"
 
     def validate(self) -> None:
+        """Ranges, and a saved model (model.json) of every learner at ``n`` for every seed."""
         require(Path(self.models).is_dir(), "models", self.models, "a folder of saved models")
         require(len(self.learners) >= 2, "learners", list(self.learners), "two or more learners")
+        require(len(set(self.learners)) == len(self.learners), "learners", list(self.learners),
+                "distinct learners")
+        for learner in self.learners:
+            require_name(learner, "learners")
+        require(1 <= self.n <= MAX_MODEL_N, "n", self.n,
+                f"a data size in 1..{MAX_MODEL_N} (the N of the models' folders n<N>)")
         require(bool(self.seeds), "seeds", list(self.seeds), "at least one seed")
+        for seed in self.seeds:
+            check_seed("seeds", seed)
+        require(len(set(self.seeds)) == len(self.seeds), "seeds", list(self.seeds),
+                "distinct seeds")
+        for learner in self.learners:
+            missing = [s for s in self.seeds
+                       if not (model_folder(self.models, learner, self.n, s) / "model.json"
+                               ).is_file()]
+            require(not missing, "seeds", list(self.seeds),
+                    f"seeds with a saved {learner} model at n={self.n} in {self.models} (none "
+                    f"for {missing}: train them first)")
+        check_output(str(Path(self.out) / "ablation.json"), "out")
 
 
 ABLATION_METRICS = ("err_pos_1", "err_pos_10", "err_pos_30", "err_head_10", "lifted_test",

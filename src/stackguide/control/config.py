@@ -20,6 +20,7 @@ from stackguide.base.errors import ConfigError, require, require_name
 from stackguide.base.io import check_output_dir
 from stackguide.control.model_based import BarrierSpec
 from stackguide.control.problem import LeaderSpec, SolverSpec
+from stackguide.data.config import box_side
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World, check_valid_position, heading_state
 
@@ -90,10 +91,31 @@ class GuidanceConfig:
     max_steps: int = 150
     reach_radius: float = 0.5
 
-    def validate(self, key: str = "guidance") -> None:
+    def validate(self, key: str = "guidance", world: World | None = None,
+                 start_distance: tuple[float, str] | None = None) -> None:
+        """Ranges; with the ``world``, the reach radius below the box's side; with
+        ``start_distance`` (the least distance of a run's follower start from the destination,
+        and what it is), below that too, so that no run starts reached."""
         require(self.max_steps >= 1, f"{key}.max_steps", self.max_steps, "an integer >= 1")
+        require(self.max_steps <= MAX_GUIDANCE_STEPS, f"{key}.max_steps", self.max_steps,
+                f"an integer in 1..{MAX_GUIDANCE_STEPS} (a planner solve each)")
         require(self.reach_radius > 0, f"{key}.reach_radius", self.reach_radius,
                 "a positive distance")
+        bounds = []
+        if world is not None:
+            bounds.append((box_side(world), "the box side"))
+        if start_distance is not None:
+            bounds.append(start_distance)
+        if bounds:
+            top = min(b for b, _ in bounds)
+            why = " and ".join(f"{what} {b:.4g}" for b, what in bounds)
+            shown = np.floor(top * 1e4) / 1e4  # rounded down: every value shown is allowed
+            require(self.reach_radius < top, f"{key}.reach_radius", self.reach_radius,
+                    f"a distance in (0, {shown:g}) m (below {why}, so that no run starts "
+                    "reached)")
+
+
+MAX_GUIDANCE_STEPS = 10000
 
 
 @dataclass
@@ -115,10 +137,12 @@ class GuideConfig:
             presets = CONF_DIR / "start"
         self.world.check()
         self.follower.check()
-        self.leader.check()
+        self.leader.check(world=self.world)
         self.planner.validate()
         self.start.validate(self.world, presets=presets)
-        self.guidance.validate()
+        start = float(self.world.distance_to_target(np.asarray(self.start.follower[:2], float)))
+        self.guidance.validate(world=self.world, start_distance=(
+            start, "the follower's start distance from the destination"))
         check_output_dir(self.out, "out", "guide")
         if self.planner.kind == "learned":
             path = Path(self.model.path)

@@ -38,7 +38,7 @@ from stackguide.control.ocp import (
     control_box,
     rollout,
 )
-from stackguide.control.problem import LeaderSpec, SolverSpec
+from stackguide.control.problem import LeaderSpec, SolverSpec, stand_in_order
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.shapes import smooth_clearance_sym
 from stackguide.sim.world import World
@@ -55,9 +55,17 @@ class BarrierSpec:
 
     def check(self, key: str = "planner.barrier") -> None:
         require(np.isfinite(self.mu) and self.mu > 0, f"{key}.mu", self.mu, "a positive number")
+        require(BARRIER_MU[0] <= self.mu <= BARRIER_MU[1], f"{key}.mu", self.mu,
+                f"a barrier weight in [{BARRIER_MU[0]:g}, {BARRIER_MU[1]:g}]")
         require(0 < self.relax < 1, f"{key}.relax", self.relax, "a number in (0, 1)")
-        require(self.stand_in_order >= 2 and self.stand_in_order % 2 == 0,
-                f"{key}.stand_in_order", self.stand_in_order, "an even integer >= 2")
+        # below it the quadratic extension's (g - tau)^2 / tau^2 overflows the solvers' scale
+        require(self.relax >= MIN_RELAX, f"{key}.relax", self.relax,
+                f"a number in [{MIN_RELAX:g}, 1)")
+        stand_in_order(f"{key}.stand_in_order", self.stand_in_order)
+
+
+BARRIER_MU = (1e-6, 1e3)  # the barrier's weight: the paper's 1/mu = 1
+MIN_RELAX = 1e-6
 
 
 def relaxed_log(g: ca.SX, tau: float) -> ca.SX:

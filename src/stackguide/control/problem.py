@@ -24,11 +24,14 @@ import numpy as np
 
 from stackguide.base.errors import require
 from stackguide.base.frozen import freeze
+from stackguide.data.config import check_field, check_seed, check_world_length
 from stackguide.sim.backend import NUMPY
 from stackguide.sim.world import pair
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
+
+    from stackguide.sim.world import World
 
 SOLVERS = ("sqp_qpoases", "sqp_qpoases_gn", "sqp_osqp", "ipopt", "ipopt_warm", "fatrop")
 TARGET_COSTS = ("euclidean", "geodesic")
@@ -41,10 +44,27 @@ def number_in(key: str, value: float, lo: float, hi: float, what: str) -> None:
     require(ok, key, value, what)
 
 
+MAX_WEIGHT = 1e3  # of a cost's weights: beyond it the NLP is ill-conditioned, not more exact
+MIN_CONTROL_WEIGHT = 1e-6  # of R: the control cost keeps the horizon NLP strictly convex in u
+MAX_STAND_IN_ORDER = 64  # of the p-norm stand-ins: z**order is finite up to |z| = 1e4
+LEAD_FIELD_NODES_PER_SIDE = 500  # the lead field keeps ~100 walk steps per node: 500^2 nodes
+MAX_SOLVER_ITERATIONS = 10000  # per solve, at every step of a run
+MIN_SOLVER_TOL = 1e-12
+
+
 def diagonal(key: str, value: Sequence[float]) -> None:
-    """A ConfigError naming key unless the 2-list ``value`` is a diagonal of numbers >= 0."""
+    """A ConfigError naming key unless the 2-list ``value`` is a diagonal of numbers in
+    [0, MAX_WEIGHT]."""
     out = pair(key, value, what="a list of 2 numbers (a diagonal)")
     require(min(out) >= 0, key, list(value), "numbers >= 0")
+    require(max(out) <= MAX_WEIGHT, key, list(value), f"weights in [0, {MAX_WEIGHT:g}]")
+
+
+def stand_in_order(key: str, value: int) -> None:
+    """A ConfigError naming key unless ``value`` is an even order in 2..MAX_STAND_IN_ORDER."""
+    require(value >= 2 and value % 2 == 0, key, value, "an even integer >= 2")
+    require(value <= MAX_STAND_IN_ORDER, key, value,
+            f"an even integer in 2..{MAX_STAND_IN_ORDER}")
 
 
 # the lead planner's real-valued knobs: (name, lowest, highest)
@@ -85,7 +105,8 @@ class LeadSpec:
     def __post_init__(self) -> None:
         freeze(self)
 
-    def check(self, key: str = "leader.lead") -> None:
+    def check(self, key: str = "leader.lead", world: World | None = None) -> None:
+        """Ranges; with the ``world``, its lengths and the distance field's grid too."""
         require(1 <= len(self.gaps) <= 50, f"{key}.gaps", list(self.gaps), "1 to 50 gaps")
         for g in self.gaps:
             number_in(f"{key}.gaps", g, 0.05, 10.0, "gaps in [0.05, 10] m")
@@ -105,6 +126,15 @@ class LeadSpec:
         family = len(self.gaps) * len(self.offsets)
         require(1 <= self.refine_elite <= family, f"{key}.refine_elite", self.refine_elite,
                 f"an integer in 1..{family} (the family)")
+        check_seed(f"{key}.seed", self.seed)
+        if world is not None:
+            for g in self.gaps:
+                check_world_length(f"{key}.gaps", g, world, "gaps")
+            for name in ("blend", "slide_clearance"):
+                check_world_length(f"{key}.{name}", getattr(self, name), world)
+            check_field(world, f"{key}.field_spacing", self.field_spacing,
+                        f"{key}.field_clearance", self.field_clearance,
+                        per_side=LEAD_FIELD_NODES_PER_SIDE)
 
 
 @dataclass(frozen=True)
@@ -135,27 +165,34 @@ class LeaderSpec:
         """True when our lead planner replaces the horizon NLP."""
         return self.problem == "lead"
 
-    def check(self, key: str = "leader") -> None:
+    def check(self, key: str = "leader", world: World | None = None) -> None:
+        """Ranges; with the ``world``, its lengths and the distance field's grid too."""
         require(bool(self.name) and self.name.replace("_", "").replace("-", "").isalnum(),
                 f"{key}.name", self.name, "a label of letters, digits, '_' or '-'")
         require(self.problem in LEADER_PROBLEMS, f"{key}.problem", self.problem,
                 f"one of {', '.join(LEADER_PROBLEMS)}")
         if self.uses_lead:
-            self.lead.check(f"{key}.lead")
+            self.lead.check(f"{key}.lead", world)
         require(1 <= self.horizon <= 50, f"{key}.horizon", self.horizon, "an integer in 1..50")
         for name in ("q_follower", "r", "q_target_near", "q_target_far"):
             diagonal(f"{key}.{name}", getattr(self, name))
         require(min(self.r) > 0, f"{key}.r", list(self.r), "positive numbers")
+        require(min(self.r) >= MIN_CONTROL_WEIGHT, f"{key}.r", list(self.r),
+                f"weights in [{MIN_CONTROL_WEIGHT:g}, {MAX_WEIGHT:g}]")
         require(self.switch_distance >= 0, f"{key}.switch_distance", self.switch_distance,
                 "a distance >= 0")
-        require(self.stand_in_order >= 2 and self.stand_in_order % 2 == 0,
-                f"{key}.stand_in_order", self.stand_in_order, "an even integer >= 2")
+        if world is not None:
+            check_world_length(f"{key}.switch_distance", self.switch_distance, world,
+                               "a distance")
+        stand_in_order(f"{key}.stand_in_order", self.stand_in_order)
         require(0 <= self.safety_margin < 0.5, f"{key}.safety_margin", self.safety_margin,
                 "a number in [0, 0.5)")
         require(self.target_cost in TARGET_COSTS, f"{key}.target_cost", self.target_cost,
                 f"one of {', '.join(TARGET_COSTS)}")
         require(0.01 <= self.field_spacing <= 0.5, f"{key}.field_spacing", self.field_spacing,
                 "a grid spacing in [0.01, 0.5] m")
+        if world is not None and self.target_cost == "geodesic" and not self.uses_lead:
+            check_field(world, f"{key}.field_spacing", self.field_spacing)
 
     def q_target(self, xl: np.ndarray, xf: np.ndarray) -> np.ndarray:
         """Q2 diagonal (2,) for the current leader and follower states (4,) each."""
@@ -191,4 +228,8 @@ class SolverSpec:
         require(self.fallback in ("", *SOLVERS), f"{key}.fallback", self.fallback,
                 f"'' (none) or one of {', '.join(SOLVERS)}")
         require(self.max_iter >= 1, f"{key}.max_iter", self.max_iter, "an integer >= 1")
+        require(self.max_iter <= MAX_SOLVER_ITERATIONS, f"{key}.max_iter", self.max_iter,
+                f"an integer in 1..{MAX_SOLVER_ITERATIONS} (iterations per solve)")
         require(0 < self.tol < 1, f"{key}.tol", self.tol, "a tolerance in (0, 1)")
+        require(self.tol >= MIN_SOLVER_TOL, f"{key}.tol", self.tol,
+                f"a tolerance in [{MIN_SOLVER_TOL:g}, 1)")

@@ -18,6 +18,24 @@ from stackguide.models.mlp import ACTIVATIONS
 
 LBFGS_ITERATIONS = 20  # one L-BFGS "epoch": an optimizer step of up to this many iterations
 LBFGS_HISTORY = LBFGS_ITERATIONS  # pairs L-BFGS keeps (torch history_size)
+# Upper bounds that keep a training run's time and memory sane (the presets are far below)
+# a rate up to this ends in a clean TrainingDiverged when it is too large (the divergence
+# guard, tested at 1e12); 1e300 overflowed torch's arithmetic into a traceback
+MAX_LR = 1e12
+MAX_EPOCHS = 100_000
+MAX_BATCH = 10**7  # training items per batch (0: full batch)
+MAX_EXPLODE = 1e12
+# hidden layers of an MLP; their widths and EDMDc's features are bounded by the memory
+# their training needs (TrainConfig.validate, each learner's memory_bytes)
+MAX_LAYERS = 16
+MIN_BANDWIDTH, MAX_BANDWIDTH = 1e-6, 1e3  # in standardised units (the states have std 1)
+MAX_RIDGE = 1e3  # relative to the Gram matrix's mean diagonal
+MAX_LIFT, MAX_STEPS = 1000, 1000  # Koopman's lifted dimension; its horizon and stride (steps)
+
+
+def _at_most(key: str, value: float, top: float, what: str) -> None:
+    """A ConfigError naming key unless value <= top (the lower bound is checked before)."""
+    require(value <= top, key, value, what)
 
 
 @dataclass
@@ -44,22 +62,31 @@ class OptimConfig:
         require(self.optimizer in ("adam", "sgd", "lbfgs"), f"{key}.optimizer", self.optimizer,
                 "one of adam, sgd, lbfgs")
         require(self.lr > 0, f"{key}.lr", self.lr, "a positive learning rate")
+        _at_most(f"{key}.lr", self.lr, MAX_LR, f"a learning rate in (0, {MAX_LR:g}]")
         require(0 <= self.momentum < 1, f"{key}.momentum", self.momentum, "a number in [0, 1)")
         require(self.epochs >= 1, f"{key}.epochs", self.epochs, "at least 1")
+        _at_most(f"{key}.epochs", self.epochs, MAX_EPOCHS, f"an integer in 1..{MAX_EPOCHS}")
         require(self.batch_size >= 0, f"{key}.batch_size", self.batch_size,
                 "a batch size >= 0 (0 = full batch)")
+        _at_most(f"{key}.batch_size", self.batch_size, MAX_BATCH,
+                 f"a batch size in 0..{MAX_BATCH} (0 = full batch)")
         require(self.optimizer != "lbfgs" or self.batch_size == 0, f"{key}.batch_size",
                 self.batch_size, "0 (full batch) with optimizer lbfgs")
         require(self.schedule in ("constant", "cosine"), f"{key}.schedule", self.schedule,
                 "one of constant, cosine")
         require(0 < self.final_lr <= 1, f"{key}.final_lr", self.final_lr, "a fraction in (0, 1]")
         require(self.eval_every >= 1, f"{key}.eval_every", self.eval_every, "at least 1")
+        _at_most(f"{key}.eval_every", self.eval_every, MAX_EPOCHS,
+                 f"an integer in 1..{MAX_EPOCHS} (epochs between evaluations)")
         require(self.explode > 1, f"{key}.explode", self.explode, "a factor > 1")
+        _at_most(f"{key}.explode", self.explode, MAX_EXPLODE,
+                 f"a factor in (1, {MAX_EXPLODE:g}]")
 
 
 def _check_hidden(key: str, hidden: list[int]) -> None:
     require(len(hidden) >= 1 and all(h >= 1 for h in hidden), key, list(hidden),
             "a non-empty list of positive layer widths")
+    require(len(hidden) <= MAX_LAYERS, key, list(hidden), f"1 to {MAX_LAYERS} layer widths")
 
 
 def _check_gamma(key: str, gamma: float) -> None:
@@ -117,8 +144,13 @@ class EDMDcConfig:
                 "one of rff, rbf")
         require(self.n_features >= 1, f"{key}.n_features", self.n_features, "at least 1")
         require(self.bandwidth > 0, f"{key}.bandwidth", self.bandwidth, "a positive length")
+        require(MIN_BANDWIDTH <= self.bandwidth <= MAX_BANDWIDTH, f"{key}.bandwidth",
+                self.bandwidth, f"a length in [{MIN_BANDWIDTH:g}, {MAX_BANDWIDTH:g}] (in units "
+                "of the standardised state: finer or coarser features are 0 or constant)")
         _check_gamma(f"{key}.gamma", self.gamma)
         require(self.ridge >= 0, f"{key}.ridge", self.ridge, "a number >= 0")
+        _at_most(f"{key}.ridge", self.ridge, MAX_RIDGE,
+                 f"a number in [0, {MAX_RIDGE:g}] (relative to the Gram matrix's mean diagonal)")
 
     def memory_bytes(self, trajectories: int, steps: int) -> tuple[float, str, Any]:
         """(peak bytes of the fit, the key that sets it and its value): six float64 arrays of
@@ -163,11 +195,14 @@ class KoopmanConfig:
     def validate(self, key: str = "learner") -> None:
         _check_hidden(f"{key}.hidden", self.hidden)
         require(self.lift_dim >= 0, f"{key}.lift_dim", self.lift_dim, "a dimension >= 0")
+        _at_most(f"{key}.lift_dim", self.lift_dim, MAX_LIFT, f"a dimension in 0..{MAX_LIFT}")
         require(self.loss in ("rollout", "lifted"), f"{key}.loss", self.loss,
                 "one of rollout, lifted")
         _check_gamma(f"{key}.gamma", self.gamma)
         require(self.horizon >= 1, f"{key}.horizon", self.horizon, "at least 1 step")
+        _at_most(f"{key}.horizon", self.horizon, MAX_STEPS, f"1..{MAX_STEPS} steps")
         require(self.stride >= 1, f"{key}.stride", self.stride, "at least 1")
+        _at_most(f"{key}.stride", self.stride, MAX_STEPS, f"1..{MAX_STEPS} steps")
         require(self.init in ("lstsq", "uniform"), f"{key}.init", self.init,
                 "one of lstsq, uniform")
         require(self.dtype in ("float32", "float64"), f"{key}.dtype", self.dtype,
@@ -217,6 +252,28 @@ class NNConfig:
         widths = [STATE + INPUTS, *self.hidden, STATE]
         return (_mlp_bytes(widths, rows, self.dtype, self.optim.optimizer),
                 "learner.hidden", list(self.hidden))
+
+
+def min_trajectories(cfg: DMDConfig | EDMDcConfig | KoopmanConfig | NNConfig,
+                     steps: int) -> tuple[int, str, str]:
+    """(the fewest training trajectories of ``steps`` steps the learner ``cfg`` can be fitted
+    on, why, the learner key that sets it): a closed-form learner needs a determined least
+    squares (at least as many transitions as unknowns per output: the lifted state and the 7
+    inputs), EDMDc's RBF centres are drawn without replacement from the training states
+    (``steps + 1`` per trajectory); a gradient learner needs one trajectory."""
+    if isinstance(cfg, DMDConfig):
+        rows = STATE + INPUTS
+        return (-(-rows // steps), f"its least squares has {rows} unknowns per output",
+                "learner.name")
+    if isinstance(cfg, EDMDcConfig):
+        rows = STATE + cfg.n_features + INPUTS
+        need, why = -(-rows // steps), f"its least squares has {rows} unknowns per output"
+        centres = -(-cfg.n_features // (steps + 1))
+        if cfg.features == "rbf" and centres > need:
+            need, why = centres, (f"its {cfg.n_features} RBF centres are distinct training "
+                                  f"states, {steps + 1} per trajectory")
+        return need, why, "learner.n_features"
+    return 1, "it needs a trajectory", "learner.name"
 
 
 # One of the learners' schemas: ``from_dict`` returns an instance of the one it is given.

@@ -73,17 +73,36 @@ class TrainConfig:
         require(name in SCHEMAS and isinstance(self.learner, SCHEMAS[name]), "learner.name",
                 name, f"one of {sorted(SCHEMAS)} with its schema")
         self.learner.validate("learner")
-        require(self.seed >= 0, "seed", self.seed, "a seed >= 0")
-        require(self.train.threads >= 1, "train.threads", self.train.threads, "at least 1")
-        check_output_dir(self.out, "out", STAGE, "model folder")
-        from stackguide.data.trajectories import MIN_TRAJECTORIES
+        from stackguide.data.config import check_seed
+        from stackguide.data.trajectories import MIN_TRAJECTORIES, TEST_FRACTION
+        from stackguide.models.config import min_trajectories
 
+        check_seed("seed", self.seed)
+        require(self.train.threads >= 1, "train.threads", self.train.threads, "at least 1")
+        max_threads = max(256, os.cpu_count() or 1)
+        require(self.train.threads <= max_threads, "train.threads", self.train.threads,
+                f"an integer in 1..{max_threads} (torch threads in all)")
+        check_output_dir(self.out, "out", STAGE, "model folder")
         total, steps = data_shape(self.data.path)
         require(total >= MIN_TRAJECTORIES, "data.path", self.data.path,
                 f"a data file of at least {MIN_TRAJECTORIES} trajectories (it holds {total}: "
                 "its 20% test set would be empty)")
         require(1 <= self.train.n <= total, "train.n", self.train.n,
                 f"1..{total}, the trajectories in {self.data.path}")
+
+        def n_train(n: int) -> int:  # the training set's size at N = n (data.split's rule)
+            return min(round((1 - TEST_FRACTION) * n), total - round(TEST_FRACTION * total))
+
+        need, why, blame = min_trajectories(self.learner, steps)
+        if n_train(self.train.n) < need:  # e.g. fewer training states than RBF centres
+            least = next((n for n in range(self.train.n, total + 1) if n_train(n) >= need), None)
+            require(least is not None, blame, getattr(self.learner, blame.split(".")[-1]),
+                    f"a learner that fits on the {n_train(total)} training trajectories of "
+                    f"{steps} steps in {self.data.path} (it needs {need}: {why})")
+            require(False, "train.n", self.train.n,
+                    f"{least}..{total} for learner {name}: it trains on "
+                    f"{n_train(self.train.n)} trajectories of {steps} steps and needs at "
+                    f"least {need} ({why})")
         nbytes, key, value = self.learner.memory_bytes(self.train.n, steps)
         require_memory(nbytes, key, value, f"training on train.n={self.train.n} trajectories "
                        f"of {steps} steps would")

@@ -98,6 +98,12 @@ class World:
         for name in ("dt", "v_max", "w_max"):
             require(getattr(self, name) > 0, f"{key}.{name}", getattr(self, name),
                     "a positive number")
+        diagonal = float(np.sqrt(2.0) * (self.upper - self.lower))
+        require(self.v_max * self.dt <= diagonal, f"{key}.v_max", self.v_max,
+                f"a speed whose step v_max * dt={self.dt:g} is at most the box's diagonal "
+                f"{diagonal:.3g}")
+        require(self.w_max * self.dt <= np.pi, f"{key}.w_max", self.w_max,
+                f"a turn rate whose step w_max * dt={self.dt:g} is at most pi (half a turn)")
         pair(f"{key}.target", self.target)
         check_valid_position(self, self.target, f"{key}.target")
 
