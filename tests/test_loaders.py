@@ -433,7 +433,7 @@ def test_evaluate_failing_after_its_first_file_keeps_the_old_set(tmp_path, data_
     out = tmp_path / "metrics"
     cfg = prediction.EvaluateConfig(data=DataFileConfig(str(data_file)), models=str(root),
                                     learners=["dmd"], horizon=10, paper_horizon=10,
-                                    out=str(out))
+                                    allow_other_data=True, out=str(out))
     evaluate = stage_module("evaluate")
     evaluate.run(cfg)  # the old, complete set
     names = {"prediction.json", "prediction_steps.csv", "prediction_models.csv",
