@@ -113,8 +113,13 @@ def test_a_noise_no_observation_survives_is_refused_before_the_study_and_never_f
 
 # ---------------------------------------------------------------- start sets
 def test_the_hard_set_through_the_config_is_the_golden_draw():
-    leader, follower = StartsConfig().sample(W)  # kind: hard, the studies' default
+    """Without a separation the draw is the original one; with it, every leader keeps it."""
+    apart = World(separation=0.0)
+    leader, follower = StartsConfig().sample(apart)  # kind: hard, the studies' default
     assert hashlib.sha256(leader.tobytes() + follower.tobytes()).hexdigest() == GOLDEN_SHA256
+    kept, follower_kept = StartsConfig().sample(W)
+    np.testing.assert_array_equal(follower_kept[:, :2], follower[:, :2])  # drawn first
+    assert (np.hypot(*(kept[:, :2] - follower[:, :2]).T) >= W.separation).all()
 
 
 @settings(max_examples=30, deadline=None)
@@ -122,8 +127,9 @@ def test_the_hard_set_through_the_config_is_the_golden_draw():
        lo=st.floats(0.1, 1.5), width=st.floats(0.0, 1.0), offset=st.floats(0.0, 180.0),
        goal=st.floats(0.0, 8.0))
 def test_paper_like_starts_meet_their_definition(seed, n, lo, width, offset, goal):
+    apart = World(separation=0.0)  # leader distances from 0.1, below the default separation
     hi = lo + width
-    leader, follower = sample_paper_like_pairs(W, n, seed, (lo, hi), offset, goal)
+    leader, follower = sample_paper_like_pairs(apart, n, seed, (lo, hi), offset, goal)
     assert leader.shape == follower.shape == (n, 3)
     assert W.is_valid(leader[:, :2]).all() and W.is_valid(follower[:, :2]).all()
     assert (W.distance_to_target(follower[:, :2]) >= goal).all()
@@ -134,7 +140,7 @@ def test_paper_like_starts_meet_their_definition(seed, n, lo, width, offset, goa
     off = np.rad2deg(np.angle(np.exp(1j * (leader[:, 2] - bearing))))
     assert (np.abs(off) <= offset + 1e-9).all()
     assert (np.abs(leader[:, 2]) <= np.pi).all() and (np.abs(follower[:, 2]) <= np.pi).all()
-    again = sample_paper_like_pairs(W, n, seed, (lo, hi), offset, goal)
+    again = sample_paper_like_pairs(apart, n, seed, (lo, hi), offset, goal)
     np.testing.assert_array_equal(again[0], leader)
     # the same follower positions as the hard set of that seed
     np.testing.assert_array_equal(sample_start_pairs(W, n, seed, 2.0, goal)[1][:, :2],
@@ -280,10 +286,23 @@ def test_each_failure_kind_by_its_rule():
 
 
 def test_a_real_leader_standing_still_is_a_standstill():
-    run = guide(FixedControls(W), W, heading_state(3.0, 5.0, 0.0), heading_state(1.0, 5.0, 0.0),
-                max_steps=25)
+    apart = World(separation=0.0)
+    run = guide(FixedControls(apart), apart, heading_state(3.0, 5.0, 0.0),
+                heading_state(1.0, 5.0, 0.0), max_steps=25)
     assert run.reason == "max_steps"
     assert _classify(run)["failure"] == "standstill"
+
+
+def test_a_follower_walking_into_the_standing_leader_breaks_the_separation():
+    """The same run in the world of robots kept 0.2 m apart: he walks up to her (his cost pulls
+    him toward her) and the run ends there, the failure kind and hit saying so; the sampled
+    distances before the last step all kept the separation."""
+    run = guide(FixedControls(W), W, heading_state(3.0, 5.0, 0.0), heading_state(1.0, 5.0, 0.0),
+                max_steps=25)
+    assert run.reason == "separation" and run.hit.startswith("leader and follower ")
+    assert _classify(run)["failure"] == "separation"
+    gaps = np.hypot(*(run.xl[:-1, :2] - run.xf[:-1, :2]).T)
+    assert (gaps >= W.separation).all()
 
 
 # ---------------------------------------------------------------- errors

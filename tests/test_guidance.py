@@ -11,6 +11,7 @@ from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import Obstacle, World, heading_state
 
 W = World()
+APART = World(separation=0.0)  # for behaviour other than the robots' separation
 
 
 def dmd_planner():
@@ -19,7 +20,8 @@ def dmd_planner():
 
 
 def test_reached_with_a_real_planner():
-    run = guide(dmd_planner(), W, heading_state(8.6, 8.7, 0.8), heading_state(8.1, 8.2, 0.7))
+    run = guide(dmd_planner(), APART, heading_state(8.6, 8.7, 0.8),
+                heading_state(8.1, 8.2, 0.7))
     assert run.reason == "reached" and run.success
     assert np.hypot(*(run.xf[-1, :2] - np.asarray(W.target))) <= 0.5
     assert np.hypot(*(run.xf[-2, :2] - np.asarray(W.target))) > 0.5  # it stops on arrival

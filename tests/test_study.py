@@ -93,7 +93,12 @@ GOLDEN_SHA256 = "bef18c4761b5b370416fece794586a0f529008f0433c569cba375cfbf9301ac
 
 
 def test_hard_start_set_is_byte_identical_to_the_original_sampler(world):
+    """Without a separation to keep, the draws are the original sampler's, byte for byte; with
+    one, only a leader drawn closer than it to her follower is redrawn."""
+    import dataclasses
     import hashlib
+
+    world = dataclasses.replace(world, separation=0.0)
 
     leader, follower = sample_start_pairs(world, 4, seed=0)
     np.testing.assert_allclose(leader, GOLDEN_LEADER, rtol=0, atol=1e-12)

@@ -19,6 +19,7 @@ goes on.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import logging
@@ -43,6 +44,7 @@ from stackguide.base.io import check_output_dir
 from stackguide.base.paths import model_folder
 from stackguide.control.config import GuidanceConfig, PlannerConfig, check_model
 from stackguide.control.guidance import (
+    COLLISIONS,
     FAILURES,
     SUCCESS_RADII,
     GuidanceRun,
@@ -115,6 +117,12 @@ class StartsConfig:
         diag = box_diagonal(world)
         require(d[1] <= diag, f"{key}.leader_distance", d,
                 f"[lo, hi] with 0 < lo <= hi <= {diag:.4g} m (the diagonal of the box)")
+        require(d[1] >= world.separation, f"{key}.leader_distance", d,
+                f"[lo, hi] reaching world.separation={world.separation:g} m (the robots' least "
+                "distance)")
+        require(self.leader_radius >= world.separation, f"{key}.leader_radius",
+                self.leader_radius, f"a radius of at least world.separation="
+                f"{world.separation:g} m (the robots' least distance)")
         require(0 <= self.heading_offset_deg <= 180, f"{key}.heading_offset_deg",
                 self.heading_offset_deg, "an angle in [0, 180] degrees")
 
@@ -387,7 +395,10 @@ def _build_planner(cfg: StudyConfig, name: str, seed: int | None, world: World,
 
 def _run_job(job: Job, planner: Planner, world: World, leader: LeaderSpec,
              guidance: GuidanceConfig, build: float) -> dict:
-    """One closed-loop run: its numbers, labels, failure kind and trajectories."""
+    """One closed-loop run: its numbers, labels, failure kind and trajectories. A follower
+    alone (``NO_LEADER``) has no leader to keep ``world.separation`` from: she stands aside."""
+    if job.planner == NO_LEADER:
+        world = dataclasses.replace(world, separation=0.0)
     observe = None
     if job.noise > 0:
         observe = functools.partial(noisy_observation, world=world, std=job.noise,
@@ -404,8 +415,7 @@ def result_row(job: Job, run: GuidanceRun, world: World, leader: LeaderSpec,
     ``xf`` (K+1, 4)): ``summarize``'s numbers, the job's labels, ``collision``,
     ``build_seconds`` [s], ``classify_run``'s failure kind and radii, ``error_message`` ""."""
     row = summarize(run, world, leader) | _labels(job)
-    row.update(collision=row["reason"] in ("collision_leader", "collision_follower"),
-               build_seconds=build)
+    row.update(collision=row["reason"] in COLLISIONS, build_seconds=build)
     row |= classify_run(run, world, leader, guided=job.planner != NO_LEADER)
     row.update(error_message="", xl=run.xl, xf=run.xf)
     return row
@@ -490,6 +500,7 @@ def summarize_runs(rows: list[dict]) -> list[dict]:
             "success_lo": lo, "success_hi": hi,
             "collision_leader": reasons.count("collision_leader"),
             "collision_follower": reasons.count("collision_follower"),
+            "separation": reasons.count("separation"),
             "follower_infeasible": reasons.count("follower_infeasible"),
             "max_steps": reasons.count("max_steps"),
             "median_steps_success": _median([r["steps"] for r in wins]),
@@ -504,5 +515,8 @@ def summarize_runs(rows: list[dict]) -> list[dict]:
             cell |= {f"successes_r{radius}": k, f"success_rate_r{radius}": k / len(rs),
                      f"success_r{radius}_lo": lo, f"success_r{radius}_hi": hi}
         cell["median_min_distance"] = _median([r["min_distance"] for r in ran])
+        for key in ("min_swept_clearance_leader", "min_swept_clearance_follower",
+                    "min_separation"):  # the least over the cell's runs
+            cell[key] = min((r[key] for r in ran), default=float("nan"))
         out.append(cell)
     return out

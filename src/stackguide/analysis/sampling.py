@@ -48,16 +48,18 @@ def _followers(world: World, rng: np.random.Generator, n: int, min_goal_distance
 def _leaders_around(world: World, rng: np.random.Generator, follower: np.ndarray,
                     offsets: Callable[[int], np.ndarray], what: str,
                     max_rounds: int) -> np.ndarray:
-    """A valid position (n, 2) for each follower position (n, 2): follower + offsets(m) (m, 2)
-    redrawn for the invalid ones, at most ``max_rounds`` rounds (``what`` names the key)."""
+    """A valid position (n, 2) at least ``world.separation`` from each follower position
+    (n, 2): follower + offsets(m) (m, 2) redrawn for the others, at most ``max_rounds`` rounds
+    (``what`` names the key)."""
     n = len(follower)
     leader = np.full((n, 2), np.nan)
     todo = np.arange(n)
     for _ in range(max_rounds):
         if not len(todo):
             break
-        p = follower[todo] + offsets(len(todo))
-        ok = world.is_valid(p)
+        step = offsets(len(todo))
+        p = follower[todo] + step
+        ok = world.is_valid(p) & (np.hypot(step[:, 0], step[:, 1]) >= world.separation)
         leader[todo[ok]] = p[ok]
         todo = todo[~ok]
     if len(todo):

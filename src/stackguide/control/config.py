@@ -71,6 +71,10 @@ class StartConfig:
                 warnings.warn(f"{key}.{robot}: heading {value[2]!r} is read as radians (it is "
                               "outside [-2 pi, 2 pi]; for degrees convert, e.g. 90 -> 1.5708)",
                               stacklevel=2)
+        apart = float(np.hypot(*np.subtract(self.leader[:2], self.follower[:2])))
+        require(apart >= world.separation, f"{key}.follower", list(self.follower),
+                f"a position at least world.separation={world.separation:g} m from the leader's "
+                f"(it is {apart:.3g} m)")
         preset = presets / f"{self.name}.yaml" if presets is not None else None
         if preset is not None and preset.is_file():
             ref = OmegaConf.load(preset)

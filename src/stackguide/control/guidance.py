@@ -7,8 +7,14 @@ state with his exact best response. A run ends with one of ``REASONS``:
 * ``reached`` (success): the follower is within ``reach_radius`` of the destination;
 * ``max_steps``: ``max_steps`` steps without reaching it;
 * ``collision_leader`` / ``collision_follower``: a robot's new state is not valid (exact
-  clearance with margin, closed box), judged leader first;
+  clearance with margin, closed box), or its step entered an obstacle's body between the
+  samples (``World.swept_clearance`` < 0), judged leader first;
+* ``separation``: the two robots came closer than ``world.separation`` at some instant of the
+  step (both moving linearly in time, ``min_distance_moving``);
 * ``follower_infeasible``: no control keeps the follower valid (his row is NaN, see below).
+
+``hit`` says which robot and what: ``"follower: obstacle 3 between samples"``,
+``"leader: the box"``, ``"leader and follower 0.13 m apart"``; "" when the run did not collide.
 
 A failed solve is never applied: the loop applies the previous successful plan shifted by one
 more step (status ``fail_shifted``) or, when that plan is used up or there is none, stops the
@@ -35,12 +41,13 @@ from tqdm.auto import tqdm
 from stackguide.control.planners import Planner
 from stackguide.control.problem import LeaderSpec
 from stackguide.sim.follower import FollowerCost, best_response
-from stackguide.sim.world import World
+from stackguide.sim.world import World, min_distance_moving
 
 log = logging.getLogger(__name__)
 
-REASONS = ("reached", "max_steps", "collision_leader", "collision_follower",
+REASONS = ("reached", "max_steps", "collision_leader", "collision_follower", "separation",
            "follower_infeasible")
+COLLISIONS = ("collision_leader", "collision_follower", "separation")  # what counts as one
 STATUSES = ("ok", "fail_shifted", "fail_stop")
 
 Observation = Callable[[np.ndarray], np.ndarray]
@@ -65,8 +72,9 @@ class GuidanceRun:
 
     xl, xf (K+1, 4) states; ul, uf (K, 2) controls; solve_time (K,) seconds of the solver
     calls; iterations (K,); status (K,) strings in ``STATUSES``; fallback (K,) whether the
-    fallback solver was needed; reason in ``REASONS``. When the run ends
-    ``follower_infeasible``, the follower's last control and state are NaN.
+    fallback solver was needed; reason in ``REASONS``; hit: which robot and what it hit (see
+    the module docstring). When the run ends ``follower_infeasible``, the follower's last
+    control and state are NaN.
     """
 
     xl: np.ndarray
@@ -78,6 +86,7 @@ class GuidanceRun:
     status: np.ndarray
     fallback: np.ndarray
     reason: str
+    hit: str = ""
 
     @property
     def steps(self) -> int:
@@ -101,6 +110,7 @@ def guide(planner: Planner, world: World, xl0: np.ndarray, xf0: np.ndarray,
     planner.reset()
     last, age = None, 0  # last successful plan and how many of its steps were applied
     reason = "reached" if np.hypot(*(xf[0][:2] - target)) <= reach_radius else None
+    hit = ""
     bar = tqdm(total=max_steps, desc="guide", disable=not progress, leave=False)
     while reason is None:
         plan = planner.plan(xl[-1], observe(xf[-1]))
@@ -127,10 +137,8 @@ def guide(planner: Planner, world: World, xl0: np.ndarray, xf0: np.ndarray,
         bar.update()
         if not feasible:
             reason = "follower_infeasible"
-        elif not world.is_valid(xl_next[:2]):
-            reason = "collision_leader"
-        elif not world.is_valid(xf_next[:2]):
-            reason = "collision_follower"
+        elif (broken := step_hit(world, xl[-2], xl_next, xf[-2], xf_next)) is not None:
+            reason, hit = broken
         elif np.hypot(*(xf_next[:2] - target)) <= reach_radius:
             reason = "reached"
         elif len(ul) >= max_steps:
@@ -140,17 +148,40 @@ def guide(planner: Planner, world: World, xl0: np.ndarray, xf0: np.ndarray,
     return GuidanceRun(np.stack(xl), np.stack(xf), np.reshape(ul, (k, 2)),
                        np.reshape(uf, (k, 2)), np.asarray(times, dtype=float),
                        np.asarray(iters, dtype=int), np.asarray(status, dtype=str),
-                       np.asarray(fallback, dtype=bool), reason)
+                       np.asarray(fallback, dtype=bool), reason, hit)
+
+
+def step_hit(world: World, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
+             xf_next: np.ndarray) -> tuple[str, str] | None:
+    """(reason, hit) if the step from the states xl, xf to xl_next, xf_next (4,) each breaks
+    the world's safety, leader first, sampled states before the segments; else None."""
+    for robot, p0, p1 in (("leader", xl[:2], xl_next[:2]), ("follower", xf[:2], xf_next[:2])):
+        if not world.in_box(p1):
+            return f"collision_{robot}", f"{robot}: the box"
+        clear = world.clearance(p1)
+        if (clear < 0).any():
+            return f"collision_{robot}", f"{robot}: obstacle {int(np.argmin(clear))} (margin)"
+        body = world.swept_clearance(p0, p1)
+        if (body < 0).any():
+            return (f"collision_{robot}",
+                    f"{robot}: obstacle {int(np.argmin(body))} between samples")
+    gap = float(min_distance_moving(xl[:2], xl_next[:2], xf[:2], xf_next[:2]))
+    if gap < world.separation:
+        return "separation", f"leader and follower {gap:.3g} m apart"
+    return None
 
 
 def summarize(run: GuidanceRun, world: World, leader: LeaderSpec) -> dict:
     """The numbers of a run: outcome, distances, clearances, control cost, planning times.
 
     Distances and clearances in workspace units (clearance: exact, margin included, minimum
-    over obstacles and time; +inf without obstacles, written as null in JSON); control cost
-    sum_k u_k^T R u_k with the leader's R; times in ms.
+    over obstacles and samples; swept clearance: to the bodies, margin 0, minimum over the
+    steps' segments; +inf without obstacles, written as null in JSON; separation: the least
+    distance of the two robots at any instant); control cost sum_k u_k^T R u_k with the
+    leader's R; times in ms.
     """
     finite = np.isfinite(run.xf).all(axis=1)
+    steps = finite[1:] & finite[:-1]  # the follower's steps with both ends known
     last_f = run.xf[finite][-1]
     ms = 1e3 * run.solve_time
     has = len(ms) > 0
@@ -161,6 +192,14 @@ def summarize(run: GuidanceRun, world: World, leader: LeaderSpec) -> dict:
         "final_distance": float(world.distance_to_target(last_f[:2])),
         "min_clearance_leader": float(world.min_clearance(run.xl[:, :2]).min()),
         "min_clearance_follower": float(world.min_clearance(run.xf[finite, :2]).min()),
+        "min_swept_clearance_leader": float(world.min_swept_clearance(
+            run.xl[:-1, :2], run.xl[1:, :2]).min(initial=np.inf)),
+        "min_swept_clearance_follower": float(world.min_swept_clearance(
+            run.xf[:-1][steps, :2], run.xf[1:][steps, :2]).min(initial=np.inf)),
+        "min_separation": float(min_distance_moving(
+            run.xl[:-1][steps, :2], run.xl[1:][steps, :2], run.xf[:-1][steps, :2],
+            run.xf[1:][steps, :2]).min(initial=np.hypot(*(run.xl[0, :2] - run.xf[0, :2])))),
+        "hit": run.hit,
         "control_cost": float(leader.control_cost(run.ul).sum()),
         "planning_ms_median": float(np.median(ms)) if has else 0.0,
         "planning_ms_p95": float(np.percentile(ms, 95)) if has else 0.0,
@@ -171,7 +210,8 @@ def summarize(run: GuidanceRun, world: World, leader: LeaderSpec) -> dict:
 
 
 # ---------------------------------------------------------------------------- failure kinds
-FAILURES = ("", "collision", "standstill", "pinned", "near_miss", "wandering", "error")
+FAILURES = ("", "collision", "separation", "standstill", "pinned", "near_miss", "wandering",
+            "error")
 WINDOW = 20  # steps: the end of a run that standstill and pinned look at
 STANDSTILL_COST = 1e-3  # mean leader u^T R u per step over the window below which she stands
 PINNED_CLEARANCE = 0.02  # follower clearance (margin included) at the end below which he is on it
@@ -194,16 +234,18 @@ def classify_run(run: GuidanceRun, world: World, leader: LeaderSpec,
     last w = min(WINDOW, K) steps):
 
     1. ``""`` the run ``reached`` the destination;
-    2. ``collision``: it ended ``collision_leader`` or ``collision_follower``;
-    3. ``standstill``: the leader's mean control cost u^T R u (her R) over the window's w
+    2. ``collision``: it ended ``collision_leader`` or ``collision_follower`` (a sample or a
+       step of a robot in an obstacle or out of the box);
+    3. ``separation``: it ended ``separation`` (the robots closer than ``world.separation``);
+    4. ``standstill``: the leader's mean control cost u^T R u (her R) over the window's w
        controls is below ``STANDSTILL_COST`` (she stopped, e.g. a planner stuck at
        ``fail_stop`` or in a local minimum); skipped when ``guided`` is False (a follower
        alone, whose leader stands still by design);
-    4. ``pinned``: the follower's last finite position has clearance (margin included) below
+    5. ``pinned``: the follower's last finite position has clearance (margin included) below
        ``PINNED_CLEARANCE`` to an obstacle and his last w + 1 finite positions all lie within
        ``PINNED_MOTION`` of it (he is held on an obstacle's margin);
-    5. ``near_miss``: ``min_distance`` <= ``NEAR_MISS_DISTANCE``;
-    6. ``wandering``: anything else (``max_steps`` or ``follower_infeasible`` far from the
+    6. ``near_miss``: ``min_distance`` <= ``NEAR_MISS_DISTANCE``;
+    7. ``wandering``: anything else (``max_steps`` or ``follower_infeasible`` far from the
        destination while both still move).
 
     ``error`` (the run raised, no trajectory) is set by the caller
@@ -211,7 +253,7 @@ def classify_run(run: GuidanceRun, world: World, leader: LeaderSpec,
     """
     finite = np.isfinite(run.xf).all(axis=1)
     d = np.where(finite, world.distance_to_target(np.nan_to_num(run.xf[:, :2])), np.inf)
-    collided = run.reason in ("collision_leader", "collision_follower")
+    collided = run.reason in COLLISIONS
     before = d[:-1] if collided else d
     out = {"min_distance": float(d.min())}
     out |= {f"success_r{r}": bool((before <= r).any()) for r in SUCCESS_RADII}
@@ -220,7 +262,7 @@ def classify_run(run: GuidanceRun, world: World, leader: LeaderSpec,
     if run.reason == "reached":
         failure = ""
     elif collided:
-        failure = "collision"
+        failure = "separation" if run.reason == "separation" else "collision"
     elif guided and w > 0 and float(leader.control_cost(run.ul[-w:]).mean()) < STANDSTILL_COST:
         failure = "standstill"
     elif (float(world.min_clearance(pf[-1])) < PINNED_CLEARANCE

@@ -9,6 +9,12 @@ Conventions (all lengths in workspace units, time in seconds):
 * Obstacle ``j`` has clearance ``c_j(p) = ||diag(1/sx, 1/sy)(p - centre)||_l - r - margin``;
   a position is collision-free when every ``c_j >= 0``.
 * A position is valid when it lies in the closed box ``[lower, upper]^2`` and is collision-free.
+* In continuous time a step is the straight segment between its two samples (Euler: the
+  position moves first, along the old heading). Along it no robot may enter an obstacle's body
+  (the ball itself, without the margin): ``swept_clearance``, the body clearance minimised over
+  the segment in closed form. The box is convex, so a segment between two valid samples keeps
+  it. Two robots moving linearly in time within a step keep ``separation`` (centre to centre)
+  at every instant: ``min_distance_moving``.
 
 Numpy functions are batched over leading axes. ``*_sym`` functions build the same expressions in
 casadi for the planners (one state, column vectors): each formula is written once, over vector
@@ -83,6 +89,7 @@ class World:
     dt: float = 0.2
     v_max: float = 2.0
     w_max: float = 2.0
+    separation: float = 0.2  # m: the least centre distance of two robots, along every step
 
     def __post_init__(self) -> None:
         freeze(self)
@@ -104,6 +111,8 @@ class World:
                 f"{diagonal:.3g}")
         require(self.w_max * self.dt <= np.pi, f"{key}.w_max", self.w_max,
                 f"a turn rate whose step w_max * dt={self.dt:g} is at most pi (half a turn)")
+        require(0 <= self.separation <= diagonal, f"{key}.separation", self.separation,
+                f"a distance in [0, {diagonal:.3g}] m (the box's diagonal)")
         pair(f"{key}.target", self.target)
         check_valid_position(self, self.target, f"{key}.target")
 
@@ -135,6 +144,45 @@ class World:
         """Smallest clearance over obstacles, (..., 2) -> (...); +inf without obstacles."""
         c = self.clearance(p)
         return c.min(axis=-1) if c.shape[-1] else np.full(c.shape[:-1], np.inf)
+
+    def swept_clearance(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        """Smallest clearance to each obstacle's body (margin 0) along the straight segments
+        p0 -> p1 (..., 2) each: (..., M); negative where a segment enters the body.
+
+        Closed form: in scaled coordinates the segment is q(t) = a + t b, t in [0, 1], and
+        its norm is convex in t. The l2 norm is smallest at the projection of the centre;
+        the l1 and l_inf norms are piecewise linear, so their minimum is at an end or at a
+        kink (a coordinate crossing 0, or |qx| = |qy|).
+        """
+        p0, p1 = np.asarray(p0, dtype=float), np.asarray(p1, dtype=float)
+        out = np.empty((*p0.shape[:-1], len(self.obstacles)))
+        for j, ob in enumerate(self.obstacles):
+            scale = np.asarray(ob.scale, dtype=float)
+            a = (p0 - np.asarray(ob.centre)) / scale
+            b = (p1 - p0) / scale
+            if ob.norm == "l2":
+                bb = np.einsum("...i,...i->...", b, b)
+                t = np.clip(-np.einsum("...i,...i->...", a, b) / np.where(bb > 0, bb, 1.0),
+                            0.0, 1.0)
+                q = a + t[..., None] * b
+                norm = np.hypot(q[..., 0], q[..., 1])
+            else:
+                ax, ay, bx, by = a[..., 0], a[..., 1], b[..., 0], b[..., 1]
+                kinks = [(-ax, bx), (-ay, by), (ay - ax, bx - by), (-(ax + ay), bx + by)]
+                ts = [np.zeros_like(ax), np.ones_like(ax)]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ts += [np.clip(np.where(den != 0, num / den, 0.0), 0.0, 1.0)
+                           for num, den in kinks]
+                t = np.stack(ts, axis=-1)  # (..., 6)
+                qx, qy = np.abs(ax[..., None] + t * bx[..., None]), np.abs(
+                    ay[..., None] + t * by[..., None])
+                norm = (qx + qy if ob.norm == "l1" else np.maximum(qx, qy)).min(axis=-1)
+            out[..., j] = norm - ob.radius
+        return out
+
+    def min_swept_clearance(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        """``swept_clearance`` minimised over the obstacles: (...,); +inf without obstacles."""
+        return self.swept_clearance(p0, p1).min(axis=-1, initial=np.inf)
 
     def in_box(self, p: np.ndarray) -> np.ndarray:
         """True where p (..., 2) lies in the closed box [lower, upper]^2."""
@@ -216,6 +264,19 @@ class World:
         """Exact (non-smooth) symbolic clearance of a position p (2, 1): (M, 1)."""
         return ca.vertcat(*[obstacle_clearance(p[0], p[1], ob, self.margin, CASADI)
                             for ob in self.obstacles])
+
+
+def min_distance_moving(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray,
+                        b1: np.ndarray) -> np.ndarray:
+    """Smallest distance over one step between two points moving linearly in time, from a0 to
+    a1 and from b0 to b1 ((..., 2) each): (...,). Closed form: their difference is affine in
+    time, nearest the origin at its projection."""
+    r0 = np.asarray(a0, dtype=float) - np.asarray(b0, dtype=float)
+    dr = (np.asarray(a1, dtype=float) - np.asarray(b1, dtype=float)) - r0
+    dd = np.einsum("...i,...i->...", dr, dr)
+    t = np.clip(-np.einsum("...i,...i->...", r0, dr) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+    r = r0 + t[..., None] * dr
+    return np.hypot(r[..., 0], r[..., 1])
 
 
 def fingerprint_sha256(fingerprint: dict) -> str:
