@@ -47,6 +47,7 @@ from stackguide.sim.world import World, heading_state
 
 W = World()
 PLANNERS = ("koopman", "nn", "dmd", "edmdc", "model_based")
+NO_MODEL = "no_model"  # the lead problem's no-model baseline: in the lead studies only
 STARTS = {"A": ([1.0, 8.0, 1.0], [0.1, 8.5, 0.1]), "B": ([1.0, 2.5, 1.5], [0.5, 3.0, 0.5]),
           "C": ([6.0, 0.5, 2.36], [5.5, 0.1, 3.0])}
 MAX_STEPS = 77
@@ -88,8 +89,9 @@ GUIDE = {"paper": {"koopman": "reached standstill near_miss", "nn": "wandering s
 
 
 def planner_configs(names) -> dict:
-    return {p: PlannerConfig(p, "model_based" if p == "model_based" else "learned",
-                             "" if p == "model_based" else p) for p in names}
+    kinds = {"model_based": "model_based", NO_MODEL: "no_model"}
+    return {p: PlannerConfig(p, kinds.get(p, "learned"), "" if p in kinds else p)
+            for p in names}
 
 
 def study_configs(root: Path) -> dict[str, StudyConfig]:
@@ -108,15 +110,17 @@ def study_configs(root: Path) -> dict[str, StudyConfig]:
         "random_starts": study("random_starts", PAPER_LEADER, PLANNERS, spread_=spread),
         "random_starts_geodesic": study("random_starts_geodesic", GEODESIC_LEADER,
                                         ("koopman", "model_based")),
-        "random_starts_lead": study("random_starts_lead", LEAD_LEADER, PLANNERS, spread_=spread),
+        "random_starts_lead": study("random_starts_lead", LEAD_LEADER, (*PLANNERS, NO_MODEL),
+                                    spread_=spread),
         "random_starts_lead_paper_like": study("random_starts_lead_paper_like", LEAD_LEADER,
-                                               PLANNERS, starts=PAPER_LIKE),
+                                               (*PLANNERS, NO_MODEL), starts=PAPER_LIKE),
         "no_guidance": study("no_guidance", PAPER_LEADER, (),
                              conditions=[ConditionConfig("alone", alone=True)]),
         "robustness": study("robustness", PAPER_LEADER, ("koopman", "model_based"),
                             starts=ROBUST_STARTS, conditions=CONDITIONS),
-        "robustness_lead": study("robustness_lead", LEAD_LEADER, ("koopman", "model_based"),
-                                 starts=ROBUST_STARTS, conditions=CONDITIONS),
+        "robustness_lead": study("robustness_lead", LEAD_LEADER,
+                                 ("koopman", "model_based", NO_MODEL), starts=ROBUST_STARTS,
+                                 conditions=CONDITIONS),
     }
 
 

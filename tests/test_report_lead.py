@@ -177,6 +177,25 @@ def test_robustness_lead_against_the_paper_problem(study):
                 assert cell["runs"] == ri.ROBUST_COUNT
 
 
+def test_the_no_model_baseline_is_a_row_of_the_lead_tables_but_not_ours(study):
+    """The lead studies' no-model baseline (a planner the guide runs do not have) gets its row in
+    the headline's tables, and stays out of the range the text gives for our problem."""
+    got, md = study["numbers"], study["md"]
+    for name in ("random_starts_lead", "random_starts_lead_paper_like"):
+        res = main(results(study, name))
+        rows = res[res.planner == ri.NO_MODEL]
+        k, n = int(rows.success.sum()), len(rows)
+        assert n == ri.COUNT and got["lead"]["random_starts"][name][ri.NO_MODEL]["successes"] == k
+        ours = res[res.planner.isin(ri.PLANNERS)].groupby("planner").success.mean()
+        assert got["mechanism"]["rates"][name] == pytest.approx([ours.min(), ours.max()])
+    rates = main(results(study, "random_starts_lead")).groupby("planner").success.mean()
+    assert rates[ri.NO_MODEL] > rates[list(ri.PLANNERS)].max()  # the synthetic data: outside
+    assert re.search(r"^\| no_model \| \d+/40 \(\d+%\) \[", md, re.M)
+    for c in ri.CONDITIONS:
+        assert got["lead"]["robustness"][c.name][ri.NO_MODEL]["paper"] is None
+        assert got["lead"]["robustness"][c.name][ri.NO_MODEL]["lead"]["runs"] == ri.ROBUST_COUNT
+
+
 # ---------------------------------------------------------------------------- the mechanism
 def test_the_mechanism_paragraph_numbers_come_from_the_outputs(study):
     got = study["numbers"]["mechanism"]

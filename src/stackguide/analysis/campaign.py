@@ -237,7 +237,7 @@ class StudyConfig:
         require(bool(self.planners) or alone, "planners", dict(self.planners),
                 "at least one planner (or a condition with alone: true)")
         for name, planner in self.planners.items():
-            planner.validate(f"planners.{name}")
+            planner.validate(f"planners.{name}", leader=self.leader, world=self.world)
             if planner.kind == "learned":
                 for seed in {self.models.seed, *self.spread.seeds}:
                     path = model_path(self, planner, seed)

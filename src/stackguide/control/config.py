@@ -19,26 +19,32 @@ from omegaconf import OmegaConf
 from stackguide.base.errors import ConfigError, require, require_name
 from stackguide.base.io import check_output_dir
 from stackguide.control.model_based import BarrierSpec
-from stackguide.control.problem import LeaderSpec, SolverSpec
+from stackguide.control.problem import LeaderSpec, LeadPolicy, SolverSpec
 from stackguide.data.config import box_side
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World, check_valid_position, heading_state
 
-PLANNER_KINDS = ("learned", "model_based")
+PLANNER_KINDS = ("learned", "model_based", "no_model")
 
 
 @dataclass
 class PlannerConfig:
     """``kind: learned`` plans with the model at ``model.path``; ``kind: model_based`` knows the
-    follower (``barrier`` is used by it only)."""
+    follower (``barrier`` is used by it only); ``kind: no_model`` is the no-model baseline of
+    the lead problem (``control.lead.NoModelPlanner``): it applies the one lead policy
+    ``policy`` (used by it only) and needs ``leader.problem: lead`` (``leader=lead``)."""
 
     name: str = "koopman"
     kind: str = "learned"
     learner: str = "koopman"
     solver: SolverSpec = field(default_factory=SolverSpec)
     barrier: BarrierSpec = field(default_factory=BarrierSpec)
+    policy: LeadPolicy = field(default_factory=LeadPolicy)
 
-    def validate(self, key: str = "planner") -> None:
+    def validate(self, key: str = "planner", leader: LeaderSpec | None = None,
+                 world: World | None = None) -> None:
+        """Every key; with the ``leader``, that it is a problem this kind plans (``check_leader``);
+        with the ``world``, the policy's lengths too."""
         require_name(self.name, f"{key}.name")
         require(self.kind in PLANNER_KINDS, f"{key}.kind", self.kind,
                 f"one of {', '.join(PLANNER_KINDS)}")
@@ -46,6 +52,20 @@ class PlannerConfig:
             require(bool(self.learner), f"{key}.learner", self.learner, "a learner name")
         self.solver.check(f"{key}.solver")
         self.barrier.check(f"{key}.barrier")
+        if self.kind == "no_model":
+            self.policy.check(f"{key}.policy", world)
+        if leader is not None:
+            self.check_leader(leader, key)
+
+    def check_leader(self, leader: LeaderSpec, key: str = "planner") -> None:
+        """ConfigError naming ``<key>.kind`` and ``leader.problem`` unless this kind plans the
+        leader problem ``leader``: the no-model baseline is one policy of the lead planner's
+        family, so it needs the lead problem (its field and policy knobs)."""
+        if self.kind == "no_model":
+            require(leader.uses_lead, f"{key}.kind", self.kind,
+                    f"leader.problem='lead' (leader=lead) for the no-model baseline, which "
+                    f"applies one lead policy; leader={leader.name} has leader.problem="
+                    f"{leader.problem!r}")
 
 
 @dataclass
@@ -142,7 +162,7 @@ class GuideConfig:
         self.world.check()
         self.follower.check()
         self.leader.check(world=self.world)
-        self.planner.validate()
+        self.planner.validate(leader=self.leader, world=self.world)
         self.start.validate(self.world, presets=presets)
         start = float(self.world.distance_to_target(np.asarray(self.start.follower[:2], float)))
         self.guidance.validate(world=self.world, start_distance=(

@@ -35,6 +35,13 @@ The paper's leader problem pulls the *leader* toward the destination and never a
 The field D is ``leader.DistanceField`` (Dijkstra, ``field_spacing``, nodes within
 ``field_clearance`` of an obstacle blocked), made continuous inside the obstacles (``filled``)
 and looked up by bilinear interpolation together with its grid gradient.
+
+**The no-model baseline** (``NoModelPlanner``, planner kind ``no_model``): ONE fixed policy
+pi_{g, o} of this family (``PlannerConfig.policy``; the lead field and the policy knobs are
+``leader.lead``'s), applied each step to the observed follower state with the same cap of v dt
+by her largest collision-free step: no follower model, no rollout, no search, no kept plan. It
+is the strongest lead law that needs no model of him (the fixed (g, o) chosen by
+``benchmarks/tune_no_model.py``), not the search against a stand-still model.
 """
 
 from __future__ import annotations
@@ -45,7 +52,7 @@ import time
 import numpy as np
 
 from stackguide.control.ocp import Plan
-from stackguide.control.problem import LeadSpec
+from stackguide.control.problem import LeadPolicy, LeadSpec
 from stackguide.models.base import FollowerModel
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.world import World
@@ -198,7 +205,61 @@ class LearnedRollout:
         return z
 
 
-class LeadPlanner:
+class LeadPolicies:
+    """The lead policies pi_{g, o} of the module docstring over one world's ``LeadField``
+    (built for gaps up to ``max_gap`` m, at least those the planner may try): the family the
+    lead planner searches and the no-model baseline applies one of."""
+
+    def __init__(self, world: World, spec: LeadSpec, max_gap: float = 0.0) -> None:
+        self.world, self.spec = world, spec
+        self.field = lead_field(world, spec.field_spacing, spec.field_clearance,
+                                max(max(spec.gaps), _MAX_REFINED_GAP, max_gap))
+
+    def clearance_normal(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact clearance (B,) at positions p (B, 2) to the obstacles and the box walls, and the
+        unit normal (nx, ny) of its central difference, in one batched clearance call. Near a
+        face it is the face's normal; at a vertex of a convex obstacle it averages the faces',
+        a supporting direction, so sliding along its tangent never aims into the obstacle (an
+        interpolated grid gradient mixes faces near a vertex, and a slide along its tangent
+        stalled her against the face)."""
+        world = self.world
+        probe = (p[None] + _PROBES[:, None]).reshape(-1, 2)
+        walls = np.minimum(probe - world.lower, world.upper - probe).min(axis=-1)
+        c = np.minimum(world.min_clearance(probe), walls).reshape(len(_PROBES), len(p))
+        gx, gy = c[1] - c[2], c[3] - c[4]
+        norm = np.maximum(np.hypot(gx, gy), _EPS)
+        return c[0], gx / norm, gy / norm
+
+    def policy(self, xl: np.ndarray, xf: np.ndarray, steps: np.ndarray, cos_o: np.ndarray,
+               sin_o: np.ndarray) -> np.ndarray:
+        """Controls u^L (B, 2) of the policies (walk steps to the lead point, cos and sin of the
+        heading offset; (B,) each) at states xl, xf (B, 4), before the cap of v dt by her
+        largest collision-free step (``evaluate`` applies it)."""
+        spec, world = self.spec, self.world
+        q, delta = self.field.lead(xf[:, :2], steps)
+        hx = cos_o * delta[:, 0] - sin_o * delta[:, 1]
+        hy = sin_o * delta[:, 0] + cos_o * delta[:, 1]
+        pl = xl[:, :2]
+        d = q - pl
+        dist = np.hypot(d[:, 0], d[:, 1])
+        s = np.minimum(dist * (1.0 / spec.blend), 1.0)
+        toward = s / np.maximum(dist, _EPS)
+        along = 1.0 - s + spec.heading_bias * s
+        ax, ay = toward * d[:, 0] + along * hx, toward * d[:, 1] + along * hy
+        clear, nx, ny = self.clearance_normal(pl)
+        inward = ax * nx + ay * ny
+        slide = (clear < spec.slide_clearance) & (inward < 0.0)
+        corr = np.where(slide, spec.slide_push - inward, 0.0)
+        ax, ay = ax + corr * nx, ay + corr * ny
+        err = np.arctan2(ay, ax) - np.arctan2(xl[:, 3], xl[:, 2])
+        err = (err + np.pi) % (2.0 * np.pi) - np.pi
+        w = np.clip(err * (1.0 / world.dt), -world.w_max, world.w_max)
+        align = np.maximum(np.cos(err), 0.0)
+        v = np.minimum(spec.speed_gain * dist, world.v_max) * align * align
+        return np.column_stack([v, w])
+
+
+class LeadPlanner(LeadPolicies):
     """Receding-horizon search over lead policies; ``plan(xl, xf) -> Plan`` like the others.
 
     ``rollout`` predicts the follower (``ExactRollout`` or ``LearnedRollout``). Times are the
@@ -209,9 +270,8 @@ class LeadPlanner:
 
     def __init__(self, world: World, spec: LeadSpec,
                  rollout: ExactRollout | LearnedRollout) -> None:
-        self.world, self.spec, self.rollout = world, spec, rollout
-        self.field = lead_field(world, spec.field_spacing, spec.field_clearance,
-                                max(max(spec.gaps), _MAX_REFINED_GAP))
+        super().__init__(world, spec)
+        self.rollout = rollout
         g, o = np.meshgrid(np.asarray(spec.gaps, float), np.asarray(spec.offsets, float),
                            indexing="ij")
         self.family = np.column_stack([g.ravel(), o.ravel()])  # (C, 2) = [gap m, offset rad]
@@ -308,48 +368,54 @@ class LeadPlanner:
         valid = world.is_valid(xls[:, 1:, :2].reshape(-1, 2)).reshape(c, h).all(axis=1)
         return np.where(valid, score, np.inf), uls, xls, xfs
 
-    def clearance_normal(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Exact clearance (B,) at positions p (B, 2) to the obstacles and the box walls, and the
-        unit normal (nx, ny) of its central difference, in one batched clearance call. Near a
-        face it is the face's normal; at a vertex of a convex obstacle it averages the faces',
-        a supporting direction, so sliding along its tangent never aims into the obstacle (an
-        interpolated grid gradient mixes faces near a vertex, and a slide along its tangent
-        stalled her against the face)."""
-        world = self.world
-        probe = (p[None] + _PROBES[:, None]).reshape(-1, 2)
-        walls = np.minimum(probe - world.lower, world.upper - probe).min(axis=-1)
-        c = np.minimum(world.min_clearance(probe), walls).reshape(len(_PROBES), len(p))
-        gx, gy = c[1] - c[2], c[3] - c[4]
-        norm = np.maximum(np.hypot(gx, gy), _EPS)
-        return c[0], gx / norm, gy / norm
 
-    def policy(self, xl: np.ndarray, xf: np.ndarray, steps: np.ndarray, cos_o: np.ndarray,
-               sin_o: np.ndarray) -> np.ndarray:
-        """Controls u^L (B, 2) of the policies (walk steps to the lead point, cos and sin of the
-        heading offset; (B,) each) at states xl, xf (B, 4), before the cap of v dt by her
-        largest collision-free step (``evaluate`` applies it)."""
-        spec, world = self.spec, self.world
-        q, delta = self.field.lead(xf[:, :2], steps)
-        hx = cos_o * delta[:, 0] - sin_o * delta[:, 1]
-        hy = sin_o * delta[:, 0] + cos_o * delta[:, 1]
-        pl = xl[:, :2]
-        d = q - pl
-        dist = np.hypot(d[:, 0], d[:, 1])
-        s = np.minimum(dist * (1.0 / spec.blend), 1.0)
-        toward = s / np.maximum(dist, _EPS)
-        along = 1.0 - s + spec.heading_bias * s
-        ax, ay = toward * d[:, 0] + along * hx, toward * d[:, 1] + along * hy
-        clear, nx, ny = self.clearance_normal(pl)
-        inward = ax * nx + ay * ny
-        slide = (clear < spec.slide_clearance) & (inward < 0.0)
-        corr = np.where(slide, spec.slide_push - inward, 0.0)
-        ax, ay = ax + corr * nx, ay + corr * ny
-        err = np.arctan2(ay, ax) - np.arctan2(xl[:, 3], xl[:, 2])
-        err = (err + np.pi) % (2.0 * np.pi) - np.pi
-        w = np.clip(err * (1.0 / world.dt), -world.w_max, world.w_max)
-        align = np.maximum(np.cos(err), 0.0)
-        v = np.minimum(spec.speed_gain * dist, world.v_max) * align * align
-        return np.column_stack([v, w])
+class NoModelPlanner(LeadPolicies):
+    """The no-model baseline: one fixed lead policy pi_{g, o} (``law``), no follower model.
+
+    Each step she applies that policy's control to (x^L, observed x^F), v capped by her largest
+    collision-free step as ``LeadPlanner.evaluate`` caps it: no rollout, no search, no kept
+    plan. ``plan(xl, xf) -> Plan`` like the others, one control long (``horizon`` 1); it never
+    fails where the policy's control is finite. Times are the whole ``plan`` call.
+    """
+
+    label = "no_model"
+    horizon = 1
+
+    def __init__(self, world: World, spec: LeadSpec, law: LeadPolicy) -> None:
+        super().__init__(world, spec, law.gap)
+        self.law = law
+        self._steps = self.field.steps(np.array([law.gap], dtype=float))
+        offset = np.array([law.offset], dtype=float)
+        self._cos, self._sin = np.cos(offset), np.sin(offset)
+
+    def reset(self) -> None:
+        """Nothing to forget: the law has no state."""
+
+    def control(self, xl: np.ndarray, xf: np.ndarray) -> np.ndarray:
+        """The law's capped controls u^L (B, 2) at states xl, xf (B, 4)."""
+        world = self.world
+        u = self.policy(xl, xf, np.broadcast_to(self._steps, len(xl)),
+                        np.broadcast_to(self._cos, len(xl)), np.broadcast_to(self._sin, len(xl)))
+        free = world.max_free_step(xl[:, :2], xl[:, 2:], world.v_max * world.dt)
+        u[:, 0] = np.minimum(u[:, 0], free * (1.0 / world.dt))
+        return u
+
+    def plan(self, xl: np.ndarray, xf: np.ndarray) -> Plan:
+        """The law's control (1, 2) from the leader's xl (4,) and the observed follower's xf
+        (4,); she predicts her own next state only (his prediction is NaN: no model)."""
+        start = time.perf_counter()
+        xl, xf = np.asarray(xl, dtype=float), np.asarray(xf, dtype=float)
+        ul = self.control(xl[None], xf[None])
+        ok = bool(np.isfinite(ul).all())
+        seconds = time.perf_counter() - start
+        world = self.world
+
+        def predict() -> tuple[np.ndarray, np.ndarray]:
+            xf_pred = np.full((2, 4), np.nan)
+            xf_pred[0] = xf
+            return np.stack([xl, world.step(xl, ul[0])]), xf_pred
+
+        return Plan(ul, ok, "ok" if ok else "no_valid_control", 1, seconds, predict=predict)
 
 
 def make_lead_planner(world: World, spec: LeadSpec, follower: FollowerCost | None,

@@ -1,6 +1,7 @@
 """Leader planners: the learned-model planner (eq. 10), the model-based baseline (eq. 5), our
-lead planner (``planners.lead``, with either follower model) and a fixed-control leader; all
-answer ``plan(xl, xf) -> Plan`` (see ``planners.ocp``).
+lead planner (``planners.lead``, with either follower model), its no-model baseline (one fixed
+lead policy, ``lead.NoModelPlanner``) and a fixed-control leader; all answer
+``plan(xl, xf) -> Plan`` (see ``planners.ocp``).
 
     planner = make_planner(cfg.planner, world, leader_spec, follower_cost, model)
     plan = planner.plan(xl, xf)      # xl, xf: (4,) states [px, py, cos th, sin th]
@@ -12,7 +13,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from stackguide.control.lead import LeadPlanner, make_lead_planner
+from stackguide.control.lead import LeadPlanner, NoModelPlanner, make_lead_planner
 from stackguide.control.learned import LearnedPlanner, condense
 from stackguide.control.model_based import BarrierSpec, ModelBasedPlanner
 from stackguide.control.ocp import Plan, rollout
@@ -61,12 +62,18 @@ class FixedControls:
 
 
 def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower: FollowerCost,
-                 model: FollowerModel | None) -> LearnedPlanner | ModelBasedPlanner | LeadPlanner:
+                 model: FollowerModel | None,
+                 ) -> LearnedPlanner | ModelBasedPlanner | LeadPlanner | NoModelPlanner:
     """The planner described by a validated ``PlannerConfig`` for the leader problem
     ``leader`` (the horizon NLP, or our lead planner when ``leader.problem`` is "lead");
     ``follower`` is the cost the model-based leader believes the follower has, ``model`` the
     learned model (learned kind); a model loaded from a folder must be of ``cfg.learner`` and
-    fit in the world (ModelFileError naming its model.json)."""
+    fit in the world (ModelFileError naming its model.json). The no-model baseline
+    (``no_model``) uses neither ``follower`` nor ``model`` and needs the lead problem
+    (ConfigError naming planner.kind and leader.problem otherwise)."""
+    if cfg.kind == "no_model":
+        cfg.check_leader(leader)
+        return NoModelPlanner(world, leader.lead, cfg.policy)
     if cfg.kind == "learned" and model is None:
         raise ValueError("a learned planner needs a model")
     if cfg.kind == "learned" and model.header is not None:  # a model loaded from a folder
@@ -81,4 +88,5 @@ def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower:
 
 __all__ = ["SOLVERS", "BarrierSpec", "FixedControls", "LeadPlanner", "LeadSpec", "LeaderSpec",
            "LearnedPlanner",
-           "ModelBasedPlanner", "Plan", "Planner", "SolverSpec", "condense", "make_planner"]
+           "ModelBasedPlanner", "NoModelPlanner", "Plan", "Planner", "SolverSpec", "condense",
+           "make_planner"]

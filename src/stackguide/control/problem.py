@@ -9,6 +9,8 @@ dataclasses as structured configs; ``base.frozen``).
   knobs are :class:`LeadSpec`, and which keeps only R, for the control cost of a run. ``name``
   labels the runs (conf/leader/<name>.yaml).
 * :class:`SolverSpec` (key ``planner.solver``): the NLP solver of a horizon planner.
+* :class:`LeadPolicy` (key ``planner.policy``): the one lead policy (gap, heading offset) that
+  the no-model baseline (planner kind ``no_model``) applies.
 
 Each spec's ``check(key)`` raises ``ConfigError`` naming the full key, the value and what was
 expected; the stage configs call it before any work.
@@ -135,6 +137,24 @@ class LeadSpec:
             check_field(world, f"{key}.field_spacing", self.field_spacing,
                         f"{key}.field_clearance", self.field_clearance,
                         per_side=LEAD_FIELD_NODES_PER_SIDE)
+
+
+@dataclass(frozen=True)
+class LeadPolicy:
+    """One policy pi_{g, o} of the lead planner's family (``control.lead``): the gap g (m) she
+    leads ahead of him along his shortest path and the heading offset o (rad); the no-model
+    baseline applies it every step, with the rest of the policy's knobs from ``LeadSpec``."""
+
+    gap: float = 1.5
+    offset: float = 0.0
+
+    def check(self, key: str = "planner.policy", world: World | None = None) -> None:
+        """Ranges (those of ``LeadSpec``'s gaps and offsets); with the ``world``, the gap at
+        most its box's diagonal."""
+        number_in(f"{key}.gap", self.gap, 0.05, 10.0, "a gap in [0.05, 10] m")
+        number_in(f"{key}.offset", self.offset, -np.pi, np.pi, "an offset in [-pi, pi] rad")
+        if world is not None:
+            check_world_length(f"{key}.gap", self.gap, world, "a gap")
 
 
 @dataclass(frozen=True)

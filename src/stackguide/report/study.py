@@ -46,7 +46,7 @@ RATE_STUDIES = ((LEAD_RS, "ours, hard starts"), (LEAD_PAPER_LIKE, "ours, paper-l
                 (GEODESIC_RS, "geodesic, hard starts"))
 STUCK = ("standstill", "pinned")  # the failure kinds of a pair that stopped moving
 COLOURS = {"koopman": "tab:blue", "nn": "tab:orange", "dmd": "tab:green", "edmdc": "tab:purple",
-           "model_based": "tab:red", "koopman_paper": "tab:gray"}
+           "model_based": "tab:red", "koopman_paper": "tab:gray", "no_model": "tab:brown"}
 
 
 @dataclass
@@ -338,6 +338,13 @@ def _by_planner(summary: pd.DataFrame, settings: dict, condition: str | None = N
     return {r["planner"]: r for r in _records(main_rows(summary, settings, condition))}
 
 
+def with_study_only(planners: Sequence[str], *cells: dict) -> list[str]:
+    """``planners`` (the guide runs' planners, in their order), then the planners that only the
+    studies run (keys of ``cells``, e.g. the lead problem's no-model baseline), sorted."""
+    extra = {p for c in cells for p in c} - set(planners)
+    return [*planners, *sorted(extra)]
+
+
 # ---------------------------------------------------------------------------- figures
 def fig_prediction_bars(per_model: pd.DataFrame) -> Figure:
     """Fig. 3a: the error at step 10 of the paper's protocol (its test trajectories), mean over
@@ -517,11 +524,12 @@ def lead_section(inp: Inputs, cfg: ReportConfig, save: Callable[[Figure, str], s
         + ", ".join(f"`runs/{name}/`" for name, _ in RATE_STUDIES) + "."))
     cells = {name: _by_planner(st[name]["summary"], st[name]["settings"])
              for name, _ in RATE_STUDIES}
+    rate_planners = with_study_only(cfg.planners, *cells.values())
     numbers["random_starts"] = {name: {p: _rate(r) for p, r in cells[name].items()}
                                 for name, _ in RATE_STUDIES}
     blocks.append(Table(["planner", *(label for _, label in RATE_STUDIES)],
                         [[p, *(_rate_cell(cells[name][p]) if p in cells[name] else "-"
-                               for name, _ in RATE_STUDIES)] for p in cfg.planners],
+                               for name, _ in RATE_STUDIES)] for p in rate_planners],
                         caption="Reached / runs (rate) [Wilson 95% interval] from random starts"))
     spread = hard["settings"]["spread"]
     if spread["seeds"] and spread["starts"]:
@@ -568,7 +576,7 @@ def lead_section(inp: Inputs, cfg: ReportConfig, save: Callable[[Figure, str], s
         ["planner", *(f"{label}, within {rad}" for _, label in RATE_STUDIES for rad in radii)],
         [[p, *(percent(cells[name][p][f"success_rate_r{rad}"])
                if p in cells[name] else "-" for name, _ in RATE_STUDIES for rad in radii)]
-         for p in cfg.planners],
+         for p in rate_planners],
         caption="Share of the runs in which the follower came within each radius of the "
                 "destination before any collision"))
 
@@ -633,7 +641,7 @@ def lead_section(inp: Inputs, cfg: ReportConfig, save: Callable[[Figure, str], s
         robust[name] = {}
         a = _by_planner(rb["summary"], rb["settings"], name)
         b = _by_planner(rbl["summary"], rbl["settings"], name)
-        for p in [p for p in cfg.planners if p in a or p in b]:
+        for p in [p for p in with_study_only(cfg.planners, a, b) if p in a or p in b]:
             robust[name][p] = {"paper": _rate(a[p]) if p in a else None,
                                "lead": _rate(b[p]) if p in b else None}
             rows.append([name, p, _rate_cell(a[p]) if p in a else "-",
@@ -676,9 +684,10 @@ def mechanism(inp: Inputs, cfg: ReportConfig) -> tuple[Paragraph, dict]:
     xf0 = np.stack([paper[(first, st)]["traj"]["xf"][0] for st in cfg.starts])
     d_paper, off_paper = start_geometry(xl0, xf0, tuple(world["target"]))
     lam = leader["switch_distance"]
-    rates = {name: [c["success_rate"] for c in _by_planner(
-        inp.studies[name]["summary"], inp.studies[name]["settings"]).values()]
-             for name in (PAPER_RS, LEAD_RS, LEAD_PAPER_LIKE)}
+    # per planner of the guide runs: the ranges of "ours" leave out a study-only baseline
+    rates = {name: [c["success_rate"] for p, c in _by_planner(
+        inp.studies[name]["summary"], inp.studies[name]["settings"]).items()
+        if p in cfg.planners] for name in (PAPER_RS, LEAD_RS, LEAD_PAPER_LIKE)}
     numbers = {
         "max_turn_rad": turn, "paper_failures": len(failed),
         "paper_failures_stuck": sum(stuck.values()), "paper_failures_stuck_share": share,
