@@ -91,12 +91,12 @@ def test_clamp_keeps_every_predicted_follower_position_valid(seed, angle, speed)
     model = Drift(speed * np.array([np.cos(angle), np.sin(angle)]))
     planner = make_lead_planner(W, LeadSpec(clamp=True), None, model)
     xl, xf = valid_state(rng), valid_state(rng)
-    _, _, xls, xfs = planner.evaluate(xl, xf, planner.family)
+    _, _, _, xls, xfs = planner.evaluate(xl, xf, planner.family)
     assert W.is_valid(xfs[..., :2]).all()
     assert W.is_valid(xls[..., :2]).all()  # and she, capped by her free run, never collides
     # without the clamp the same model walks him into obstacles or out of the box somewhere
     free = make_lead_planner(W, LeadSpec(clamp=False), None, model)
-    unclamped = free.evaluate(xl, xf, free.family)[3]
+    unclamped = free.evaluate(xl, xf, free.family)[4]
     moved = np.hypot(*(unclamped[:, -1, :2] - xf[:2]).T)
     np.testing.assert_allclose(moved, planner.horizon * speed, rtol=1e-9)
 
@@ -119,7 +119,7 @@ def test_sliding_leader_stays_valid_near_obstacles(seed):
     xf = heading_state(*(xl[:2] + rng.uniform(-1.5, 1.5, 2)), 0.0)
     if not W.is_valid(xf[:2]):
         xf = valid_state(rng)
-    _, ul, xls, _ = planner.evaluate(xl, xf, planner.family)
+    _, _, ul, xls, _ = planner.evaluate(xl, xf, planner.family)
     assert W.is_valid(xls[..., :2]).all()
     assert (np.abs(ul[..., 1]) <= W.w_max).all() and (ul[..., 0] >= 0).all()
     assert (ul[..., 0] <= W.v_max).all()

@@ -74,11 +74,12 @@ def by_hand(xl: tuple, xf: tuple, gap: float, offset: float) -> tuple[float, flo
     v = min(max(spec.speed_gain * dist, 0.0), world.v_max) * max(math.cos(err), 0.0) ** 2
     # the cap: her largest collision-free step along her heading (the box's walls), <= v_max dt
     c, sn = math.cos(thL), math.sin(thL)
-    runs = [world.v_max * world.dt]
-    runs += [(9.9 - xL) / c] if c > 0 else [(xL - 0.1) / -c] if c < 0 else []
-    runs += [(9.9 - yL) / sn] if sn > 0 else [(yL - 0.1) / -sn] if sn < 0 else []
-    if min(runs) / world.dt < v:
-        v = min(runs) / world.dt
+    # less the braking buffer kept from the walls, at most v_max dt
+    walls = [(9.9 - xL) / c] if c > 0 else [(xL - 0.1) / -c] if c < 0 else []
+    walls += [(9.9 - yL) / sn] if sn > 0 else [(yL - 0.1) / -sn] if sn < 0 else []
+    run = min([world.v_max * world.dt, *(max(r - spec.brake_buffer, 0.0) for r in walls)])
+    if run / world.dt < v:
+        v = run / world.dt
         happened.add("capped")
     return v, w, happened
 
@@ -117,7 +118,7 @@ def test_it_is_one_fixed_candidate_of_the_lead_planners_family(gap, offset):
     assert (gap, offset) in {tuple(c) for c in search.family}
     run = guide(baseline, W, *START_C, max_steps=25)
     for k in range(len(run.ul)):
-        _, ul, _, _ = search.evaluate(run.xl[k], run.xf[k], np.array([[gap, offset]]))
+        _, _, ul, _, _ = search.evaluate(run.xl[k], run.xf[k], np.array([[gap, offset]]))
         np.testing.assert_array_equal(run.ul[k], ul[0, 0])
     # and from leaders near the obstacles and walls, facing anywhere: there the cap binds
     rng = np.random.default_rng(7)
@@ -127,7 +128,7 @@ def test_it_is_one_fixed_candidate_of_the_lead_planners_family(gap, offset):
         while xf is None or not W.is_valid(xf[:2]):
             xf = heading_state(*(xl[:2] + rng.uniform(-2, 2, 2)), rng.uniform(-np.pi, np.pi))
         u = baseline.plan(xl, xf).ul[0]
-        _, ul, _, _ = search.evaluate(xl, xf, np.array([[gap, offset]]))
+        _, _, ul, _, _ = search.evaluate(xl, xf, np.array([[gap, offset]]))
         np.testing.assert_array_equal(u, ul[0, 0])
         raw = baseline.policy(xl[None], xf[None], baseline.field.steps(np.array([gap])),
                               np.cos([offset]), np.sin([offset]))[0]

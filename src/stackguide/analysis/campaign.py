@@ -507,6 +507,7 @@ def summarize_runs(rows: list[dict]) -> list[dict]:
             "median_control_cost_success": _median([r["control_cost"] for r in wins]),
             "planning_ms_median": _median([r["planning_ms_median"] for r in ran]),
             "failed_solves": int(sum(r["failed_solves"] for r in ran)),
+            "unsafe_steps": int(sum(r["unsafe_steps"] for r in ran)),
         }
         cell |= {f"failure_{kind}": failures.count(kind) for kind in FAILURES if kind}
         for radius in SUCCESS_RADII:

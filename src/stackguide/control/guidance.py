@@ -18,7 +18,8 @@ state with his exact best response. A run ends with one of ``REASONS``:
 
 A failed solve is never applied: the loop applies the previous successful plan shifted by one
 more step (status ``fail_shifted``) or, when that plan is used up or there is none, stops the
-leader, u = (0, 0) (``fail_stop``); a good solve is ``ok``.
+leader, u = (0, 0) (``fail_stop``); a good solve is ``ok``, and a lead plan applied although
+none of its candidates was safe is ``unsafe`` (``control.lead``).
 
 The loop is reusable: the true follower (his cost and the world he believes in) and the
 observation of his state are parameters, so random starts, perturbed follower weights, noisy
@@ -38,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm.auto import tqdm
 
+from stackguide.control.lead import UNSAFE
 from stackguide.control.planners import Planner
 from stackguide.control.problem import LeaderSpec
 from stackguide.sim.follower import FollowerCost, best_response
@@ -48,7 +50,7 @@ log = logging.getLogger(__name__)
 REASONS = ("reached", "max_steps", "collision_leader", "collision_follower", "separation",
            "follower_infeasible")
 COLLISIONS = ("collision_leader", "collision_follower", "separation")  # what counts as one
-STATUSES = ("ok", "fail_shifted", "fail_stop")
+STATUSES = ("ok", UNSAFE, "fail_shifted", "fail_stop")
 
 Observation = Callable[[np.ndarray], np.ndarray]
 
@@ -119,7 +121,7 @@ def guide(planner: Planner, world: World, xl0: np.ndarray, xf0: np.ndarray,
         fallback.append(plan.fallback)
         if plan.success:
             last, age, u_l = plan, 0, plan.ul[0]
-            status.append("ok")
+            status.append(UNSAFE if plan.status == UNSAFE else "ok")
         elif last is not None and age + 1 < len(last.ul):
             age += 1
             u_l = last.ul[age]
@@ -204,7 +206,8 @@ def summarize(run: GuidanceRun, world: World, leader: LeaderSpec) -> dict:
         "planning_ms_median": float(np.median(ms)) if has else 0.0,
         "planning_ms_p95": float(np.percentile(ms, 95)) if has else 0.0,
         "planning_ms_max": float(ms.max()) if has else 0.0,
-        "failed_solves": int(np.sum(run.status != "ok")),
+        "failed_solves": int(np.isin(run.status, ("fail_shifted", "fail_stop")).sum()),
+        "unsafe_steps": int(np.sum(run.status == UNSAFE)),
         "fallback_solves": int(np.sum(run.fallback)),
     }
 

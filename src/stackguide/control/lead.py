@@ -25,6 +25,15 @@ The paper's leader problem pulls the *leader* toward the destination and never a
   cut rows are lifted again from the cut state.
 * **Score** J = path_weight sum_{t=1..H} D(p^F_t) + terminal_weight D(p^F_H); a candidate with an
   invalid leader state scores +inf.
+* **Safety in continuous time.** Her speed is capped by her free run shortened by
+  ``brake_buffer`` (she keeps that much of the margin in hand). A candidate is unsafe when, at
+  some rollout step t, the predicted follower's step (the segment p^F_{t-1} -> p^F_t) comes
+  within r_t of an obstacle's body, or within ``world.separation`` + r_t of her step (both
+  moving linearly in time); r_t is the model's error radius at step t (``margins``, from its
+  conformal bounds) for t <= ``margin_steps``, and 0 beyond (the prediction itself must keep
+  clear). The exact follower has r = 0 at every step. Unsafe candidates score +inf; when
+  every candidate is unsafe, the one whose worst step is least unsafe is applied and the
+  plan's status says ``unsafe`` (counted per run: ``unsafe_steps``).
 * **The last plan** (``keep_previous``): the previous step's best controls, shifted by one step,
   compete as one more candidate (as in predictive sampling), and another candidate replaces it
   only when its score is lower by ``switch_margin`` (m), so the leader does not flip between
@@ -55,9 +64,10 @@ from stackguide.control.ocp import Plan
 from stackguide.control.problem import LeadPolicy, LeadSpec
 from stackguide.models.base import FollowerModel
 from stackguide.sim.follower import FollowerCost, best_response
-from stackguide.sim.world import World
+from stackguide.sim.world import World, min_distance_moving
 
 _EPS = 1e-12
+UNSAFE = "unsafe"  # the status of a plan applied although no candidate was safe
 # offsets (m) of the central differences of the exact clearance: p, p +- h x, p +- h y
 _PROBES = 1e-6 * np.array([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 _MAX_REFINED_GAP = 5.0  # m: the longest gap the refinement may sample
@@ -269,9 +279,20 @@ class LeadPlanner(LeadPolicies):
     label = "lead"
 
     def __init__(self, world: World, spec: LeadSpec,
-                 rollout: ExactRollout | LearnedRollout) -> None:
+                 rollout: ExactRollout | LearnedRollout,
+                 margins: np.ndarray | None = None) -> None:
         super().__init__(world, spec)
         self.rollout = rollout
+        # r_t (m) for the rollout's steps t = 1..H: the error radius up to margin_steps, then 0
+        radius = np.zeros(spec.horizon)
+        if margins is not None:
+            given = np.asarray(margins, dtype=float)[:spec.margin_steps]
+            radius[:len(given)] = given
+        self.margins = radius
+        # metres to each obstacle's scaled norm: a displacement of r m changes it by at most
+        # r / min(scale), times sqrt(2) for the l1 norm
+        self._scaled = np.array([(np.sqrt(2.0) if ob.norm == "l1" else 1.0) / min(ob.scale)
+                                 for ob in world.obstacles])
         g, o = np.meshgrid(np.asarray(spec.gaps, float), np.asarray(spec.offsets, float),
                            indexing="ij")
         self.family = np.column_stack([g.ravel(), o.ravel()])  # (C, 2) = [gap m, offset rad]
@@ -309,25 +330,27 @@ class LeadPlanner(LeadPolicies):
             trial = self.evaluate(xl, xf, samples)
             params = np.concatenate([params, samples])
             result = tuple(np.concatenate(pair) for pair in zip(result, trial, strict=True))
-        score, ul, xls, xfs = result
+        score, slack, ul, xls, xfs = result
         if fixed is not None:  # the last plan is kept unless another is better by the margin
             score = score.copy()
             score[len(self.family)] -= spec.switch_margin
-        k = int(np.argmin(score))
-        ok = bool(np.isfinite(score[k]))
-        self._previous = (params[k], ul[k]) if ok else None
+        safe = np.isfinite(score).any()
+        k = int(np.argmin(score)) if safe else int(np.argmax(slack))
+        ok = safe or bool(np.isfinite(slack[k]))
+        self._previous = (params[k], ul[k]) if safe else None
         seconds = time.perf_counter() - start
         xl_pred, xf_pred = xls[k], xfs[k]
-        return Plan(ul[k], ok, "ok" if ok else "no_valid_candidate", len(params), seconds,
-                    predict=lambda: (xl_pred, xf_pred))
+        status = "ok" if safe else UNSAFE if ok else "no_valid_candidate"
+        return Plan(ul[k], ok, status, len(params), seconds, predict=lambda: (xl_pred, xf_pred))
 
     def evaluate(self, xl: np.ndarray, xf: np.ndarray, params: np.ndarray,
-                 fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray,
+                 fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                             np.ndarray, np.ndarray]:
         """Roll out candidates params (C, 2) = [gap m, offset rad] for H steps from the states
         xl, xf (4,); where ``fixed`` (C, H, 2) is not NaN, its controls replace the policy's
-        (the speed still capped by her free run). Returns (score (C,), ul (C, H, 2),
-        xl (C, H+1, 4), xf (C, H+1, 4))."""
+        (the speed still capped by her free run). Returns (score (C,), +inf where unsafe or
+        invalid; slack (C,), the worst step's safety slack [m], < 0 where unsafe, -inf where
+        her state is invalid; ul (C, H, 2), xl (C, H+1, 4), xf (C, H+1, 4))."""
         spec, world, field, model = self.spec, self.world, self.field, self.rollout
         c, h = len(params), spec.horizon
         xls, xfs, uls = np.empty((c, h + 1, 4)), np.empty((c, h + 1, 4)), np.empty((c, h, 2))
@@ -336,13 +359,15 @@ class LeadPlanner(LeadPolicies):
         steps = field.steps(params[:, 0])
         cos_o, sin_o = np.cos(params[:, 1]), np.sin(params[:, 1])
         reach = world.v_max * world.dt
-        free = world.max_free_step(xls[:, 0, :2], xls[:, 0, 2:], reach)
-        path = np.zeros(c)
+        probe = reach + spec.brake_buffer  # her free run is looked up this far
+        free = world.max_free_step(xls[:, 0, :2], xls[:, 0, 2:], probe)
+        path, slack = np.zeros(c), np.full(c, np.inf)
         for t in range(h):
             u = self.policy(xls[:, t], xfs[:, t], steps, cos_o, sin_o)
             if fixed is not None:
                 u = np.where(np.isnan(fixed[:, t]), u, fixed[:, t])
-            u[:, 0] = np.minimum(u[:, 0], free * (1.0 / world.dt))
+            u[:, 0] = np.minimum(u[:, 0], braked(free, spec.brake_buffer, reach)
+                                 * (1.0 / world.dt))
             uls[:, t] = u
             xls[:, t + 1] = nxt = world.step(xls[:, t], u)
             state, x = model.step(state, xls[:, t], u, nxt)
@@ -353,20 +378,35 @@ class LeadPlanner(LeadPolicies):
                 direction = move / np.maximum(length, _EPS)[:, None]
                 run = world.max_free_step(np.concatenate([prev, nxt[:, :2]]),
                                           np.concatenate([direction, nxt[:, 2:]]),
-                                          max(float(length.max()), reach))
+                                          max(float(length.max()), probe))
                 cut = run[:c] < length
                 if cut.any():
                     x[cut, :2] = prev[cut] + run[:c][cut, None] * direction[cut]
                     state = model.replace(state, cut, x)
-                free = np.minimum(run[c:], reach)
+                free = np.minimum(run[c:], probe)
             else:
-                free = world.max_free_step(nxt[:, :2], nxt[:, 2:], reach)
+                free = world.max_free_step(nxt[:, :2], nxt[:, 2:], probe)
             xfs[:, t + 1] = x
+            slack = np.minimum(slack, self.step_slack(xls[:, t], nxt, xfs[:, t], x,
+                                                      self.margins[t]))
             d = field.distance(x[:, :2])
             path += d
         score = spec.path_weight * path + spec.terminal_weight * d
         valid = world.is_valid(xls[:, 1:, :2].reshape(-1, 2)).reshape(c, h).all(axis=1)
-        return np.where(valid, score, np.inf), uls, xls, xfs
+        slack = np.where(valid, slack, -np.inf)
+        return np.where(slack >= 0.0, score, np.inf), slack, uls, xls, xfs
+
+    def step_slack(self, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
+                   xf_next: np.ndarray, radius: float) -> np.ndarray:
+        """The safety slack [m] (B,) of one step of her (xl -> xl_next) and of his prediction
+        (xf -> xf_next), (B, 4) each, with his error radius ``radius`` [m]: the least of his
+        segment's body clearance less the radius (in each obstacle's scaled units) and the
+        robots' least distance less ``world.separation`` and the radius; < 0 is unsafe."""
+        world = self.world
+        body = world.swept_clearance(xf[:, :2], xf_next[:, :2]) - radius * self._scaled
+        apart = min_distance_moving(xl[:, :2], xl_next[:, :2], xf[:, :2], xf_next[:, :2])
+        return np.minimum(body.min(axis=-1, initial=np.inf),
+                          apart - world.separation - radius)
 
 
 class NoModelPlanner(LeadPolicies):
@@ -396,8 +436,9 @@ class NoModelPlanner(LeadPolicies):
         world = self.world
         u = self.policy(xl, xf, np.broadcast_to(self._steps, len(xl)),
                         np.broadcast_to(self._cos, len(xl)), np.broadcast_to(self._sin, len(xl)))
-        free = world.max_free_step(xl[:, :2], xl[:, 2:], world.v_max * world.dt)
-        u[:, 0] = np.minimum(u[:, 0], free * (1.0 / world.dt))
+        reach, buffer = world.v_max * world.dt, self.spec.brake_buffer
+        free = world.max_free_step(xl[:, :2], xl[:, 2:], reach + buffer)
+        u[:, 0] = np.minimum(u[:, 0], braked(free, buffer, reach) * (1.0 / world.dt))
         return u
 
     def plan(self, xl: np.ndarray, xf: np.ndarray) -> Plan:
@@ -418,12 +459,21 @@ class NoModelPlanner(LeadPolicies):
         return Plan(ul, ok, "ok" if ok else "no_valid_control", 1, seconds, predict=predict)
 
 
+def braked(free: np.ndarray, buffer: float, reach: float) -> np.ndarray:
+    """Her longest step (B,) [m]: her free run ``free`` (looked up to ``reach`` + ``buffer``)
+    less the braking buffer, at most ``reach`` (v_max dt) and at least 0; with no buffer, the
+    free run itself."""
+    return np.clip(free - buffer, 0.0, reach)
+
+
 def make_lead_planner(world: World, spec: LeadSpec, follower: FollowerCost | None,
-                      model: FollowerModel | None) -> LeadPlanner:
-    """The lead planner over a learned ``model``, or over the exact follower of cost
-    ``follower`` when ``model`` is None (the model-based baseline)."""
+                      model: FollowerModel | None,
+                      margins: np.ndarray | None = None) -> LeadPlanner:
+    """The lead planner over a learned ``model`` with its error radii ``margins`` (H,) [m],
+    or over the exact follower of cost ``follower`` when ``model`` is None (the model-based
+    baseline, whose predictions are exact: margin 0)."""
     if model is None:
         if follower is None:
             raise ValueError("the exact lead planner needs the follower's cost")
         return LeadPlanner(world, spec, ExactRollout(world, follower))
-    return LeadPlanner(world, spec, LearnedRollout(model, spec.clamp))
+    return LeadPlanner(world, spec, LearnedRollout(model, spec.clamp), margins)

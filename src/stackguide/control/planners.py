@@ -62,7 +62,7 @@ class FixedControls:
 
 
 def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower: FollowerCost,
-                 model: FollowerModel | None,
+                 model: FollowerModel | None, margins: np.ndarray | None = None,
                  ) -> LearnedPlanner | ModelBasedPlanner | LeadPlanner | NoModelPlanner:
     """The planner described by a validated ``PlannerConfig`` for the leader problem
     ``leader`` (the horizon NLP, or our lead planner when ``leader.problem`` is "lead");
@@ -70,7 +70,9 @@ def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower:
     learned model (learned kind); a model loaded from a folder must be of ``cfg.learner`` and
     fit in the world (ModelFileError naming its model.json). The no-model baseline
     (``no_model``) uses neither ``follower`` nor ``model`` and needs the lead problem
-    (ConfigError naming planner.kind and leader.problem otherwise)."""
+    (ConfigError naming planner.kind and leader.problem otherwise). ``margins`` (H,) [m] are a
+    learned lead planner's error radii of the model's k-step predictions (its conformal
+    bounds); without them its predictions are judged as they are."""
     if cfg.kind == "no_model":
         cfg.check_leader(leader)
         return NoModelPlanner(world, leader.lead, cfg.policy)
@@ -80,7 +82,7 @@ def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower:
         model.header.check_fits(cfg.learner, world, f"planner {cfg.name}")
     if leader.uses_lead:
         return make_lead_planner(world, leader.lead, follower,
-                                 model if cfg.kind == "learned" else None)
+                                 model if cfg.kind == "learned" else None, margins)
     if cfg.kind == "model_based":
         return ModelBasedPlanner(world, leader, cfg.solver, follower, cfg.barrier)
     return LearnedPlanner(model, world, leader, cfg.solver)

@@ -103,6 +103,8 @@ class LeadSpec:
     refine_samples: int = 20
     refine_elite: int = 5
     seed: int = 0
+    brake_buffer: float = 0.05  # m kept from the margin line: her free run, shortened by it
+    margin_steps: int = 1  # rollout steps judged with the model's error radius (later: 0)
 
     def __post_init__(self) -> None:
         freeze(self)
@@ -117,6 +119,9 @@ class LeadSpec:
         for o in self.offsets:
             number_in(f"{key}.offsets", o, -np.pi, np.pi, "offsets in [-pi, pi] rad")
         require(1 <= self.horizon <= 100, f"{key}.horizon", self.horizon, "an integer in 1..100")
+        number_in(f"{key}.brake_buffer", self.brake_buffer, 0.0, 1.0, "a distance in [0, 1] m")
+        require(0 <= self.margin_steps <= self.horizon, f"{key}.margin_steps",
+                self.margin_steps, f"an integer in 0..{key}.horizon={self.horizon}")
         for name, lo, hi in _LEAD_RANGES:
             number_in(f"{key}.{name}", getattr(self, name), lo, hi, f"a number in [{lo}, {hi}]")
         require(self.path_weight + self.terminal_weight > 0, f"{key}.terminal_weight",
