@@ -162,6 +162,51 @@ stages:
           - guide.starts
     outs:
       - ${profile.out}/runs/guide/model_based
+  # Split-conformal bounds of each learned model's k-step position errors (k = 1..H, H the
+  # lead planner's horizon) from closed loops of the lead planner with that model, on start
+  # sets of their own seeds (disjoint from every reported one): the radii in
+  # runs/calibrate/<learner>/bounds.json, their held-out coverage beside them
+  # (stackguide.analysis.conformal). The model is the guide's (N = guide.n, seed guide.seed).
+  calibrate:
+    foreach: ${guide.learned}
+    do:
+      wdir: ${profile.wdir}
+      cmd: >-
+        python stages/calibrate.py planner=${item} delta=${calibrate.delta}
+        calibration.seed=${calibrate.calibration_seed}
+        calibration.runs=${calibrate.calibration_runs}
+        coverage.seed=${calibrate.coverage_seed} coverage.runs=${calibrate.coverage_runs}
+        workers=${calibrate.workers}
+        model.path=${profile.out}/models/${item}/n${guide.n}/s${guide.seed}
+        out=${profile.out}/runs/calibrate/${item}
+      deps:
+        - stages/calibrate.py
+        - src/stackguide/__init__.py
+        - src/stackguide/base
+        - src/stackguide/sim
+        - src/stackguide/data
+        - src/stackguide/models
+        - src/stackguide/control
+        - src/stackguide/analysis
+        - src/stackguide/pipeline/__init__.py
+        - src/stackguide/pipeline/cli.py
+        - src/stackguide/pipeline/tracking.py
+        - conf/calibrate.yaml
+        - conf/common.yaml
+        - conf/world
+        - conf/follower
+        - conf/leader
+        - conf/planner/${item}.yaml
+        - conf/planner_base
+        - ${profile.out}/models/${item}/n${guide.n}/s${guide.seed}
+      params:
+        - ${profile.params}:
+            - calibrate
+            - guide.n
+            - guide.seed
+      outs:
+        - ${profile.out}/runs/calibrate/${item}
+
   # Open-loop prediction errors of every trained model on the fixed held-out 20%.
   evaluate:
     wdir: ${profile.wdir}

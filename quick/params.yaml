@@ -30,3 +30,10 @@ study:
   spread_starts: 2          # on the first this many starts
   robustness_starts: 2      # robustness: start pairs per condition
   workers: 1                # the closed loops in the stage's process
+calibrate:
+  delta: 0.05
+  calibration_seed: 1001
+  calibration_runs: 4       # a handful: the stage runs, its coverage is not judged at this size
+  coverage_seed: 1002
+  coverage_runs: 2
+  workers: 1                # the closed loops in the stage's process

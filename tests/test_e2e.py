@@ -1,9 +1,9 @@
 """The whole pipeline, end to end: the quick profile in a temporary git clone.
 
 `dvc repro quick/dvc.yaml` runs every stage (generate, train, evaluate, ablation, guide, the
-three studies, the report) at toy scale; the report's numbers are then recomputed from the
-stage outputs they came from (the per-run files, not the report's own tables), and a second
-`dvc repro` must be a no-op.
+three studies, calibrate, the report) at toy scale; the report's numbers are then recomputed
+from the stage outputs they came from (the per-run files, not the report's own tables), and a
+second `dvc repro` must be a no-op.
 """
 
 import json
@@ -130,12 +130,16 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
             assert rate["successes"] == int((rows.reason == "reached").sum()), key
             assert rate["successes"] == int(rows.success.sum()), key
     # every planner from each start, the learned ones also with the other model seeds on the
-    # first spread_starts; the geodesic study: Koopman and the baseline
+    # first spread_starts (the lead study also runs the no-model baseline); the geodesic
+    # study: Koopman and the baseline
     sizes = yaml.safe_load((q / "params.yaml").read_text())["study"]
     spread = sizes["spread_starts"] * sweep_size(sizes["spread_seeds"])
-    for study in ("random_starts", "random_starts_lead"):
-        rows = len(pd.read_csv(q / "runs" / study / "results.csv"))
-        assert rows == sizes["starts"] * len(planners) + spread * (len(planners) - 1), study
+    learned = [p for p in planners if p != "model_based"]
+    for study, ran in (("random_starts", planners), ("random_starts_lead",
+                                                     [*planners, "no_model"])):
+        results = pd.read_csv(q / "runs" / study / "results.csv")
+        assert sorted(set(results.planner)) == sorted(ran), study
+        assert len(results) == sizes["starts"] * len(ran) + spread * len(learned), study
     assert len(pd.read_csv(q / "runs" / "random_starts_geodesic" / "results.csv")) == (
         sizes["starts"] * 2)
     assert f"at most {settings['guidance']['max_steps']} steps" in report
@@ -170,7 +174,8 @@ def test_every_stage_run_is_tracked_with_its_data_commit_and_outputs(quick):
                   * sweep_size(guide["starts"]))
     assert {name: len(every) for name, every in runs.items()} == {
         "generate": 1, "train": 5 + 4 * seeds + ablation_seeds, "table1": 1, "guide": guide_runs,
-        "evaluate": 1, "ablation": 1, "study": 7, "report": 1, "headline": 1}
+        "evaluate": 1, "ablation": 1, "study": 7, "report": 1, "headline": 1,
+        "calibrate": len(guide["learned"])}
     for name in runs:
         kind = client.get_experiment_by_name(name).tags["mlflow.experimentKind"]
         assert kind == "custom_model_development", name
