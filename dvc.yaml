@@ -102,6 +102,7 @@ stages:
     cmd: >-
       python stages/guide.py -m planner=${item.planner} leader=${guide.leaders}
       start=${guide.starts} model.path=${profile.out}/models/${item.planner}/n${guide.n}/s${guide.seed}
+      bounds.path=${profile.out}/runs/calibrate/${item.planner}
       'out=${profile.out}/runs/guide/${item.planner}/\${leader.name}/\${start.name}'
     deps:
       - stages/guide.py
@@ -124,6 +125,7 @@ stages:
       - conf/planner_base
       - conf/start
       - ${profile.out}/models/${item.planner}/n${guide.n}
+      - ${profile.out}/runs/calibrate/${item.planner}
     params:
       - ${profile.params}:
           - guide.n
@@ -376,7 +378,8 @@ stages:
       python stages/study.py --config-name random_starts_lead workers=${study.workers}
       starts.count=${study.starts} spread.seeds=[${study.spread_seeds}]
       spread.starts=${study.spread_starts} models.dir=${profile.out}/models models.n=${guide.n}
-      models.seed=${guide.seed} out=${profile.out}/runs/random_starts_lead
+      models.seed=${guide.seed} models.bounds=${profile.out}/runs/calibrate
+      out=${profile.out}/runs/random_starts_lead
     deps: &lead_study_deps
       - stages/study.py
       - conf/study_base.yaml
@@ -403,6 +406,10 @@ stages:
       - ${profile.out}/models/nn/n${guide.n}
       - ${profile.out}/models/dmd/n${guide.n}
       - ${profile.out}/models/edmdc/n${guide.n}
+      - ${profile.out}/runs/calibrate/koopman
+      - ${profile.out}/runs/calibrate/nn
+      - ${profile.out}/runs/calibrate/dmd
+      - ${profile.out}/runs/calibrate/edmdc
     params:
       - ${profile.params}:
           - study
@@ -424,7 +431,8 @@ stages:
     cmd: >-
       python stages/study.py --config-name random_starts_lead_paper_like workers=${study.workers}
       starts.count=${study.starts} models.dir=${profile.out}/models models.n=${guide.n}
-      models.seed=${guide.seed} out=${profile.out}/runs/random_starts_lead_paper_like
+      models.seed=${guide.seed} models.bounds=${profile.out}/runs/calibrate
+      out=${profile.out}/runs/random_starts_lead_paper_like
     deps: *lead_study_deps
     params:
       - ${profile.params}:
@@ -529,7 +537,8 @@ stages:
     cmd: >-
       python stages/study.py --config-name robustness_lead workers=${study.workers}
       starts.count=${study.robustness_starts} models.dir=${profile.out}/models
-      models.n=${guide.n} models.seed=${guide.seed} out=${profile.out}/runs/robustness_lead
+      models.n=${guide.n} models.seed=${guide.seed} models.bounds=${profile.out}/runs/calibrate
+      out=${profile.out}/runs/robustness_lead
     deps:
       - stages/study.py
       - conf/study_base.yaml
@@ -551,7 +560,9 @@ stages:
       - conf/leader
       - conf/planner/koopman.yaml
       - conf/planner/model_based.yaml
+      - conf/planner/no_model.yaml
       - ${profile.out}/models/koopman/n${guide.n}
+      - ${profile.out}/runs/calibrate/koopman
     params:
       - ${profile.params}:
           - study.robustness_starts

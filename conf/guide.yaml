@@ -13,6 +13,10 @@ defaults:
 
 model:
   path: models/${planner.learner}/n10000/s0   # learned planners only
+bounds:
+  path: ""                 # a learned model's error bounds (the calibrate stage's out,
+                           # runs/calibrate/<learner>): the lead planner's margins; the pipeline
+                           # passes its own, by hand "" plans with none
 guidance:
   max_steps: 150
   reach_radius: 0.5        # success: the follower within this distance of the destination

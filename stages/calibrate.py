@@ -7,7 +7,7 @@ Runs the lead planner with the model on the true follower from the calibration s
 coverage set's start pairs, scores every window's k-step position error (k = 1..H) and writes
 ``<out>/`` as a whole (stackguide.analysis.conformal):
 
-* ``bounds.json``: ``{"delta": d, "radius_m": [r_1, ..., r_H]}`` (``conformal.load_bounds``);
+* ``bounds.json``: ``{"delta": d, "radius_m": [r_1, ..., r_H]}`` (``control.bounds.load_bounds``);
 * ``calibration.json``: the windows per k, the conformal ranks, the held-out coverage per k,
   the sets (seeds, runs, steps, outcomes), the model (folder, learner, world, data md5);
 * ``calibration.csv``: one row per k of those numbers;
@@ -26,7 +26,6 @@ import pandas as pd
 
 from stackguide import models
 from stackguide.analysis.conformal import (
-    BOUNDS_FILE,
     STAGE,
     CalibrateConfig,
     bounds_record,
@@ -38,6 +37,7 @@ from stackguide.analysis.conformal import (
 )
 from stackguide.base.io import atomic_dir, json_text, md5, save_npz
 from stackguide.base.settings import SETTINGS_FILE, settings_text
+from stackguide.control.bounds import BOUNDS_FILE
 from stackguide.pipeline.cli import stage_main
 from stackguide.pipeline.tracking import flatten, tracked_run
 

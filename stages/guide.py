@@ -35,7 +35,7 @@ def run(cfg: GuideConfig) -> None:
     learned = cfg.planner.kind == "learned"
     record = guide_settings(cfg)
     tags = {"planner": cfg.planner.name, "start": cfg.start.name, "leader": cfg.leader.name,
-            "out": cfg.out}
+            "out": cfg.out, "bounds": cfg.bounds.path}
     model = None
     if learned:
         model = models.load(cfg.model.path)
@@ -45,7 +45,8 @@ def run(cfg: GuideConfig) -> None:
                      run_name=f"{cfg.leader.name}/{cfg.planner.name}/{cfg.start.name}", tags=tags,
                      params=flatten(record)) as active:
         start = time.perf_counter()
-        planner = make_planner(cfg.planner, world, leader, follower, model)
+        planner = make_planner(cfg.planner, world, leader, follower, model,
+                               cfg.bounds.margins(cfg.planner, leader))
         build_seconds = time.perf_counter() - start
         xl0, xf0 = cfg.start.states()
         result = guide(planner, world, xl0, xf0, TrueFollower(follower, world),

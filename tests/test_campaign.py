@@ -341,7 +341,7 @@ def test_a_failing_run_and_an_unbuildable_planner_become_error_rows(tmp_path, mo
     cfg.validate()
     bad = make_jobs(cfg)[1].follower0  # start 1
 
-    def fake_make_planner(pcfg, world, leader, follower, model):
+    def fake_make_planner(pcfg, world, leader, follower, model, margins=None):
         if pcfg.name == "broken":
             raise RuntimeError("no solver\nfound")
         return Flaky(world, bad)

@@ -22,11 +22,11 @@ from stackguide.analysis.conformal import (
     conformal_radius,
     conformal_rank,
     k_step_errors,
-    load_bounds,
     min_scores,
     set_starts,
 )
 from stackguide.base.errors import ConfigError, DataFileError
+from stackguide.control.bounds import load_bounds
 from stackguide.control.guidance import TrueFollower, guide
 from stackguide.control.planners import make_planner
 from stackguide.control.problem import LeaderSpec, LeadSpec

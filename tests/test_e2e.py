@@ -19,6 +19,7 @@ import pytest
 import yaml
 
 from stackguide.base.io import md5
+from stackguide.control.guidance import REASONS
 from stackguide.pipeline.tracking import GIT_COMMIT_TAG
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,6 +70,34 @@ def test_a_second_repro_runs_nothing(quick):
 
 
 @pytest.mark.slow
+def recount_continuous_safety(folder: Path, results: pd.DataFrame) -> None:
+    """The least separation and the follower's least swept body clearance of every run,
+    recounted by brute force from trajectories.npz: 201 points of each step, both robots moving
+    linearly in time; the closed forms of results.csv lie at or below them, by at most the
+    sampling's resolution (a step is at most 0.4 m, 0.8 m between the two robots)."""
+    from stackguide.base import frozen
+    from stackguide.sim.world import World
+
+    world = frozen.compose(World, json.loads((folder / "config.json").read_text())["world"])
+    traj = np.load(folder / "trajectories.npz")
+    t = np.linspace(0.0, 1.0, 201)[:, None, None]
+    for i, row in results.iterrows():
+        if row.failure == "error":
+            continue
+        xl, xf = traj["xl"][i, :int(row.steps) + 1, :2], traj["xf"][i, :int(row.steps) + 1, :2]
+        keep = np.isfinite(xf).all(axis=1)
+        both = keep[1:] & keep[:-1]
+        pl = xl[:-1][both] + t * (xl[1:][both] - xl[:-1][both])  # (201, K', 2)
+        pf = xf[:-1][both] + t * (xf[1:][both] - xf[:-1][both])
+        apart = min(np.hypot(*(pl - pf).T).min(initial=np.inf), np.hypot(*(xl[0] - xf[0])))
+        assert row.min_separation <= apart + 1e-9
+        assert row.min_separation >= apart - 0.006 - 1e-9, (folder.name, i)
+        if len(world.obstacles) and both.any():
+            body = (world.clearance(pf) + world.margin).min()
+            assert row.min_swept_clearance_follower <= body + 1e-9, (folder.name, i)
+            assert row.min_swept_clearance_follower >= body - 0.006 - 1e-9
+
+
 def test_the_report_numbers_are_the_stage_outputs(quick):
     clone, _ = quick
     q = clone / "quick"
@@ -113,9 +142,8 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
     for study in ("random_starts", "random_starts_geodesic", "no_guidance", "robustness",
                   "random_starts_lead", "random_starts_lead_paper_like", "robustness_lead"):
         results = pd.read_csv(q / "runs" / study / "results.csv")
-        assert len(results) and set(results.reason) <= {
-            "reached", "max_steps", "collision_leader", "collision_follower",
-            "follower_infeasible", "error"}
+        assert len(results) and set(results.reason) <= {*REASONS, "error"}
+        recount_continuous_safety(q / "runs" / study, results)
         # the settings the report prints are the ones the study ran with
         settings = json.loads((q / "runs" / study / "config.json").read_text())
         assert settings["name"] == study and settings["starts"]["count"] == len(

@@ -118,3 +118,29 @@ def test_her_step_keeps_the_braking_buffer_and_her_top_speed(buffer):
     free = lead.braked(np.array([0.3, 1.0]), buffer, W.v_max * W.dt)
     np.testing.assert_allclose(free, [min(0.3 - buffer, 0.4), 0.4])
     assert spec.brake_buffer == buffer
+
+
+def test_the_bounds_reach_the_planner_or_are_refused_by_name(tmp_path):
+    """A bounds file's radii are the learned lead planner's margins (up to margin_steps); the
+    exact and no-model planners take none (one line naming bounds.path); a file of another
+    horizon is named with its field."""
+    import json
+
+    from stackguide.base.errors import ConfigError, DataFileError
+    from stackguide.control.config import BoundsConfig, PlannerConfig
+
+    lead_problem = LeaderSpec(problem="lead")
+    (tmp_path / "k").mkdir()
+    (tmp_path / "k" / "bounds.json").write_text(json.dumps(
+        {"delta": 0.05, "radius_m": [0.2 + 0.1 * k for k in range(10)]}))
+    margins = BoundsConfig(str(tmp_path / "k")).margins(PlannerConfig(), lead_problem)
+    np.testing.assert_allclose(margins, 0.2 + 0.1 * np.arange(10))
+    planner = make_lead_planner(W, LeadSpec(margin_steps=3), None, dmd_model(), margins)
+    np.testing.assert_allclose(planner.margins, [0.2, 0.3, 0.4] + [0.0] * 7)
+    assert BoundsConfig("").margins(PlannerConfig(), lead_problem) is None
+    with pytest.raises(ConfigError, match=r"bounds\.path=.*no bounds for planner kind model_based"):
+        BoundsConfig(str(tmp_path / "k")).margins(
+            PlannerConfig("model_based", "model_based", ""), lead_problem)
+    (tmp_path / "k" / "bounds.json").write_text(json.dumps({"delta": 0.05, "radius_m": [0.2]}))
+    with pytest.raises(DataFileError, match="field radius_m has 1 radii, expected 10"):
+        BoundsConfig(str(tmp_path / "k")).margins(PlannerConfig(), lead_problem)

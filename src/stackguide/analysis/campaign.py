@@ -42,7 +42,7 @@ from stackguide.analysis.sampling import (
 from stackguide.base.errors import ConfigError, require, require_memory, require_name
 from stackguide.base.io import check_output_dir
 from stackguide.base.paths import model_folder
-from stackguide.control.config import GuidanceConfig, PlannerConfig, check_model
+from stackguide.control.config import BoundsConfig, GuidanceConfig, PlannerConfig, check_model
 from stackguide.control.guidance import (
     COLLISIONS,
     FAILURES,
@@ -189,6 +189,16 @@ class ModelsConfig:
     dir: str = "models"
     n: int = 10000
     seed: int = 0
+    # the calibrate stage's out: <bounds>/<learner>/bounds.json are the error radii a learned
+    # lead planner keeps (those of its model seed 0 for every seed); "" for none
+    bounds: str = ""
+
+    def margins(self, planner: PlannerConfig, leader: LeaderSpec) -> np.ndarray | None:
+        """A learned planner's radii (H,) [m] under the lead problem, or None."""
+        if not self.bounds or planner.kind != "learned" or not leader.uses_lead:
+            return None
+        return BoundsConfig(str(Path(self.bounds) / planner.learner)).margins(
+            planner, leader, "models.bounds")
 
     def validate(self, key: str = "models") -> None:
         require(1 <= self.n <= MAX_MODEL_N, f"{key}.n", self.n,
@@ -238,6 +248,7 @@ class StudyConfig:
                 "at least one planner (or a condition with alone: true)")
         for name, planner in self.planners.items():
             planner.validate(f"planners.{name}", leader=self.leader, world=self.world)
+            self.models.margins(planner, self.leader)
             if planner.kind == "learned":
                 for seed in {self.models.seed, *self.spread.seeds}:
                     path = model_path(self, planner, seed)
@@ -390,7 +401,8 @@ def _build_planner(cfg: StudyConfig, name: str, seed: int | None, world: World,
         return FixedControls(world, (0.0, 0.0), leader.horizon)
     pcfg = cfg.planners[name]
     model = models.load(model_path(cfg, pcfg, seed)) if pcfg.kind == "learned" else None
-    return make_planner(pcfg, world, leader, cfg.follower, model)
+    return make_planner(pcfg, world, leader, cfg.follower, model,
+                        cfg.models.margins(pcfg, leader))
 
 
 def _run_job(job: Job, planner: Planner, world: World, leader: LeaderSpec,

@@ -43,15 +43,15 @@ delta) (delta = 0.1: n = 9 gives no finite interval, n = 19, 29, ... the next la
 builds symmetric intervals around scalar point predictions where the score here is already a
 non-negative distance. The quantile is three lines of numpy (:func:`conformal_radius`).
 
-**Bounds to apply later.** ``<out>/bounds.json`` is ``{"delta": d, "radius_m": [r_1..r_H]}``;
-:func:`load_bounds` reads and checks one (a ``DataFileError`` naming the file and the field),
-for a planner that uses the radii as margins.
+**The bounds.** ``<out>/bounds.json`` is ``{"delta": d, "radius_m": [r_1..r_H]}``;
+``control.bounds.load_bounds`` reads and checks one (a ``DataFileError`` naming the file and
+the field) for the learned lead planners, which keep the radii as margins. The calibration's
+own closed loops run the lead planner without margins (no bounds exist yet: no cycle).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -63,8 +63,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from stackguide.analysis.campaign import MAX_STARTS, MAX_WORKERS, StartsConfig
-from stackguide.base.errors import ConfigError, DataFileError, StageError, require
-from stackguide.base.io import check_output_dir, read_input
+from stackguide.base.errors import ConfigError, StageError, require
+from stackguide.base.io import check_output_dir
 from stackguide.control.config import GuidanceConfig, ModelConfig, PlannerConfig, check_model
 from stackguide.control.guidance import TrueFollower, guide
 from stackguide.control.problem import LeaderSpec
@@ -74,9 +74,6 @@ from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World, heading_state
 
 STAGE = "calibrate"
-BOUNDS_FILE = "bounds.json"
-BOUNDS_FIELDS = ("delta", "radius_m")
-MAX_BOUNDS_BYTES = 1 << 20
 DEFAULT_DELTA = 0.05
 COVERAGE_TOLERANCE = 0.02  # the held-out coverage is expected within 1 - delta +- this
 # start seeds of the reported and tuning sets (conf/study_base.yaml's starts.seed 0, the lead
@@ -457,66 +454,8 @@ def run_calibration(cfg: CalibrateConfig, progress: bool = True,
 
 
 # ---------------------------------------------------------------------------------- bounds
-@dataclass(frozen=True)
-class Bounds:
-    """A checked bounds.json: the miscoverage level and the radius (m) of each k = 1..H."""
-
-    delta: float
-    radius_m: tuple[float, ...]
-    path: Path
-
-    @property
-    def horizon(self) -> int:
-        return len(self.radius_m)
-
-
 def bounds_record(result: Calibration) -> dict[str, Any]:
     """The bounds.json of a calibration."""
     return {"delta": result.delta, "radius_m": list(result.radius_m)}
 
 
-def _number(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def load_bounds(path: str | Path, horizon: int | None = None) -> Bounds:
-    """The bounds of ``path`` (a bounds.json, or the calibrate folder holding one), checked:
-    a JSON object with exactly ``delta`` (a number in (0, 1)) and ``radius_m`` (a non-empty
-    list of finite numbers >= 0 [m], of length ``horizon`` when given). DataFileError naming
-    the file and the field otherwise."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / BOUNDS_FILE
-    text = read_input(path, MAX_BOUNDS_BYTES, DataFileError, BOUNDS_FILE)
-    try:
-        record = json.loads(text, parse_constant=_refuse_constant)
-    except ValueError as err:  # JSONDecodeError, bad UTF-8, NaN / Infinity
-        raise DataFileError(f"{path}: not valid JSON ({err})") from None
-    if not isinstance(record, dict):
-        raise DataFileError(f"{path}: a {type(record).__name__}, expected an object with "
-                            f"fields {', '.join(BOUNDS_FIELDS)}")
-    unknown = sorted(set(record) - set(BOUNDS_FIELDS))
-    missing = [k for k in BOUNDS_FIELDS if k not in record]
-    if unknown or missing:
-        what = f"unknown fields {unknown}" if unknown else f"missing field {missing[0]}"
-        raise DataFileError(f"{path}: {what} (a bounds file holds {', '.join(BOUNDS_FIELDS)})")
-    delta = record["delta"]
-    if not _number(delta) or not 0 < delta < 1:
-        raise DataFileError(f"{path}: field delta={delta!r}: expected a miscoverage level in "
-                            "(0, 1)")
-    radius = record["radius_m"]
-    if not isinstance(radius, list) or not radius:
-        raise DataFileError(f"{path}: field radius_m={radius!r}: expected a non-empty list of "
-                            "radii [m], one per prediction step")
-    for k, r in enumerate(radius):
-        if not _number(r) or r < 0:
-            raise DataFileError(f"{path}: field radius_m[{k}]={r!r}: expected a finite radius "
-                                ">= 0 [m]")
-    if horizon is not None and len(radius) != horizon:
-        raise DataFileError(f"{path}: field radius_m has {len(radius)} radii, expected "
-                            f"{horizon} (one per step of the planner's horizon)")
-    return Bounds(float(delta), tuple(float(r) for r in radius), path)
-
-
-def _refuse_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not a JSON number")

@@ -18,6 +18,7 @@ from omegaconf import OmegaConf
 
 from stackguide.base.errors import ConfigError, require, require_name
 from stackguide.base.io import check_output_dir
+from stackguide.control.bounds import load_bounds
 from stackguide.control.model_based import BarrierSpec
 from stackguide.control.problem import LeaderSpec, LeadPolicy, SolverSpec
 from stackguide.data.config import box_side
@@ -111,6 +112,26 @@ class ModelConfig:
 
 
 @dataclass
+class BoundsConfig:
+    """A learned model's error bounds (a bounds.json, or the calibrate folder holding one): the
+    radii [m] a learned lead planner keeps around its predictions; "" for none."""
+
+    path: str = ""
+
+    def margins(self, planner: PlannerConfig, leader: LeaderSpec,
+                key: str = "bounds.path") -> np.ndarray | None:
+        """The radii (H,) [m] for the lead horizon, checked (DataFileError naming the file),
+        or None without a path; a ConfigError when the planner is not learned (the exact and
+        the no-model planners keep no error bounds)."""
+        if not self.path:
+            return None
+        require(planner.kind == "learned", key, self.path,
+                f"no bounds for planner kind {planner.kind} (only a learned model has errors "
+                "to bound)")
+        return np.asarray(load_bounds(self.path, horizon=leader.lead.horizon).radius_m)
+
+
+@dataclass
 class GuidanceConfig:
     max_steps: int = 150
     reach_radius: float = 0.5
@@ -150,6 +171,7 @@ class GuideConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     start: StartConfig = field(default_factory=StartConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
+    bounds: BoundsConfig = field(default_factory=BoundsConfig)  # used by leader=lead only
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     out: str = "runs/guide"
 
@@ -174,6 +196,7 @@ class GuideConfig:
                 raise ConfigError(f"model.path={self.model.path!r}: expected a saved model "
                                   f"folder (with model.json); train it first or choose another")
             check_model(path, self.planner, self.world)
+        self.bounds.margins(self.planner, self.leader)
 
 
 def check_model(folder: Path, planner: PlannerConfig, world: World) -> None:
