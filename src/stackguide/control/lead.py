@@ -387,8 +387,12 @@ class LeadPlanner(LeadPolicies):
             else:
                 free = world.max_free_step(nxt[:, :2], nxt[:, 2:], probe)
             xfs[:, t + 1] = x
+            # a clamped prediction keeps the margin along its whole step (its free run is
+            # exact), so its body clearance is checked only where the radius exceeds that
+            body = not model.clamp or self.margins[t] * self._scaled.max(
+                initial=0.0) > world.margin
             slack = np.minimum(slack, self.step_slack(xls[:, t], nxt, xfs[:, t], x,
-                                                      self.margins[t]))
+                                                      self.margins[t], body))
             d = field.distance(x[:, :2])
             path += d
         score = spec.path_weight * path + spec.terminal_weight * d
@@ -397,16 +401,19 @@ class LeadPlanner(LeadPolicies):
         return np.where(slack >= 0.0, score, np.inf), slack, uls, xls, xfs
 
     def step_slack(self, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
-                   xf_next: np.ndarray, radius: float) -> np.ndarray:
+                   xf_next: np.ndarray, radius: float, body: bool = True) -> np.ndarray:
         """The safety slack [m] (B,) of one step of her (xl -> xl_next) and of his prediction
         (xf -> xf_next), (B, 4) each, with his error radius ``radius`` [m]: the least of his
-        segment's body clearance less the radius (in each obstacle's scaled units) and the
-        robots' least distance less ``world.separation`` and the radius; < 0 is unsafe."""
+        segment's body clearance less the radius (in each obstacle's scaled units; skipped
+        when ``body`` is False, for a step known to keep it) and the robots' least distance
+        less ``world.separation`` and the radius; < 0 is unsafe."""
         world = self.world
-        body = world.swept_clearance(xf[:, :2], xf_next[:, :2]) - radius * self._scaled
         apart = min_distance_moving(xl[:, :2], xl_next[:, :2], xf[:, :2], xf_next[:, :2])
-        return np.minimum(body.min(axis=-1, initial=np.inf),
-                          apart - world.separation - radius)
+        slack = apart - world.separation - radius
+        if body:
+            clear = world.swept_clearance(xf[:, :2], xf_next[:, :2]) - radius * self._scaled
+            slack = np.minimum(slack, clear.min(axis=-1, initial=np.inf))
+        return slack
 
 
 class NoModelPlanner(LeadPolicies):
