@@ -281,7 +281,7 @@ stages:
   random_starts:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts workers=${study.workers}
+      python stages/study.py --config-name random_starts workers=${study.workers} starts.seed=${study.evaluation_seed}
       starts.count=${study.starts}
       spread.seeds=[${study.spread_seeds}] spread.starts=${study.spread_starts}
       models.dir=${profile.out}/models models.n=${guide.n} models.seed=${guide.seed}
@@ -330,7 +330,7 @@ stages:
   random_starts_geodesic:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts_geodesic workers=${study.workers}
+      python stages/study.py --config-name random_starts_geodesic workers=${study.workers} starts.seed=${study.evaluation_seed}
       starts.count=${study.starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} out=${profile.out}/runs/random_starts_geodesic
     deps:
@@ -356,6 +356,7 @@ stages:
       - ${profile.out}/models/koopman/n${guide.n}
     params:
       - ${profile.params}:
+          - study.evaluation_seed
           - study.starts
           - guide.n
           - guide.seed
@@ -375,7 +376,7 @@ stages:
   random_starts_lead:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts_lead workers=${study.workers}
+      python stages/study.py --config-name random_starts_lead workers=${study.workers} starts.seed=${study.evaluation_seed}
       starts.count=${study.starts} spread.seeds=[${study.spread_seeds}]
       spread.starts=${study.spread_starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} models.bounds=${profile.out}/runs/calibrate
@@ -429,13 +430,14 @@ stages:
   random_starts_lead_paper_like:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name random_starts_lead_paper_like workers=${study.workers}
+      python stages/study.py --config-name random_starts_lead_paper_like workers=${study.workers} starts.seed=${study.evaluation_seed}
       starts.count=${study.starts} models.dir=${profile.out}/models models.n=${guide.n}
       models.seed=${guide.seed} models.bounds=${profile.out}/runs/calibrate
       out=${profile.out}/runs/random_starts_lead_paper_like
     deps: *lead_study_deps
     params:
       - ${profile.params}:
+          - study.evaluation_seed
           - study.starts
           - guide.n
           - guide.seed
@@ -453,7 +455,7 @@ stages:
   no_guidance:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name no_guidance workers=${study.workers}
+      python stages/study.py --config-name no_guidance workers=${study.workers} starts.seed=${study.evaluation_seed}
       starts.count=${study.starts}
       out=${profile.out}/runs/no_guidance
     deps:
@@ -475,6 +477,7 @@ stages:
       - conf/follower
     params:
       - ${profile.params}:
+          - study.evaluation_seed
           - study.starts
     outs:
       - ${profile.out}/runs/no_guidance/summary.json:
@@ -490,7 +493,7 @@ stages:
   robustness:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name robustness workers=${study.workers}
+      python stages/study.py --config-name robustness workers=${study.workers} starts.seed=${study.evaluation_seed}
       starts.count=${study.robustness_starts}
       models.dir=${profile.out}/models models.n=${guide.n} models.seed=${guide.seed}
       out=${profile.out}/runs/robustness
@@ -517,6 +520,7 @@ stages:
       - ${profile.out}/models/koopman/n${guide.n}
     params:
       - ${profile.params}:
+          - study.evaluation_seed
           - study.robustness_starts
           - guide.n
           - guide.seed
@@ -535,7 +539,7 @@ stages:
   robustness_lead:
     wdir: ${profile.wdir}
     cmd: >-
-      python stages/study.py --config-name robustness_lead workers=${study.workers}
+      python stages/study.py --config-name robustness_lead workers=${study.workers} starts.seed=${study.evaluation_seed}
       starts.count=${study.robustness_starts} models.dir=${profile.out}/models
       models.n=${guide.n} models.seed=${guide.seed} models.bounds=${profile.out}/runs/calibrate
       out=${profile.out}/runs/robustness_lead
@@ -565,6 +569,7 @@ stages:
       - ${profile.out}/runs/calibrate/koopman
     params:
       - ${profile.params}:
+          - study.evaluation_seed
           - study.robustness_starts
           - guide.n
           - guide.seed

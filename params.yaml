@@ -34,9 +34,12 @@ study:
   spread_starts: 30         # on the first this many starts
   robustness_starts: 50     # robustness: start pairs per condition
   workers: 2                # processes a study's closed loops run on
+  evaluation_seed: 2027     # the start seed of every reported study: no decision used its starts
+  tuning_seeds: 0,1,3       # hard sets (and paper-like 0) the lead knobs and the no-model law
+                            # were chosen on (benchmarks/tune_no_model.py); reported apart
 calibrate:                  # stage calibrate (stackguide.analysis.conformal), one cell per learner
   delta: 0.05               # the radii bound each k-step position error with probability 1 - delta
-  calibration_seed: 1001    # start seeds disjoint from every reported and tuning set (0-5, 11)
+  calibration_seed: 1001    # start seeds disjoint from every reported and tuning set (0-5, 11, 2027)
   calibration_runs: 100     # closed loops (half hard, half paper-like starts) the radii come from
   coverage_seed: 1002       # and the held-out ones that check them: ~1 min a learner; the held-out
   coverage_runs: 100        # coverage's sd over runs is ~0.01-0.015 (60 + 60: ~0.02; 200 + 200:

@@ -29,6 +29,8 @@ study:
   spread_seeds: 1           # random_starts: the learned planners also with these model seeds,
   spread_starts: 2          # on the first this many starts
   robustness_starts: 2      # robustness: start pairs per condition
+  evaluation_seed: 2027     # as the full study's
+  tuning_seeds: 0,1,3
   workers: 1                # the closed loops in the stage's process
 calibrate:
   delta: 0.05

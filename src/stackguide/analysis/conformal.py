@@ -9,7 +9,7 @@ error is the Euclidean distance of the predicted position at t+k from the true o
 
 **The data.** Closed-loop runs of the lead planner with that same model on the true follower
 (``control.guidance.guide``), from start pairs of two seeds disjoint from every reported and
-tuning start set (those use seeds 0-5 and 11: :data:`REPORTED_START_SEEDS`): the calibration set
+tuning start set (those use seeds 0-5, 11 and 2027: :data:`REPORTED_START_SEEDS`): the calibration set
 and the coverage set. Each set alternates the two start kinds of ``analysis.sampling``: run i
 is pair i of the ``hard`` draw for even i and pair i of the ``paper_like`` draw for odd i (the
 two draws of one seed put the follower at the same positions, so interleaving keeps every
@@ -79,7 +79,7 @@ COVERAGE_TOLERANCE = 0.02  # the held-out coverage is expected within 1 - delta 
 # start seeds of the reported and tuning sets (conf/study_base.yaml's starts.seed 0, the lead
 # planner's tuning and validation sets hard s0-s5 and paper s0-s1, docs/results.md, and 11):
 # a calibration or coverage set drawn from one of them would not be held out
-REPORTED_START_SEEDS = frozenset({0, 1, 2, 3, 4, 5, 11})
+REPORTED_START_SEEDS = frozenset({0, 1, 2, 3, 4, 5, 11, 2027})  # 2027: the evaluation seed
 SET_KINDS = ("hard", "paper_like")  # run i of a set is of kind SET_KINDS[i % 2]
 
 
