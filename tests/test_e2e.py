@@ -90,12 +90,14 @@ def recount_continuous_safety(folder: Path, results: pd.DataFrame) -> None:
         pl = xl[:-1][both] + t * (xl[1:][both] - xl[:-1][both])  # (201, K', 2)
         pf = xf[:-1][both] + t * (xf[1:][both] - xf[:-1][both])
         apart = min(np.hypot(*(pl - pf).T).min(initial=np.inf), np.hypot(*(xl[0] - xf[0])))
-        assert row.min_separation <= apart + 1e-9
-        assert row.min_separation >= apart - 0.006 - 1e-9, (folder.name, i)
+        written = 1e-5 * abs(apart) + 1e-9  # results.csv holds 6 significant digits
+        assert row.min_separation <= apart + written, (folder.name, i)
+        assert row.min_separation >= apart - 0.006 - written, (folder.name, i)
         if len(world.obstacles) and both.any():
             body = (world.clearance(pf) + world.margin).min()
-            assert row.min_swept_clearance_follower <= body + 1e-9, (folder.name, i)
-            assert row.min_swept_clearance_follower >= body - 0.006 - 1e-9
+            written = 1e-5 * abs(body) + 1e-9
+            assert row.min_swept_clearance_follower <= body + written, (folder.name, i)
+            assert row.min_swept_clearance_follower >= body - 0.006 - written
 
 
 def test_the_report_numbers_are_the_stage_outputs(quick):

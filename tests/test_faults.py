@@ -229,8 +229,9 @@ def test_a_sigkilled_training_sweep_leaves_no_output_and_the_rerun_cleans_up(
 
 
 # ---------------------------------------------------------------- guide
-def guide_args(out, steps=100_000):
-    # the model-based planner needs no model; a tiny reach radius keeps the loop going
+def guide_args(out, steps=10_000):
+    # the model-based planner needs no model; a tiny reach radius and the most steps allowed
+    # keep the loop going
     return ["planner=model_based", "start=C", "planner.solver.jit=false",
             f"guidance.max_steps={steps}", "guidance.reach_radius=1e-9", f"out={out}"]
 
