@@ -1,6 +1,7 @@
 """How a test launches a stage by name: stages/<name>.py, or the study stage with the study's
 config (stages/study.py --config-name <name>) for the study configs in conf/."""
 
+import subprocess
 import sys
 from pathlib import Path
 
@@ -24,3 +25,9 @@ def stage_argv(name: str) -> list[str]:
     if name in STUDIES:
         return [sys.executable, str(ROOT / "stages" / "study.py"), "--config-name", name]
     return [sys.executable, str(ROOT / "stages" / f"{name}.py")]
+
+
+def run_stage(name: str, *overrides: str, cwd) -> subprocess.CompletedProcess[str]:
+    """Run stage ``name`` with ``overrides`` in ``cwd``, its output captured as text."""
+    return subprocess.run([*stage_argv(name), *overrides], capture_output=True, text=True,
+                          cwd=cwd)

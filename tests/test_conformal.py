@@ -4,8 +4,6 @@ writes bounds a planner can load, and bad input stops it with one line."""
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import mlflow
@@ -15,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from planning_helpers import FIT_DATA, NonlinearView, dmd_model
 
+import stages
 from stackguide.analysis import conformal
 from stackguide.analysis.conformal import (
     CalibrateConfig,
@@ -220,8 +219,7 @@ def test_bounds_load_from_the_file_or_its_folder(tmp_path):
 
 # ------------------------------------------------------------------------- the stage
 def run_stage(*overrides, cwd):
-    return subprocess.run([sys.executable, str(ROOT / "stages" / "calibrate.py"), *overrides],
-                          capture_output=True, text=True, cwd=cwd)
+    return stages.run_stage("calibrate", *overrides, cwd=cwd)
 
 
 @pytest.fixture()

@@ -2,8 +2,6 @@
 MLflow run, which point at each other."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import mlflow
@@ -11,12 +9,13 @@ import numpy as np
 import pytest
 from planning_helpers import FIT_DATA, dmd_model
 
+from stages import run_stage
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def run_guide(*overrides, cwd):
-    return subprocess.run([sys.executable, str(ROOT / "stages" / "guide.py"), *overrides],
-                          capture_output=True, text=True, cwd=cwd)
+    return run_stage("guide", *overrides, cwd=cwd)
 
 
 @pytest.fixture()

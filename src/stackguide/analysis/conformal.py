@@ -9,11 +9,11 @@ error is the Euclidean distance of the predicted position at t+k from the true o
 
 **The data.** Closed-loop runs of the lead planner with that same model on the true follower
 (``control.guidance.guide``), from start pairs of two seeds disjoint from every reported and
-tuning start set (those use seeds 0-5, 11 and 2027: :data:`REPORTED_START_SEEDS`): the calibration set
-and the coverage set. Each set alternates the two start kinds of ``analysis.sampling``: run i
-is pair i of the ``hard`` draw for even i and pair i of the ``paper_like`` draw for odd i (the
-two draws of one seed put the follower at the same positions, so interleaving keeps every
-follower position distinct).
+tuning start set (those use seeds 0-5, 11 and 2027: :data:`REPORTED_START_SEEDS`): the
+calibration set and the coverage set. Each set alternates the two start kinds of
+``analysis.sampling``: run i is pair i of the ``hard`` draw for even i and pair i of the
+``paper_like`` draw for odd i (the two draws of one seed put the follower at the same
+positions, so interleaving keeps every follower position distinct).
 
 **Split conformal.** The score of a window is its k-step error; the radius r_k is the
 ceil((n+1)(1-delta))-th smallest of the n calibration scores (:func:`conformal_radius`; infinite
