@@ -293,6 +293,10 @@ class LeadPlanner(LeadPolicies):
         # r / min(scale), times sqrt(2) for the l1 norm
         self._scaled = np.array([(np.sqrt(2.0) if ob.norm == "l1" else 1.0) / min(ob.scale)
                                  for ob in world.obstacles])
+        # a clamped prediction keeps the margin along its whole step (its free run is exact),
+        # so its body clearance is checked only at the steps whose radius exceeds that margin
+        self._check_body = (not rollout.clamp) | (
+            radius * self._scaled.max(initial=0.0) > world.margin)
         g, o = np.meshgrid(np.asarray(spec.gaps, float), np.asarray(spec.offsets, float),
                            indexing="ij")
         self.family = np.column_stack([g.ravel(), o.ravel()])  # (C, 2) = [gap m, offset rad]
@@ -387,12 +391,8 @@ class LeadPlanner(LeadPolicies):
             else:
                 free = world.max_free_step(nxt[:, :2], nxt[:, 2:], probe)
             xfs[:, t + 1] = x
-            # a clamped prediction keeps the margin along its whole step (its free run is
-            # exact), so its body clearance is checked only where the radius exceeds that
-            body = not model.clamp or self.margins[t] * self._scaled.max(
-                initial=0.0) > world.margin
             slack = np.minimum(slack, self.step_slack(xls[:, t], nxt, xfs[:, t], x,
-                                                      self.margins[t], body))
+                                                      self.margins[t], self._check_body[t]))
             d = field.distance(x[:, :2])
             path += d
         score = spec.path_weight * path + spec.terminal_weight * d
