@@ -5,10 +5,12 @@
 For the exact follower (model_based) and a DMD model fit by the project's learner on small
 data, ``plan()`` is timed on the same random valid states (leader 0.3-2 m from the follower)
 with the safety check (the planner as shipped: swept body clearance and separation of every
-candidate's every rollout step, the braking buffer) and without it (the same planner with
-``step_slack`` returning +inf and no buffer: the arithmetic the check adds, and nothing
-else). The two are interleaved state by state, so load hits both alike. Prints the median and
-p95 per call and the ratio with / without. Target: the median ratio <= 1.5.
+candidate's every rollout step, the first step judged along his heading with a 0.2 m error
+radius, the corner jumps of cut steps, the braking buffer) and without it (the same planner
+with ``step_slack``, ``first_step_slack`` and ``jump_slack`` returning +inf and no buffer:
+the arithmetic the check adds, and nothing else). The two are interleaved state by state, so
+load hits both alike. Prints the median and p95 per call and the ratio with / without.
+Target: the median ratio <= 1.5.
 """
 
 from __future__ import annotations
@@ -44,8 +46,11 @@ def states(world: World, count: int, seed: int) -> list[tuple[np.ndarray, np.nda
 
 
 def unchecked(planner):
-    """The same planner without the safety check: every step's slack +inf, no buffer."""
+    """The same planner without the safety check: every step's slack +inf (the first step's
+    and a cut step's too), no buffer."""
     planner.step_slack = lambda xl, xl_next, xf, xf_next, radius, body: np.full(len(xl), np.inf)
+    planner.first_step_slack = lambda xl, xl_next, xf, pf, radius: np.full(len(xl), np.inf)
+    planner.jump_slack = lambda p, d, stretch, wanted: np.full(len(p), np.inf)
     planner.spec = dataclasses.replace(planner.spec, brake_buffer=0.0)
     return planner
 

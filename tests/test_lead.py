@@ -91,12 +91,13 @@ def test_clamp_keeps_every_predicted_follower_position_valid(seed, angle, speed)
     model = Drift(speed * np.array([np.cos(angle), np.sin(angle)]))
     planner = make_lead_planner(W, LeadSpec(clamp=True), None, model)
     xl, xf = valid_state(rng), valid_state(rng)
-    _, _, _, xls, xfs = planner.evaluate(xl, xf, planner.family)
+    rolled = planner.evaluate(xl, xf, planner.family)
+    xls, xfs = rolled.xl, rolled.xf
     assert W.is_valid(xfs[..., :2]).all()
     assert W.is_valid(xls[..., :2]).all()  # and she, capped by her free run, never collides
     # without the clamp the same model walks him into obstacles or out of the box somewhere
     free = make_lead_planner(W, LeadSpec(clamp=False), None, model)
-    unclamped = free.evaluate(xl, xf, free.family)[4]
+    unclamped = free.evaluate(xl, xf, free.family).xf
     moved = np.hypot(*(unclamped[:, -1, :2] - xf[:2]).T)
     np.testing.assert_allclose(moved, planner.horizon * speed, rtol=1e-9)
 
@@ -119,7 +120,8 @@ def test_sliding_leader_stays_valid_near_obstacles(seed):
     xf = heading_state(*(xl[:2] + rng.uniform(-1.5, 1.5, 2)), 0.0)
     if not W.is_valid(xf[:2]):
         xf = valid_state(rng)
-    _, _, ul, xls, _ = planner.evaluate(xl, xf, planner.family)
+    rolled = planner.evaluate(xl, xf, planner.family)
+    ul, xls = rolled.ul, rolled.xl
     assert W.is_valid(xls[..., :2]).all()
     assert (np.abs(ul[..., 1]) <= W.w_max).all() and (ul[..., 0] >= 0).all()
     assert (ul[..., 0] <= W.v_max).all()
@@ -161,7 +163,7 @@ def test_refinement_is_reproducible_and_never_worse():
     assert a.iterations == len(base.family) + 2 * 20
     np.testing.assert_array_equal(a.ul, c.ul)  # reset restarts the random stream
     del b
-    score = base.evaluate(xl, xf, base.family)[0].min()
+    score = base.evaluate(xl, xf, base.family).score.min()
     field = base.field
     predicted = field.distance(a.xf[1:, :2])
     refined_score = 0.05 * predicted.sum() + predicted[-1]

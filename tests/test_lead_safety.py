@@ -1,7 +1,8 @@
 """The lead planner keeps everyone safe in continuous time: the exact planner's executed step is
-safe whenever it says so (its prediction is the truth), a learned planner keeps its error
-radius around the predicted follower and never asks the exact best response, and with no safe
-candidate it applies the least unsafe one and says so."""
+safe whenever it says so (its prediction is the truth); a learned planner's step is safe for
+every follower its error bound allows (he moves along his heading, taking the valid run nearest
+the one he wants), including a corner he may cut; it never asks the exact best response; and
+with no safe candidate it applies the least unsafe one and says so."""
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ from stackguide.control.guidance import TrueFollower, guide, step_hit, summarize
 from stackguide.control.lead import UNSAFE, make_lead_planner
 from stackguide.control.planners import LeaderSpec, LeadSpec
 from stackguide.sim.follower import FollowerCost
-from stackguide.sim.world import World, heading_state, min_distance_moving
+from stackguide.sim.world import World, heading_state
 
 W = World()
 
@@ -63,27 +64,82 @@ def test_a_closed_loop_of_the_exact_planner_never_cuts_a_corner_or_touches_him()
         assert s["min_clearance_leader"] >= spec.brake_buffer - 1e-9 or run.steps == 0
 
 
-def test_the_learned_planner_keeps_its_error_radius_and_only_as_far_as_asked():
-    """With radius r on step 1 the chosen plan's predicted first step keeps r more than the
-    bodies and the separation; the radii past margin_steps are not used."""
-    model = dmd_model()
-    rng = np.random.default_rng(11)
-    radii = np.linspace(0.3, 1.2, 10)
-    planner = make_lead_planner(W, LeadSpec(margin_steps=1), None, model, radii)
-    np.testing.assert_array_equal(planner.margins, [0.3] + [0.0] * 9)
-    checked = 0
-    for _ in range(40):
+REACH = W.v_max * W.dt
+RAY = np.linspace(0.0, REACH, 4001)  # his possible runs along his heading [m]
+
+
+def taken_run(p: np.ndarray, d: np.ndarray, wanted: float) -> float:
+    """Brute force: the valid run along p + s d (s on the grid RAY) nearest ``wanted``."""
+    valid = RAY[W.is_valid(p + RAY[:, None] * d)]
+    return float(valid[np.argmin(np.abs(valid - wanted))])
+
+
+def test_the_follower_takes_the_valid_run_nearest_the_one_he_wants():
+    """The planner's reading of the bound rests on this: the paper's follower's speed is the
+    valid one nearest his unconstrained best speed (his cost is a quadratic in v along his
+    heading). Brute force over his cost on a grid of speeds, validity ignored, then the
+    nearest valid grid speed, against the exact best response."""
+    cost, rng, checked = FollowerCost(), np.random.default_rng(5), 0
+    speeds = RAY / W.dt
+    while checked < 60:
         xl, xf = valid_pair(rng)
-        plan = planner.plan(xl, xf)
-        if plan.status != "ok":
+        xl_next = W.step(xl, np.array([rng.uniform(0, W.v_max), rng.uniform(-2, 2)]))
+        u, ok = TrueFollower(cost, W).respond(xf, xl_next)
+        if not ok:
             continue
-        xl_pred, xf_pred = plan.predict()
-        body = W.swept_clearance(xf_pred[0, :2], xf_pred[1, :2]) - 0.3 * planner._scaled
-        apart = min_distance_moving(xl_pred[0, :2], xl_pred[1, :2], xf_pred[0, :2],
-                                    xf_pred[1, :2])
-        assert body.min() >= 0 and apart >= W.separation + 0.3
+        grid = np.column_stack([speeds, np.full_like(speeds, u[1])])
+        j = cost.evaluate(W, np.repeat(xf[None], len(grid), 0),
+                          np.repeat(xl_next[None], len(grid), 0), grid)
+        wanted = RAY[np.argmin(j)]
+        assert u[0] * W.dt == pytest.approx(taken_run(xf[:2], xf[2:], wanted),
+                                            abs=3 * RAY[1])
         checked += 1
-    assert checked >= 20
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1))
+def test_a_learned_plan_called_safe_is_safe_for_every_follower_its_bound_allows(seed):
+    """A plan the learned planner calls safe ("ok") keeps both robots out of the bodies and
+    apart along the applied step for EVERY follower the 1-step bound r allows: wanting any
+    run within r of the model's own predicted run, and taking the valid run nearest it
+    (brute force along his heading), judged by the world's own step check."""
+    rng = np.random.default_rng(seed)
+    xl, xf = valid_pair(rng)
+    model, r = dmd_model(), 0.25
+    plan = make_lead_planner(W, LeadSpec(), None, model, np.full(10, r)).plan(xl, xf)
+    if plan.status != "ok":
+        return
+    xl_next = W.step(xl, plan.ul[0])
+    pred = model.rollout(xf[None], xl[None, None], plan.ul[None, :1])[0, 0]
+    p, d = xf[:2], xf[2:]
+    run = float((pred[:2] - p) @ d)
+    for wanted in np.linspace(run - r, run + r, 41):
+        s = taken_run(p, d, float(np.clip(wanted, 0.0, REACH)))
+        xf_next = heading_state(*(p + s * d), 0.0)
+        assert step_hit(W, xl, xl_next, xf, xf_next) is None, (wanted, s)
+
+
+def test_a_corner_he_may_cut_is_a_danger_exactly_when_he_wants_past_half_way():
+    """On the margin line above the diamond's left edge, heading east: the ray crosses the top
+    corner's margin band and the body, with a valid landing 0.38 m on, within his 0.4 m reach.
+    Brute force (the nearest valid run, and whether the segment to it enters a body) against
+    ``jump_slack``'s sign, for runs he may want from 0 to his reach."""
+    planner = make_lead_planner(W, LeadSpec(), None, dmd_model(), np.full(10, 0.2))
+    p, d = np.array([5.787, 8.887]), np.array([np.cos(0.14), np.sin(0.14)])
+    stretch, landing = planner.ray_landing(p[None], d[None])
+    assert stretch[0] < 0.05 and 0.2 < landing[0] < REACH
+    wanted = np.linspace(0.0, REACH, 81)
+    slack = planner.jump_slack(np.repeat(p[None], 81, 0), np.repeat(d[None], 81, 0),
+                               np.full(81, stretch[0]), wanted)
+    danger = [W.min_swept_clearance(p, p + taken_run(p, d, w) * d) < 0 for w in wanted]
+    half = (stretch[0] + landing[0]) / 2
+    away = np.abs(wanted - half) > 2 * RAY[1]  # the grid cannot settle the half-way run itself
+    np.testing.assert_array_equal((slack < 0)[away], np.asarray(danger)[away])
+    assert any(danger) and not all(danger)
+    # a thick obstacle straight ahead has no landing within reach: he stops, no danger
+    q = np.array([6.0, 6.85])  # below the diamond's bottom corner, heading up into it
+    assert np.isinf(planner.jump_slack(q[None], np.array([[0.0, 1.0]]), np.zeros(1),
+                                       np.full(1, REACH))).all()
 
 
 def test_a_learned_lead_planner_never_asks_the_exact_follower(monkeypatch):
@@ -100,9 +156,11 @@ def test_a_learned_lead_planner_never_asks_the_exact_follower(monkeypatch):
 
 
 def test_with_no_safe_candidate_the_least_unsafe_is_applied_and_counted():
-    """A radius no candidate can keep (10 m): every step is the least unsafe candidate, the
-    plan says so, the run counts it, and it is not a failed solve."""
-    planner = make_lead_planner(W, LeadSpec(), None, dmd_model(), np.full(10, 10.0))
+    """A radius no candidate can keep (10 m, on the rollout's steps 2 and 3): every step is
+    the least unsafe candidate, the plan says so, the run counts it, and it is not a failed
+    solve."""
+    planner = make_lead_planner(W, LeadSpec(margin_steps=3), None, dmd_model(),
+                                np.full(10, 10.0))
     run = guide(planner, W, heading_state(6.2, 1.0, 2.0), heading_state(6.2, 0.3, 2.0),
                 max_steps=5)
     s = summarize(run, W, LeaderSpec())

@@ -118,7 +118,7 @@ def test_it_is_one_fixed_candidate_of_the_lead_planners_family(gap, offset):
     assert (gap, offset) in {tuple(c) for c in search.family}
     run = guide(baseline, W, *START_C, max_steps=25)
     for k in range(len(run.ul)):
-        _, _, ul, _, _ = search.evaluate(run.xl[k], run.xf[k], np.array([[gap, offset]]))
+        ul = search.evaluate(run.xl[k], run.xf[k], np.array([[gap, offset]])).ul
         np.testing.assert_array_equal(run.ul[k], ul[0, 0])
     # and from leaders near the obstacles and walls, facing anywhere: there the cap binds
     rng = np.random.default_rng(7)
@@ -128,7 +128,7 @@ def test_it_is_one_fixed_candidate_of_the_lead_planners_family(gap, offset):
         while xf is None or not W.is_valid(xf[:2]):
             xf = heading_state(*(xl[:2] + rng.uniform(-2, 2, 2)), rng.uniform(-np.pi, np.pi))
         u = baseline.plan(xl, xf).ul[0]
-        _, _, ul, _, _ = search.evaluate(xl, xf, np.array([[gap, offset]]))
+        ul = search.evaluate(xl, xf, np.array([[gap, offset]])).ul
         np.testing.assert_array_equal(u, ul[0, 0])
         raw = baseline.policy(xl[None], xf[None], baseline.field.steps(np.array([gap])),
                               np.cos([offset]), np.sin([offset]))[0]

@@ -8,7 +8,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stackguide.sim.backend import NUMPY
-from stackguide.sim.world import NORMS, Obstacle, World, min_distance_moving, obstacle_clearance
+from stackguide.sim.world import (
+    NORMS,
+    Obstacle,
+    World,
+    min_distance_moving,
+    min_distance_moving_run,
+    obstacle_clearance,
+)
 
 T = np.linspace(0.0, 1.0, 4001)
 coords = st.floats(-3.0, 3.0)
@@ -67,6 +74,26 @@ def test_the_moving_distance_is_the_minimum_over_the_step(a0, a1, b0, b1):
     exact = float(min_distance_moving(a0, a1, b0, b1))
     speed = np.hypot(*((a1 - a0) - (b1 - b0)))
     assert brute - speed * (T[1] - T[0]) - 1e-12 <= exact <= brute + 1e-12
+
+
+@settings(max_examples=200, deadline=None)
+@given(a0=points, a1=points, p=points, angle=st.floats(-np.pi, np.pi),
+       runs=st.tuples(st.floats(0.0, 3.0), st.floats(0.0, 3.0)))
+def test_the_distance_to_a_run_of_unknown_length_is_the_least_over_every_length(a0, a1, p,
+                                                                                 angle, runs):
+    """Brute force over 201 run lengths in [lo, hi], each by the exact moving distance: the
+    triangle's distance is their minimum (to the grid's resolution), and with lo = hi it is the
+    moving distance itself."""
+    a0, a1, p = map(np.asarray, (a0, a1, p))
+    d = np.array([np.cos(angle), np.sin(angle)])
+    lo, hi = sorted(runs)
+    lengths = np.linspace(lo, hi, 201)
+    every = min_distance_moving(a0, a1, p, p + lengths[:, None] * d)
+    exact = float(min_distance_moving_run(a0, a1, p, d, lo, hi))
+    # between two grid lengths the point at any instant moves at most (hi - lo) / 200
+    assert every.min() - (hi - lo) / 200 - 1e-9 <= exact <= every.min() + 1e-9
+    fixed = float(min_distance_moving_run(a0, a1, p, d, lo, lo))
+    assert fixed == pytest.approx(float(min_distance_moving(a0, a1, p, p + lo * d)), abs=1e-12)
 
 
 def test_both_are_batched_over_leading_axes(world):

@@ -31,9 +31,20 @@ The paper's leader problem pulls the *leader* toward the destination and never a
   within r_t of an obstacle's body, or within ``world.separation`` + r_t of her step (both
   moving linearly in time); r_t is the model's error radius at step t (``margins``, from its
   conformal bounds) for t <= ``margin_steps``, and 0 beyond (the prediction itself must keep
-  clear). The exact follower has r = 0 at every step. Unsafe candidates score +inf; when
-  every candidate is unsafe, the one whose worst step is least unsafe is applied and the
-  plan's status says ``unsafe`` (counted per run: ``unsafe_steps``).
+  clear). The exact follower has r = 0 at every step.
+  - The first step is judged on what is known of it rather than on a ball
+    (``first_step_slack``): he moves along his observed heading (Euler), his run within r_1 of
+    the predicted run and at most v_max dt, and he keeps the margin at his samples. A ball of
+    r_1 ~ 0.2 m around a follower who keeps only the 0.1 m margin would call every plan near
+    an obstacle unsafe.
+  - A cut (clamped) step he may yet take across the gap: where the ray crosses a body and a
+    valid landing lies within his reach, he lands there once he wants more than half way to
+    it (he takes the valid run nearest the one he wants); ``jump_slack``.
+  - Unsafe candidates score +inf. When every candidate is unsafe, the family is rolled out
+    again with her first step braked (speed 0; her policy's turn, or a full turn either way);
+    if still none is safe, the candidate with the safest first step (the one applied; then
+    the safest rollout) is applied and the plan's status says ``unsafe`` (counted per run:
+    ``unsafe_steps``).
 * **The last plan** (``keep_previous``): the previous step's best controls, shifted by one step,
   compete as one more candidate (as in predictive sampling), and another candidate replaces it
   only when its score is lower by ``switch_margin`` (m), so the leader does not flip between
@@ -57,6 +68,7 @@ from __future__ import annotations
 
 import functools
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -64,7 +76,7 @@ from stackguide.control.ocp import Plan
 from stackguide.control.problem import LeadPolicy, LeadSpec
 from stackguide.models.base import FollowerModel
 from stackguide.sim.follower import FollowerCost, best_response
-from stackguide.sim.world import World, min_distance_moving
+from stackguide.sim.world import World, min_distance_moving, min_distance_moving_run
 
 _EPS = 1e-12
 UNSAFE = "unsafe"  # the status of a plan applied although no candidate was safe
@@ -269,6 +281,21 @@ class LeadPolicies:
         return np.column_stack([v, w])
 
 
+class Rollouts(NamedTuple):
+    """C candidates rolled out for H steps (``LeadPlanner.evaluate``)."""
+
+    score: np.ndarray  # (C,): +inf where unsafe or invalid
+    slack: np.ndarray  # (C,) m: the worst step's safety slack, < 0 unsafe, -inf her state invalid
+    first: np.ndarray  # (C,) m: the first step's slack
+    ul: np.ndarray  # (C, H, 2): her controls
+    xl: np.ndarray  # (C, H+1, 4): her states
+    xf: np.ndarray  # (C, H+1, 4): his predicted states
+
+    def extend(self, other: Rollouts) -> Rollouts:
+        """These candidates, then ``other``'s."""
+        return Rollouts(*(np.concatenate(pair) for pair in zip(self, other, strict=True)))
+
+
 class LeadPlanner(LeadPolicies):
     """Receding-horizon search over lead policies; ``plan(xl, xf) -> Plan`` like the others.
 
@@ -326,20 +353,31 @@ class LeadPlanner(LeadPolicies):
             fixed[-1, :-1] = prev_ul[1:]
         result = self.evaluate(xl, xf, params, fixed)
         for _ in range(spec.refine_iterations):
-            elite = params[np.argsort(result[0])[:spec.refine_elite]]
+            elite = params[np.argsort(result.score)[:spec.refine_elite]]
             spread = elite.std(axis=0) + _REFINE_MIN_STD
             samples = elite.mean(axis=0) + spread * self.rng.standard_normal(
                 (spec.refine_samples, 2))
             samples[:, 0] = np.clip(samples[:, 0], self.field.walk_step, _MAX_REFINED_GAP)
             trial = self.evaluate(xl, xf, samples)
             params = np.concatenate([params, samples])
-            result = tuple(np.concatenate(pair) for pair in zip(result, trial, strict=True))
-        score, slack, ul, xls, xfs = result
+            result = result.extend(trial)
+        score = result.score.copy()
         if fixed is not None:  # the last plan is kept unless another is better by the margin
-            score = score.copy()
             score[len(self.family)] -= spec.switch_margin
+        if not np.isfinite(score).any():  # no safe plan: the family with her first step braked
+            turns = (np.nan, self.world.w_max, -self.world.w_max)  # its own turn, or a full one
+            braked = np.full((len(turns), len(self.family), spec.horizon, 2), np.nan)
+            braked[:, :, 0, 0] = 0.0
+            braked[:, :, 0, 1] = np.asarray(turns)[:, None]
+            family = np.tile(self.family, (len(turns), 1))
+            trial = self.evaluate(xl, xf, family, braked.reshape(len(family), spec.horizon, 2))
+            params = np.concatenate([params, family])
+            result = result.extend(trial)
+            score = np.concatenate([score, trial.score])
+        slack, first, ul, xls, xfs = result.slack, result.first, result.ul, result.xl, result.xf
         safe = np.isfinite(score).any()
-        k = int(np.argmin(score)) if safe else int(np.argmax(slack))
+        # with none safe: the safest first step (the one applied), then the safest rollout
+        k = int(np.argmin(score)) if safe else int(np.lexsort((slack, np.minimum(first, 0.0)))[-1])
         ok = safe or bool(np.isfinite(slack[k]))
         self._previous = (params[k], ul[k]) if safe else None
         seconds = time.perf_counter() - start
@@ -348,13 +386,10 @@ class LeadPlanner(LeadPolicies):
         return Plan(ul[k], ok, status, len(params), seconds, predict=lambda: (xl_pred, xf_pred))
 
     def evaluate(self, xl: np.ndarray, xf: np.ndarray, params: np.ndarray,
-                 fixed: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                            np.ndarray, np.ndarray]:
+                 fixed: np.ndarray | None = None) -> Rollouts:
         """Roll out candidates params (C, 2) = [gap m, offset rad] for H steps from the states
         xl, xf (4,); where ``fixed`` (C, H, 2) is not NaN, its controls replace the policy's
-        (the speed still capped by her free run). Returns (score (C,), +inf where unsafe or
-        invalid; slack (C,), the worst step's safety slack [m], < 0 where unsafe, -inf where
-        her state is invalid; ul (C, H, 2), xl (C, H+1, 4), xf (C, H+1, 4))."""
+        (the speed still capped by her free run)."""
         spec, world, field, model = self.spec, self.world, self.field, self.rollout
         c, h = len(params), spec.horizon
         xls, xfs, uls = np.empty((c, h + 1, 4)), np.empty((c, h + 1, 4)), np.empty((c, h, 2))
@@ -365,7 +400,7 @@ class LeadPlanner(LeadPolicies):
         reach = world.v_max * world.dt
         probe = reach + spec.brake_buffer  # her free run is looked up this far
         free = world.max_free_step(xls[:, 0, :2], xls[:, 0, 2:], probe)
-        path, slack = np.zeros(c), np.full(c, np.inf)
+        path, slack, first_slack = np.zeros(c), np.full(c, np.inf), np.full(c, np.inf)
         for t in range(h):
             u = self.policy(xls[:, t], xfs[:, t], steps, cos_o, sin_o)
             if fixed is not None:
@@ -375,6 +410,7 @@ class LeadPlanner(LeadPolicies):
             uls[:, t] = u
             xls[:, t + 1] = nxt = world.step(xls[:, t], u)
             state, x = model.step(state, xls[:, t], u, nxt)
+            first = x[:, :2].copy() if t == 0 else None  # the bounded prediction: unclamped
             if model.clamp:  # one exact ray query for his cut and her next free run
                 prev = xfs[:, t, :2]
                 move = x[:, :2] - prev
@@ -387,18 +423,90 @@ class LeadPlanner(LeadPolicies):
                 if cut.any():
                     x[cut, :2] = prev[cut] + run[:c][cut, None] * direction[cut]
                     state = model.replace(state, cut, x)
+                    # a cut step he may yet take across the gap, into a body on the way
+                    wanted = length[cut] + self.margins[t]
+                    slack[cut] = np.minimum(slack[cut], self.jump_slack(
+                        prev[cut], direction[cut], run[:c][cut], wanted))
                 free = np.minimum(run[c:], probe)
             else:
                 free = world.max_free_step(nxt[:, :2], nxt[:, 2:], probe)
             xfs[:, t + 1] = x
-            slack = np.minimum(slack, self.step_slack(xls[:, t], nxt, xfs[:, t], x,
-                                                      self.margins[t], self._check_body[t]))
+            if t == 0 and self.margins[0] > 0:
+                step = self.first_step_slack(xls[:, 0], nxt, xf, first, self.margins[0])
+            else:
+                step = self.step_slack(xls[:, t], nxt, xfs[:, t], x, self.margins[t],
+                                       self._check_body[t])
+            if t == 0:
+                first_slack = step
+            slack = np.minimum(slack, step)
             d = field.distance(x[:, :2])
             path += d
         score = spec.path_weight * path + spec.terminal_weight * d
         valid = world.is_valid(xls[:, 1:, :2].reshape(-1, 2)).reshape(c, h).all(axis=1)
         slack = np.where(valid, slack, -np.inf)
-        return np.where(slack >= 0.0, score, np.inf), slack, uls, xls, xfs
+        return Rollouts(np.where(slack >= 0.0, score, np.inf), slack, first_slack, uls, xls, xfs)
+
+    def first_step_slack(self, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
+                         pf_next: np.ndarray, radius: float) -> np.ndarray:
+        """The safety slack [m] (B,) of the first step, judged on what is known of it, from
+        her step xl -> xl_next, his observed state xf (4,), his predicted position pf_next
+        (B, 2) (the model's own, unclamped: the one its bound is calibrated on) and the
+        model's 1-step error radius [m].
+
+        He moves first along his observed heading d (Euler), so his true step is p -> p + s d
+        with s in [0, v_max dt] and p + s d valid (he keeps the margin at his samples); where
+        the bound holds, the run he wants is within ``radius`` of the prediction's run
+        (p^_1 - p) . d. He takes the valid run nearest the one he wants (his speed's cost is a
+        quadratic along the ray): within his first free stretch of the ray, or across a gap
+        once he wants more than half way to its far side (``jump_slack``). Slack: the least of
+        the jump's and the robots' least distance over every run he may take, less
+        ``world.separation``."""
+        world = self.world
+        p, d = xf[:2], xf[2:]
+        run = (pf_next - p) @ d
+        reach = world.v_max * world.dt
+        lo, hi = np.clip(run - radius, 0.0, reach), np.clip(run + radius, 0.0, reach)
+        stretch, landing = (float(v[0]) for v in self.ray_landing(p[None], d[None]))
+        taken_hi = np.where(hi > (stretch + landing) / 2.0, np.maximum(hi, landing),
+                            np.minimum(hi, stretch))
+        slack = min_distance_moving_run(xl[:, :2], xl_next[:, :2], p, d,
+                                        np.minimum(lo, stretch), taken_hi) - world.separation
+        jump = self.jump_slack(np.broadcast_to(p, (len(hi), 2)), np.broadcast_to(d, (len(hi), 2)),
+                               np.full(len(hi), stretch), hi)
+        return np.minimum(slack, jump)
+
+    def ray_landing(self, p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Along the rays p + s d ((B, 2) each, d unit): his first free stretch (the run s
+        up to the first invalid point or the box) and the first valid run past it (inf when
+        none), (B,) each [m]."""
+        _, box_hi, enter, leave = self.world.ray_free_intervals(p, d)
+        crossed = (enter < leave) & (leave > 0.0)
+        stretch = np.minimum(box_hi, np.where(crossed, np.maximum(enter, 0.0), np.inf)
+                             .min(axis=-1, initial=np.inf))
+        landing = np.where(crossed & (leave > stretch[:, None]), leave, np.inf).min(
+            axis=-1, initial=np.inf)
+        return stretch, landing
+
+    def jump_slack(self, p: np.ndarray, d: np.ndarray, stretch: np.ndarray,
+                   wanted: np.ndarray) -> np.ndarray:
+        """The slack [m] (B,) of his step along p + s d ((B, 2) each, d unit) when his free
+        stretch there is ``stretch`` and he may want a run up to ``wanted`` ((B,) each): where
+        a valid landing lies across a gap within his reach v_max dt and the segment to it
+        enters an obstacle's body, the half-way run to the landing (past which the nearest
+        valid run is the landing) less ``wanted``; +inf where no such landing exists."""
+        world = self.world
+        out = np.full(len(p), np.inf)
+        rows = np.flatnonzero(wanted > stretch)
+        if rows.size == 0:
+            return out
+        _, landing = self.ray_landing(p[rows], d[rows])
+        near = landing <= world.v_max * world.dt
+        rows, landing = rows[near], landing[near]
+        ends = p[rows] + landing[:, None] * d[rows]
+        hurts = world.min_swept_clearance(p[rows], ends) < 0.0
+        rows, landing = rows[hurts], landing[hurts]
+        out[rows] = (stretch[rows] + landing) / 2.0 - wanted[rows]
+        return out
 
     def step_slack(self, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
                    xf_next: np.ndarray, radius: float, body: bool = True) -> np.ndarray:

@@ -14,7 +14,8 @@ Conventions (all lengths in workspace units, time in seconds):
   (the ball itself, without the margin): ``swept_clearance``, the body clearance minimised over
   the segment in closed form. The box is convex, so a segment between two valid samples keeps
   it. Two robots moving linearly in time within a step keep ``separation`` (centre to centre)
-  at every instant: ``min_distance_moving``.
+  at every instant: ``min_distance_moving`` (and ``min_distance_moving_run`` when one of the
+  two runs a known direction for a length known only to lie in an interval).
 
 Numpy functions are batched over leading axes. ``*_sym`` functions build the same expressions in
 casadi for the planners (one state, column vectors): each formula is written once, over vector
@@ -277,6 +278,26 @@ def min_distance_moving(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray,
     t = np.clip(-np.einsum("...i,...i->...", r0, dr) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
     r = r0 + t[..., None] * dr
     return np.hypot(r[..., 0], r[..., 1])
+
+
+def min_distance_moving_run(a0: np.ndarray, a1: np.ndarray, p: np.ndarray, d: np.ndarray,
+                            run_lo: np.ndarray, run_hi: np.ndarray) -> np.ndarray:
+    """Smallest distance over one step between a point moving linearly from a0 to a1 and one
+    moving linearly from p to p + s d, for every run s in [run_lo, run_hi] ((..., 2) points and
+    directions, (...,) runs): (...,). At time tau their difference is a0 - p + tau (a1 - a0)
+    - (tau s) d, affine in (tau, tau s) over a triangle, so the set of differences is the
+    triangle with vertices a0 - p, a1 - p - run_lo d, a1 - p - run_hi d, and the answer is its
+    distance from the origin (0 inside; with run_lo = run_hi, ``min_distance_moving``)."""
+    a0, a1, p, d = (np.asarray(v, dtype=float) for v in (a0, a1, p, d))
+    lo, hi = np.asarray(run_lo, dtype=float)[..., None], np.asarray(run_hi, dtype=float)[..., None]
+    corners = (a0 - p, a1 - p - lo * d, a1 - p - hi * d)
+    edges = [(corners[i], corners[(i + 1) % 3]) for i in range(3)]
+    # the origin's side of each edge: the same strict sign for all three means inside
+    sides = np.stack([u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0] for u, v in edges])
+    inside = (sides > 0).all(axis=0) | (sides < 0).all(axis=0)
+    nearest = np.min([min_distance_moving(u, v, np.zeros_like(u), np.zeros_like(v))
+                      for u, v in edges], axis=0)
+    return np.where(inside, 0.0, nearest)
 
 
 def fingerprint_sha256(fingerprint: dict) -> str:
