@@ -639,6 +639,8 @@ stages:
       - ${profile.out}/runs/robustness_lead/config.json
       - ${profile.out}/runs/no_guidance/trajectories.npz
       - ${profile.out}/runs/random_starts_lead/trajectories.npz
+      # the learned planners' error bounds (radii and held-out coverage)
+      - ${profile.out}/runs/calibrate
     outs:
       - ${profile.out}/reports/numbers.json:
           cache: false

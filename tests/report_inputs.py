@@ -291,9 +291,29 @@ def write_tables_and_metrics(root: Path, rng: np.random.Generator) -> None:
     pd.DataFrame(ab).to_csv(metrics / "ablation.csv", index=False)
 
 
+def write_calibration_outputs(root: Path, rng: np.random.Generator) -> None:
+    """runs/calibrate/<learner>/calibration.json for every learner, from the stage's own
+    ``conformal.calibrate`` and ``conformal.report`` on synthetic k-step errors (40 runs of 30
+    steps per set, errors growing with k at a learner's own rate)."""
+    from stackguide.analysis import conformal
+
+    cfg = conformal.CalibrateConfig(delta=0.1)
+    for j, learner in enumerate(LEARNERS):
+        sets = {name: [conformal.RunErrors(name, i, "hard", "reached", 30, (0.05 + 0.01 * j)
+                                           * np.arange(1, cfg.horizon + 1)
+                                           * rng.exponential(1.0, (30, cfg.horizon)))
+                       for i in range(40)] for name in ("calibration", "coverage")}
+        result = conformal.calibrate(sets, cfg.delta, cfg.horizon)
+        folder = root / "runs" / "calibrate" / learner
+        folder.mkdir(parents=True)
+        (folder / "calibration.json").write_text(json.dumps(conformal.report(
+            cfg, result, sets, {"learner": learner}, 1.0)))
+
+
 def write_all(root: Path) -> dict[str, StudyConfig]:
     """Every input of the report under ``root``; returns the studies' configs."""
     write_tables_and_metrics(root, np.random.default_rng(0))
+    write_calibration_outputs(root, np.random.default_rng(1))
     write_guide_outputs(root)
     configs = study_configs(root)
     for i, cfg in enumerate(configs.values()):

@@ -329,3 +329,35 @@ def test_premise_claim_both_ways():
     assert "by construction" in held.claim and "R_w w^2 only (R_w = 0.05)" in held.rule
     assert "w = 0" in held.rule
     assert cl.follower_alone_fails(5, 40, 0.05, 0.26, 0.0, 0.05).verdict == cl.NOT_REPRODUCED
+
+
+def test_what_the_model_buys_is_recounted_from_the_runs_start_by_start(study):
+    """Each lead planner's paired row against no_model, recounted here by walking the starts
+    of the synthetic results.csv; the headline paragraph carries the same verdicts; the
+    bounds table's radii are calibration.json's."""
+    labels = {"random_starts_lead": "hard starts",
+              "random_starts_lead_paper_like": "paper-like starts"}
+    paired = study["numbers"]["model_buys"]["paired"]
+    for name, label in labels.items():
+        df = main(results(study, name))
+        base = {r.start: r for r in df[df.planner == ri.NO_MODEL].itertuples()}
+        rows = {r["planner"]: r for r in paired[label]}
+        assert set(rows) == set(df.planner) - {ri.NO_MODEL}
+        for planner, row in rows.items():
+            own = {r.start: r for r in df[df.planner == planner].itertuples()}
+            starts = sorted(set(own) & set(base))
+            gained = sum(own[s].success and not base[s].success for s in starts)
+            lost = sum(base[s].success and not own[s].success for s in starts)
+            saved = [base[s].steps - own[s].steps for s in starts
+                     if own[s].success and base[s].success]
+            assert (row["runs"], row["gained"], row["lost"]) == (len(starts), gained, lost)
+            assert row["median_steps_saved"] == (np.median(saved) if saved else None) or (
+                not saved and np.isnan(row["median_steps_saved"]))
+    for learner, b in study["numbers"]["model_buys"]["bounds"].items():
+        cal = json.loads((study["root"] / "runs" / "calibrate" / learner
+                          / "calibration.json").read_text())
+        assert b["radius_m"] == cal["radius_m"] and b["coverage"] == cal["coverage"]
+    intro = study["md"].split("\n## ")[0]  # the title and the paragraphs before any section
+    assert "What the follower model buys" in intro
+    for label, rows in paired.items():
+        assert f"{label}: " in intro and all(r["planner"] in intro for r in rows)

@@ -39,7 +39,7 @@ def test_table1_is_mean_and_std_over_seeds_of_the_saved_metrics(tmp_path):
 
 def test_one_seed_has_no_spread_in_table1_the_ablation_and_the_report():
     # the convention of analysis.spread: NaN for one seed (never 0), the mean shown alone
-    from stackguide.report.study import mean_std
+    from stackguide.report.formatting import mean_std
 
     metrics = {"train_loss_final": 1.0, "test_loss_final": 2.0, "train_seconds": 3.0,
                "lifted_train": 0.5, "lifted_test": 0.25, "err_pos_1": 0.1, "err_pos_10": 0.2,

@@ -13,9 +13,8 @@ from __future__ import annotations
 
 import itertools
 import json
-import math
 import re
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +30,18 @@ from stackguide.plots.figures import animation_frames, draw_world, guidance_grid
 from stackguide.report import claims as cl
 from stackguide.report.document import Bullets, Code, Document, Heading, Paragraph, Table
 from stackguide.report.document import Figure as FigureBlock
+from stackguide.report.formatting import (
+    diag,
+    mean_ci,
+    mean_std,
+    num,
+    pct,
+    percent,
+    seeds_text,
+    values,
+    words,
+)
+from stackguide.report.sections import model_buys
 from stackguide.sim.world import World
 
 LEARNERS = ("koopman", "nn", "dmd", "edmdc")
@@ -88,53 +99,6 @@ class ReportConfig:
         check_output(str(Path(self.out) / "study.md"), "out")
 
 
-# ---------------------------------------------------------------------------- formatting
-def num(x: float, digits: int = 3) -> str:
-    """A number with ``digits`` significant digits (no exponent for everyday magnitudes)."""
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "-"
-    return f"{x:.{digits}g}" if abs(x) < 1e5 else f"{x:.2e}"
-
-
-def mean_std(mean: float, std: float, digits: int = 3) -> str:
-    """'mean (std)'; the mean alone when the std is NaN (one seed, ``analysis.spread``)."""
-    return num(mean, digits) if math.isnan(std) else f"{num(mean, digits)} ({num(std, 2)})"
-
-
-def mean_ci(mean: float, lo: float, hi: float) -> str:
-    """'mean [lo, hi]'; the mean alone when the interval is NaN (one seed)."""
-    return num(mean) if math.isnan(lo) else f"{num(mean)} [{num(lo)}, {num(hi)}]"
-
-
-def pct(lo: float, hi: float) -> str:
-    return f"[{100 * lo:.0f}%, {100 * hi:.0f}%]"
-
-
-def percent(x: float) -> str:
-    return "-" if x is None or math.isnan(x) else f"{100 * x:.0f}%"
-
-
-def values(xs: Iterable[float]) -> str:
-    """A list of settings as written in the configs: [0.7, 1.3]."""
-    return "[" + ", ".join(f"{x:g}" for x in xs) + "]"
-
-
-def seeds_text(seeds: Sequence[int]) -> str:
-    """'seed 1', 'seeds 1 and 2'."""
-    return f"seed{'s' if len(seeds) > 1 else ''} {words(seeds)}"
-
-
-def diag(xs: Iterable[float]) -> str:
-    """A diagonal weight as written in the text: diag(2, 1)."""
-    return "diag(" + ", ".join(f"{x:g}" for x in xs) + ")"
-
-
-def words(xs: Iterable[object]) -> str:
-    """'a', 'a and b', 'a, b and c'."""
-    xs = [str(x) for x in xs]
-    return " and ".join(xs) if len(xs) <= 2 else ", ".join(xs[:-1]) + " and " + xs[-1]
-
-
 # ---------------------------------------------------------------------------- inputs
 @dataclass
 class Inputs:
@@ -150,6 +114,7 @@ class Inputs:
     # name -> {"summary", "results": DataFrame, "settings": dict, "traj": arrays or None}
     studies: dict
     ablation: pd.DataFrame
+    bounds: dict  # learner -> its calibration.json (stage calibrate)
 
     @classmethod
     def load(cls, cfg: ReportConfig) -> Inputs:
@@ -171,7 +136,10 @@ class Inputs:
                    pd.read_csv(metrics / "prediction_steps.csv"),
                    pd.read_csv(metrics / "prediction_models.csv"),
                    pd.read_csv(metrics / "prediction_single.csv"), guide, studies,
-                   pd.read_csv(metrics / "ablation.csv"))
+                   pd.read_csv(metrics / "ablation.csv"),
+                   {learner: json.loads((runs / "calibrate" / learner / "calibration.json")
+                                        .read_text())
+                    for learner in cfg.planners if learner in LEARNERS})
 
 
 def _load_npz(path: Path) -> dict:
@@ -746,6 +714,9 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
         return f"figures/{name}"
 
     lead_blocks, numbers["lead"] = lead_section(inp, cfg, save, world)
+    buys = {"hard starts": inp.studies[LEAD_RS], "paper-like starts": inp.studies[LEAD_PAPER_LIKE]}
+    buys_blocks, numbers["model_buys"] = model_buys.section(
+        buys, inp.studies[LEAD_RS]["settings"]["models"]["seed"], inp.bounds)
     why, numbers["mechanism"] = mechanism(inp, cfg)
     rates = numbers["mechanism"]["rates"]
     count = inp.studies[PAPER_RS]["settings"]["starts"]["count"]
@@ -762,9 +733,13 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
         f"{_range(rates[PAPER_RS])} of the runs). Our leader problem, which scores the "
         f"follower's progress instead of the leader's, reaches in {_range(rates[LEAD_RS])} "
         f"from the same starts and in {_range(rates[LEAD_PAPER_LIKE])} from starts drawn like "
-        "the paper's. The next section reports it; the one after says why the paper's problem "
-        "fails; then the paper's claims, judged one by one, and the reproduction in full."))
+        "the paper's. **What the follower model buys** over the best lead law without one, "
+        "paired over the same starts (a reached run is a safe one): "
+        f"{model_buys.summary_sentence(numbers['model_buys']['paired'])} The next section "
+        "reports the lead planner, the one after what its model buys; then why the paper's "
+        "problem fails, the paper's claims judged one by one, and the reproduction in full."))
     doc.add(*lead_blocks)
+    doc.add(*buys_blocks)
     doc.add(Heading("Why the paper's leader problem fails"), why)
 
     # --- claims

@@ -1,0 +1,105 @@
+"""Section: what the follower model buys, every lead planner against the no-model law, paired
+over the same starts (``analysis.paired``), and the error bounds the learned planners keep
+(``analysis.conformal``, stage ``calibrate``)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from stackguide.analysis.paired import BASELINE, paired_rows, verdict
+from stackguide.report.document import Heading, Paragraph, Table
+from stackguide.report.formatting import num, words
+
+
+def _count(row: dict, key: str) -> str:
+    return f"{row[key]}/{row['runs']}"
+
+
+def _metres(x: float) -> str:
+    return num(x, 2) if x == x else "-"
+
+
+def paired_table(rows: Sequence[dict], label: str) -> Table:
+    """One row per planner: reached by it and by the baseline, the discordant pairs and their
+    sign test, the paired medians of steps and control cost saved, the unsafe ends, the least
+    separation and swept clearance, the verdict."""
+    return Table(
+        ["planner", "reached", f"{BASELINE} reached", "gained / lost (p)",
+         "steps saved (median)", "control cost saved (median)", f"unsafe ends (vs {BASELINE})",
+         "least separation m", "least swept clearance m", "verdict"],
+        [[r["planner"], _count(r, "reached"), _count(r, "reached_baseline"),
+          f"{r['gained']} / {r['lost']} ({num(r['p_value'], 2)})",
+          num(r["median_steps_saved"]), num(r["median_cost_saved"]),
+          f"{r['unsafe_ends']} (vs {r['unsafe_ends_baseline']})",
+          _metres(r["min_separation"]), _metres(r["min_swept_clearance_follower"]),
+          verdict(r)] for r in rows],
+        caption=f"{label}: each planner against {BASELINE} from the same start pairs")
+
+
+def summary_sentence(sets: Mapping[str, Sequence[dict]]) -> str:
+    """What the model buys, set by set, in words: the planners whose model reaches more, fewer,
+    or no differently from the no-model law (sign test at 0.05)."""
+    parts = []
+    for label, rows in sets.items():
+        said = []
+        for v, phrase in (("more reached", "reached more often than"),
+                          ("fewer reached", "reached less often than"),
+                          ("no difference in reaching", "not told apart from")):
+            planners = [r["planner"] for r in rows if verdict(r) == v]
+            if planners:
+                said.append(f"{words(planners)} {phrase} {BASELINE}")
+        parts.append(f"{label}: " + "; ".join(said))
+    return ". ".join(parts) + "."
+
+
+def bound_steps(horizon: int) -> list[int]:
+    """The k the bounds table shows: 1, the middle and the last of the horizon."""
+    return sorted({1, (horizon + 1) // 2, horizon})
+
+
+def bounds_table(bounds: Mapping[str, dict]) -> Table:
+    """Per learner: its k-step error radii at ``bound_steps`` and the held-out coverage range
+    over every k (all learners calibrated over the same horizon)."""
+    steps = bound_steps(max(len(b["radius_m"]) for b in bounds.values()))
+    rows = []
+    for learner, b in bounds.items():
+        cov = b["coverage"]
+        rows.append([learner, *(_metres(b["radius_m"][k - 1]) for k in steps),
+                     f"{num(min(cov), 3)}-{num(max(cov), 3)}", num(1 - b["delta"], 3)])
+    return Table(["learner", *(f"r_{k} m" for k in steps),
+                  f"held-out coverage, k = 1..{steps[-1]}", "target"], rows,
+                 caption="Split-conformal radii of the k-step position error (calibration runs) "
+                         "and their coverage on held-out closed-loop runs")
+
+
+def section(studies: Mapping[str, dict], model_seed: int,
+            bounds: Mapping[str, dict]) -> tuple[list, dict]:
+    """``studies``: label -> a lead study's ``results`` DataFrame under key ``results`` (its
+    runs include ``no_model``); ``bounds``: learner -> its calibration.json. Returns the blocks
+    and the numbers: per label the paired rows, per learner its radii and coverage."""
+    sets = {label: paired_rows(study["results"], model_seed) for label, study in studies.items()}
+    blocks: list = [
+        Heading("What the follower model buys"),
+        Paragraph(
+            f"Every lead planner against `{BASELINE}`, the best lead law that uses no model of "
+            "the follower (one fixed lead policy, no rollout, no search), closed on the same "
+            "true follower from the same start pairs. A run that reached had no collision and "
+            "no separation breach on the way (either ends it), so reached means reached and "
+            "safe. Gained / lost count the starts only the planner, or only the baseline, "
+            "reached; p is the exact two-sided sign test on them. Steps and control cost saved "
+            "are paired medians (baseline minus planner) over the starts both reached. "
+            f"**{summary_sentence({k: v for k, v in sets.items() if v})}**")]
+    for label, rows in sets.items():
+        if rows:
+            blocks.append(paired_table(rows, label))
+    blocks.append(Paragraph(
+        "The learned planners keep these radii around their predictions of the follower: the "
+        "first step along his observed heading, within r_1 of the predicted run; later steps "
+        "judged on the prediction itself (`control/lead.py`). Source: "
+        "`runs/calibrate/<learner>/calibration.json` (stage `calibrate`)."))
+    blocks.append(bounds_table(bounds))
+    numbers = {"paired": sets,
+               "bounds": {learner: {"radius_m": list(b["radius_m"]),
+                                    "coverage": list(b["coverage"]), "delta": b["delta"]}
+                          for learner, b in bounds.items()}}
+    return blocks, numbers
