@@ -41,7 +41,7 @@ BAR = re.compile(rb"(^|[\r\n])guide:")
 
 def dmd_model():
     world = World()
-    leader = datamod.make_leader(world, LeaderDataConfig())
+    leader = LeaderDataConfig().generator(world)
     data = datamod.generate(world, FollowerCost(), 400, 30, 0, leader, 0.5, 2.0, progress=False)
     train, test = datamod.split(data, data.n, seed=0)
     model = models.create("dmd", {})

@@ -24,7 +24,7 @@ def run(cfg: GenerateConfig) -> None:
     with tracked_run("generate", cell=f"generate:{cfg.data.out}", run_name="generate",
                      params=flatten(record), tags={"out": cfg.data.out}):
         start = time.perf_counter()
-        leader = datamod.make_leader(world, cfg.data.leader)
+        leader = cfg.data.leader.generator(world)
         data = datamod.generate(world, cost, cfg.data.n, cfg.data.length, cfg.data.seed, leader,
                                 cfg.data.leader.goal_fraction, cfg.data.follower_start_half_width,
                                 config=record)

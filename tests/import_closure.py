@@ -36,6 +36,11 @@ def _imported(path: Path) -> set[str]:
     return {n for n in found if module_file(n) is not None}
 
 
+def direct_imports(path: Path) -> set[Path]:
+    """The project source files ``path`` imports itself (parent packages included)."""
+    return {module_file(name) for name in _imported(path)}
+
+
 def closure(script: Path) -> set[Path]:
     """Every project source file that running ``script`` can import, relative to the repo."""
     seen: set[Path] = set()
@@ -45,5 +50,5 @@ def closure(script: Path) -> set[Path]:
         if path in seen:
             continue
         seen.add(path)
-        todo += [module_file(name) for name in _imported(path)]
+        todo += list(direct_imports(path))
     return {p.relative_to(ROOT) if p.is_relative_to(ROOT) else p for p in seen}

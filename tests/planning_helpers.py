@@ -19,7 +19,7 @@ def generate(n: int, length: int, seed: int) -> datamod.Interactions:
     """n trajectories of ``length`` steps from the real generator and the exact follower, with
     the data stage's default leader (half goal-seeking, followers within 2 of her start)."""
     world = World()
-    leader = datamod.make_leader(world, LeaderDataConfig())
+    leader = LeaderDataConfig().generator(world)
     return datamod.generate(world, FollowerCost(), n, length, seed, leader, 0.5, 2.0,
                             progress=False)
 

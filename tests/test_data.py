@@ -44,7 +44,7 @@ def test_same_seed_same_bytes_other_seed_other_data(interactions_file, interacti
 
 
 def test_goal_fraction_selects_the_leader_mode(world):
-    leader = datamod.make_leader(world, LeaderDataConfig())
+    leader = LeaderDataConfig().generator(world)
     goal = datamod.generate(world, FollowerCost(), 200, 30, 1, leader, 1.0, 2.0, progress=False)
     rand = datamod.generate(world, FollowerCost(), 200, 30, 1, leader, 0.0, 2.0, progress=False)
     d_goal = world.distance_to_target(goal.xl[:, -1, :2])

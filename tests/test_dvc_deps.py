@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from import_closure import ROOT, SRC, closure, module_file
+from import_closure import ROOT, SRC, closure, direct_imports, module_file
 
 # the library's layers, lowest first: a module may import its own layer and the ones below
 LAYERS = ("base", "sim", "data", "models", "control", "analysis", "plots", "report", "pipeline")
@@ -52,3 +52,14 @@ def test_the_library_imports_only_its_own_layer_and_the_ones_below(path):
              and LAYERS.index(p.parts[2]) > LAYERS.index(layer)]
     assert not above, f"{path.relative_to(ROOT)} ({layer}) can import {above}"
     assert module_file("stackguide." + layer) is not None
+
+
+def test_no_two_modules_of_the_library_import_each_other():
+    """No cycle of length 2 among the library's modules (packages' __init__ files aside: a
+    module imports its parents by being imported), at module level or inside a function."""
+    modules = [p for p in SRC.joinpath("stackguide").rglob("*.py") if p.name != "__init__.py"]
+    imports = {p.resolve(): {q.resolve() for q in direct_imports(p)} for p in modules}
+    pairs = sorted({tuple(sorted((str(a.relative_to(SRC)), str(b.relative_to(SRC)))))
+                    for a, deps in imports.items() for b in deps
+                    if b in imports and b != a and a in imports[b]})
+    assert not pairs, f"modules importing each other: {pairs}"

@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def data_file(tmp_path_factory):
     """60 trajectories of 10 steps from the real generator."""
     world = World()
-    leader = datamod.make_leader(world, LeaderDataConfig())
+    leader = LeaderDataConfig().generator(world)
     d = datamod.generate(world, FollowerCost(), 60, 10, seed=3, leader=leader,
                          goal_fraction=0.5, follower_half_width=2.0, progress=False)
     path = tmp_path_factory.mktemp("data") / "interactions.npz"

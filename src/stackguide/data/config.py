@@ -12,6 +12,7 @@ from stackguide.base.errors import require, require_memory
 from stackguide.base.io import check_output
 from stackguide.data.trajectories import data_file_problem, generate_bytes
 from stackguide.sim.follower import FollowerCost
+from stackguide.sim.leader import DistanceField, LeaderGenerator
 from stackguide.sim.world import World, pair
 
 # ---------------------------------------------------------------- checkers shared by the stages
@@ -85,6 +86,12 @@ class LeaderDataConfig:
     speed_range: list[float] = field(default_factory=lambda: [0.6, 2.0])
     field_spacing: float = 0.05
     field_clearance: float = 0.15
+
+    def generator(self, world: World) -> LeaderGenerator:
+        """The leader generator these settings describe, in ``world``."""
+        field = DistanceField.compute(world, self.field_spacing, self.field_clearance)
+        return LeaderGenerator(world, field, self.lookahead, self.n_directions, self.turn_gain,
+                               self.heading_noise, tuple(self.speed_range))
 
     def validate(self, key: str, world: World | None = None, n: int = 1) -> None:
         """Ranges; with the ``world``, its lengths, speeds and the distance field's grid too;

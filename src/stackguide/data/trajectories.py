@@ -13,7 +13,7 @@ import logging
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO
+from typing import Any, BinaryIO
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -22,11 +22,8 @@ from stackguide.base import frozen
 from stackguide.base.errors import ConfigError, DataFileError, SplitError, StageError
 from stackguide.base.io import json_floats, open_input, save_npz
 from stackguide.sim.follower import FollowerCost, best_response
-from stackguide.sim.leader import DistanceField, LeaderGenerator, sample_valid_positions
+from stackguide.sim.leader import LeaderGenerator, sample_valid_positions
 from stackguide.sim.world import World, heading_state
-
-if TYPE_CHECKING:
-    from stackguide.data.config import LeaderDataConfig
 
 log = logging.getLogger(__name__)
 
@@ -348,10 +345,3 @@ def split(data: Interactions, n: int, seed: int) -> tuple[np.ndarray, np.ndarray
         return np.sort(pool), test
     train = np.random.default_rng([int(seed), 7]).choice(pool, n_train, replace=False)
     return np.sort(train), test
-
-
-def make_leader(world: World, cfg: LeaderDataConfig) -> LeaderGenerator:
-    """The leader generator described by a ``LeaderDataConfig``."""
-    field = DistanceField.compute(world, cfg.field_spacing, cfg.field_clearance)
-    return LeaderGenerator(world, field, cfg.lookahead, cfg.n_directions, cfg.turn_gain,
-                           cfg.heading_noise, tuple(cfg.speed_range))
