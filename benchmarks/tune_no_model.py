@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import OmegaConf
 
-from stackguide.analysis.campaign import StartsConfig
+from stackguide.analysis.study_config import StartsConfig
 from stackguide.base import frozen
 from stackguide.control.config import PlannerConfig
 from stackguide.control.guidance import TrueFollower, guide

@@ -11,7 +11,7 @@ failure kind, success within 0.5 and 1.0), trajectories.npz and config.json; see
 stackguide.analysis.campaign and stackguide.pipeline.studies.
 """
 
-from stackguide.analysis.campaign import StudyConfig
+from stackguide.analysis.study_config import StudyConfig
 from stackguide.pipeline.cli import stage_main
 from stackguide.pipeline.studies import run_stage
 

@@ -1,8 +1,8 @@
 """Synthetic stage outputs for the report tests, shaped exactly like the real ones.
 
-Studies: the jobs of a real ``StudyConfig`` (``campaign.make_jobs``), one synthetic closed-loop
+Studies: the jobs of a real ``StudyConfig`` (``jobs.make_jobs``), one synthetic closed-loop
 run per job (a ``GuidanceRun`` whose trajectory makes ``classify_run`` give a chosen kind), the
-rows built by ``campaign.result_row`` / ``error_row`` and written by ``campaign.write_study``
+rows built by ``study_rows.result_row`` / ``error_row`` and written by ``studies.write_study``
 (results.csv, summary.csv/json, trajectories.npz, config.json). Guide runs: the files
 ``stages/guide.py`` writes (summary.json from ``guidance.summarize``, trajectory.npz,
 config.json from ``settings.guide_settings``). Tables and metrics: the columns their stages
@@ -21,16 +21,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from stackguide.analysis.campaign import (
+from stackguide.analysis.jobs import make_jobs
+from stackguide.analysis.study_config import (
     ConditionConfig,
     ModelsConfig,
     SpreadConfig,
     StartsConfig,
     StudyConfig,
-    error_row,
-    make_jobs,
-    result_row,
 )
+from stackguide.analysis.study_rows import error_row, result_row
 from stackguide.base.io import save_npz
 from stackguide.base.settings import guide_settings, settings_text, study_settings
 from stackguide.control.config import (
@@ -186,7 +185,7 @@ def synthetic_run(kind: str, leader0, follower0, rng: np.random.Generator, study
 
 
 def write_study_outputs(cfg: StudyConfig, index: int) -> None:
-    """One study folder, as ``campaign.run_stage`` writes it, from synthetic runs."""
+    """One study folder, as ``pipeline.studies`` writes it, from synthetic runs."""
     world, leader = cfg.world, cfg.leader
     planners = sorted({*cfg.planners, "none"})
     conditions = [c.name for c in cfg.conditions]

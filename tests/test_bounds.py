@@ -18,7 +18,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stackguide.analysis.campaign import (
+from stackguide.analysis.study_config import (
     ConditionConfig,
     ModelsConfig,
     SpreadConfig,

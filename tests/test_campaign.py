@@ -19,14 +19,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from test_study import GOLDEN_SHA256
 
-from stackguide.analysis.campaign import (
+from stackguide.analysis.jobs import make_jobs
+from stackguide.analysis.sampling import sample_paper_like_pairs, sample_start_pairs
+from stackguide.analysis.study_config import (
     ConditionConfig,
     SpreadConfig,
     StartsConfig,
     StudyConfig,
-    make_jobs,
 )
-from stackguide.analysis.sampling import sample_paper_like_pairs, sample_start_pairs
 from stackguide.base.errors import ConfigError
 from stackguide.base.settings import study_settings
 from stackguide.control.config import GuidanceConfig, PlannerConfig
@@ -97,7 +97,7 @@ def test_a_noise_no_observation_survives_is_refused_before_the_study_and_never_f
     """Rejection sampling of the noisy observation: at a std where almost no draw is a valid
     position the study is refused by its key before it runs, and a run that still meets
     such a state ends with an error instead of the true state passed off as observed."""
-    from stackguide.analysis.campaign import noise_acceptance, noisy_observation
+    from stackguide.analysis.observation import noise_acceptance, noisy_observation
 
     assert noise_acceptance(W, 0.05) == 1.0  # the robustness study's levels pass untouched
     assert noise_acceptance(W, 1e3) < 1e-3

@@ -205,7 +205,7 @@ def test_a_bad_policy_is_refused_naming_its_key(policy, message):
 def test_the_lead_studies_compose_it_with_the_shipped_law():
     """conf/random_starts_lead*.yaml and conf/robustness_lead.yaml run it beside their other
     planners, with conf/planner/no_model.yaml's law; the paper's problem's studies do not."""
-    from stackguide.analysis.campaign import StudyConfig
+    from stackguide.analysis.study_config import StudyConfig
     from stackguide.base import frozen
     from stackguide.pipeline import cli
 

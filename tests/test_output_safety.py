@@ -20,7 +20,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from planning_helpers import FIT_DATA, dmd_model
 
-from stackguide.analysis.campaign import StudyConfig
+from stackguide.analysis.study_config import StudyConfig
 from stackguide.base import io as sio
 from stackguide.base.errors import ConfigError
 from stackguide.base.io import MARKER, check_output_dir

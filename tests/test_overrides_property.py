@@ -26,7 +26,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from omegaconf import DictConfig, ListConfig
 
-from stackguide.analysis.campaign import StudyConfig
+from stackguide.analysis.study_config import StudyConfig
 from stackguide.base import errors
 from stackguide.base import io as sio
 from stackguide.base.errors import ConfigError, StageError

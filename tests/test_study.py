@@ -65,7 +65,7 @@ def test_perturbed_cost_scales_each_weight_in_range():
 def test_noisy_observations_stay_in_the_free_space_and_are_unbiased_away_from_obstacles(world):
     """Next to an obstacle every draw is valid (the planner's barrier needs it); far from one
     the noise is the plain Gaussian (mean ~ the truth, std ~ as configured)."""
-    from stackguide.analysis.campaign import noisy_observation
+    from stackguide.analysis.observation import noisy_observation
 
     rng = np.random.default_rng(0)
     near = np.array([1.905, 2.5, 1.0, 0.0])  # on the margin of the rectangle (left face x = 2)

@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from stackguide.analysis.campaign import MAX_STARTS, MAX_WORKERS, StartsConfig
+from stackguide.analysis.study_config import MAX_STARTS, MAX_WORKERS, StartsConfig
 from stackguide.base.errors import ConfigError, StageError, require
 from stackguide.base.io import check_output_dir
 from stackguide.control.config import GuidanceConfig, ModelConfig, PlannerConfig, check_model

@@ -252,7 +252,7 @@ def classify_run(run: GuidanceRun, world: World, leader: LeaderSpec,
        destination while both still move).
 
     ``error`` (the run raised, no trajectory) is set by the caller
-    (``stackguide.analysis.campaign``).
+    (``stackguide.analysis.study_rows``).
     """
     finite = np.isfinite(run.xf).all(axis=1)
     d = np.where(finite, world.distance_to_target(np.nan_to_num(run.xf[:, :2])), np.inf)

@@ -10,7 +10,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from stackguide.analysis.campaign import ERROR, StudyConfig, make_jobs, run_jobs, summarize_runs
+from stackguide.analysis.campaign import run_jobs
+from stackguide.analysis.jobs import make_jobs
+from stackguide.analysis.study_config import StudyConfig
+from stackguide.analysis.study_rows import ERROR, summarize_runs
 from stackguide.base.io import atomic_dir, json_text, save_npz
 from stackguide.base.settings import SETTINGS_FILE, settings_text, study_settings
 from stackguide.pipeline.tracking import flatten, tracked_run
