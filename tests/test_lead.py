@@ -95,11 +95,17 @@ def test_clamp_keeps_every_predicted_follower_position_valid(seed, angle, speed)
     xls, xfs = rolled.xl, rolled.xf
     assert W.is_valid(xfs[..., :2]).all()
     assert W.is_valid(xls[..., :2]).all()  # and she, capped by her free run, never collides
-    # without the clamp the same model walks him into obstacles or out of the box somewhere
+    # without the clamp the same model walks him straight on, into whatever is in the way:
+    # invalid somewhere exactly when the drift's own line (brute force, dense) leaves the
+    # valid set at one of the horizon's samples
     free = make_lead_planner(W, LeadSpec(clamp=False), None, model)
     unclamped = free.evaluate(xl, xf, free.family).xf
-    moved = np.hypot(*(unclamped[:, -1, :2] - xf[:2]).T)
-    np.testing.assert_allclose(moved, planner.horizon * speed, rtol=1e-9)
+    line = xf[:2] + np.arange(1, planner.horizon + 1)[:, None] * model.drift
+    crosses = not W.is_valid(line).all()
+    assert (~W.is_valid(unclamped[..., :2])).any() == crosses
+    if crosses:  # the clamp is what kept him valid: his predicted run stopped short of it
+        stopped = np.hypot(*(xfs[:, -1, :2] - xf[:2]).T)
+        assert (stopped < planner.horizon * speed - 1e-9).all()
 
 
 @settings(max_examples=60, deadline=None)
@@ -154,33 +160,43 @@ def test_closed_loop_from_the_paper_starts_reaches(make, start):
     assert (run.status == "ok").all()
 
 
-def test_refinement_is_reproducible_and_never_worse():
-    xl, xf = STARTS["B"]
-    base, refined = exact_planner(), exact_planner(refine_iterations=2)
-    a, b = refined.plan(xl, xf), refined.plan(xl, xf)
-    refined.reset()
-    c = refined.plan(xl, xf)
-    assert a.iterations == len(base.family) + 2 * 20
-    np.testing.assert_array_equal(a.ul, c.ul)  # reset restarts the random stream
-    del b
-    score = base.evaluate(xl, xf, base.family).score.min()
-    field = base.field
-    predicted = field.distance(a.xf[1:, :2])
-    refined_score = 0.05 * predicted.sum() + predicted[-1]
-    assert refined_score <= score + 1e-12
+def test_refinement_is_reproducible_and_finds_what_the_family_lacks():
+    """A family of one poor policy (gap 3 m, offset 0.8 rad): two cross-entropy iterations
+    sample around it and find a plan of strictly lower score from every paper start, whose
+    score (recomputed from its predicted follower) is that of its own parameters; ``reset``
+    restarts the random stream."""
+    poor = {"gaps": [3.0], "offsets": [0.8], "keep_previous": False}
+    base, refined = exact_planner(**poor), exact_planner(refine_iterations=2, **poor)
+    for xl, xf in STARTS.values():
+        refined.reset()
+        a = refined.plan(xl, xf)
+        refined.reset()
+        np.testing.assert_array_equal(refined.plan(xl, xf).ul, a.ul)
+        assert a.iterations == 1 + 2 * 20
+        predicted = base.field.distance(a.xf[1:, :2])
+        score = 0.05 * predicted.sum() + predicted[-1]
+        assert score < base.evaluate(xl, xf, base.family).score.min() - 1e-6
 
 
 def test_make_planner_dispatches_on_the_leader_problem():
+    """Under leader=lead, make_planner's planners plan exactly as the lead planners built
+    directly (the exact follower for model_based, the model for a learned one); under the
+    paper's problem (the default) the same configs give the paper's planners, whose plans
+    span its horizon, not the lead horizon."""
     lead = LeaderSpec(problem="lead", name="lead")
     lead.check()
     assert lead.uses_lead and lead.lead == LeadSpec()
-    planner = make_planner(PlannerConfig(name="model_based", kind="model_based", learner=""),
-                           W, lead, FollowerCost(), None)
-    assert planner.label == "lead" and planner.rollout.clamp is False
-    learned = make_planner(PlannerConfig(name="dmd", learner="dmd"), W, lead, FollowerCost(),
-                           dmd_model())
-    assert learned.rollout.model is dmd_model()
-    assert not LeaderSpec().uses_lead  # the paper's problem stays the default
+    exact_cfg = PlannerConfig(name="model_based", kind="model_based", learner="")
+    dmd_cfg = PlannerConfig(name="dmd", learner="dmd")
+    xl, xf = STARTS["A"]
+    pairs = [(make_planner(exact_cfg, W, lead, FollowerCost(), None), exact_planner()),
+             (make_planner(dmd_cfg, W, lead, FollowerCost(), dmd_model()), dmd_planner())]
+    for via, direct in pairs:
+        np.testing.assert_array_equal(via.plan(xl, xf).ul, direct.plan(xl, xf).ul)
+    paper = LeaderSpec()
+    assert not paper.uses_lead  # the paper's problem stays the default
+    plan = make_planner(exact_cfg, W, paper, FollowerCost(), None).plan(xl, xf)
+    assert plan.ul.shape == (paper.horizon, 2) and paper.horizon != LeadSpec().horizon
 
 
 @pytest.mark.parametrize("key, value, message", [
