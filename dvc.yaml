@@ -584,6 +584,196 @@ stages:
           cache: false
       - ${profile.out}/runs/robustness_lead/trajectories.npz
 
+  # Our cluttered world (conf/world/cluttered.yaml) through the same stages: its own data (N =
+  # cluttered.n), models (every learner at N = n, seeds cluttered.seeds), error bounds and the two
+  # lead studies, on the paper world's settings otherwise, every stage with world=cluttered.
+  # The models go to models_cluttered/, not under models/, which table1 and evaluate read whole
+  # (a cluttered model there would rerun both, and evaluate refuses a model of other data).
+  generate_cluttered:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/generate.py world=cluttered data.n=${cluttered.n} data.length=${data.length}
+      data.seed=${data.seed} data.out=${profile.out}/data/cluttered/interactions.npz
+    deps:
+      - stages/generate.py
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
+      - conf/generate.yaml
+      - conf/world
+      - conf/follower
+      - conf/data
+    params:
+      - ${profile.params}:
+          - cluttered.n
+          - data.length
+          - data.seed
+    outs:
+      - ${profile.out}/data/cluttered/interactions.npz
+
+  # One cell per learner of the lead studies' planners, its seeds one Hydra multirun as in
+  # `train`, into models_cluttered/<learner>/n<N>/s<seed>; each model.json records the cluttered
+  # world (from its data file), so only planners in that world take it.
+  train_cluttered:
+    foreach: [koopman, nn, dmd, edmdc]
+    do:
+      wdir: ${profile.wdir}
+      cmd: >-
+        python stages/train.py -m hydra/launcher=${train.launcher}
+        train.threads=${train.threads} learner=${item}
+        train.n=${cluttered.n} seed=${cluttered.seeds} models_dir=${profile.out}/models_cluttered
+        data.path=${profile.out}/data/cluttered/interactions.npz
+      deps:
+        - stages/train.py
+        - src/stackguide/__init__.py
+        - src/stackguide/base
+        - src/stackguide/sim
+        - src/stackguide/data
+        - src/stackguide/models
+        - src/stackguide/pipeline/__init__.py
+        - src/stackguide/pipeline/cli.py
+        - src/stackguide/pipeline/tracking.py
+        - src/stackguide/pipeline/training.py
+        - conf/train.yaml
+        - conf/common.yaml
+        - conf/hydra
+        - conf/learner/${item}.yaml
+        - ${profile.out}/data/cluttered/interactions.npz
+      outs:
+        - ${profile.out}/models_cluttered/${item}
+
+  # As `calibrate`, in the cluttered world with its model (N = cluttered.n, seed cluttered.seed).
+  calibrate_cluttered:
+    foreach: [koopman, nn, dmd, edmdc]
+    do:
+      wdir: ${profile.wdir}
+      cmd: >-
+        python stages/calibrate.py world=cluttered planner=${item} delta=${calibrate.delta}
+        calibration.seed=${calibrate.calibration_seed}
+        calibration.runs=${calibrate.calibration_runs}
+        coverage.seed=${calibrate.coverage_seed} coverage.runs=${calibrate.coverage_runs}
+        workers=${calibrate.workers}
+        model.path=${profile.out}/models_cluttered/${item}/n${cluttered.n}/s${cluttered.seed}
+        out=${profile.out}/runs/cluttered/calibrate/${item}
+      deps:
+        - stages/calibrate.py
+        - src/stackguide/__init__.py
+        - src/stackguide/base
+        - src/stackguide/sim
+        - src/stackguide/data
+        - src/stackguide/models
+        - src/stackguide/control
+        - src/stackguide/analysis
+        - src/stackguide/pipeline/__init__.py
+        - src/stackguide/pipeline/cli.py
+        - src/stackguide/pipeline/tracking.py
+        - conf/calibrate.yaml
+        - conf/common.yaml
+        - conf/world
+        - conf/follower
+        - conf/leader
+        - conf/planner/${item}.yaml
+        - conf/planner_base
+        - ${profile.out}/models_cluttered/${item}/n${cluttered.n}/s${cluttered.seed}
+      params:
+        - ${profile.params}:
+            - calibrate
+            - cluttered.n
+            - cluttered.seed
+      outs:
+        - ${profile.out}/runs/cluttered/calibrate/${item}
+
+  # The lead studies in the cluttered world: random_starts_lead (hard starts, every planner, the
+  # model-seed spread over cluttered.spread_seeds) and random_starts_lead_paper_like, on the
+  # evaluation seed's starts, with the cluttered models and their bounds.
+  random_starts_lead_cluttered:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/study.py --config-name random_starts_lead world=cluttered
+      name=random_starts_lead_cluttered workers=${study.workers} starts.seed=${study.evaluation_seed}
+      starts.count=${study.starts} spread.seeds=[${cluttered.spread_seeds}]
+      spread.starts=${study.spread_starts} models.dir=${profile.out}/models_cluttered
+      models.n=${cluttered.n} models.seed=${cluttered.seed}
+      models.bounds=${profile.out}/runs/cluttered/calibrate
+      out=${profile.out}/runs/cluttered/random_starts_lead
+    deps: &lead_study_cluttered_deps
+      - stages/study.py
+      - conf/study_base.yaml
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/studies.py
+      - src/stackguide/pipeline/tracking.py
+      - conf/random_starts.yaml
+      - conf/random_starts_lead.yaml
+      - conf/random_starts_lead_paper_like.yaml
+      - conf/world
+      - conf/follower
+      - conf/leader
+      - conf/planner
+      - conf/planner_base
+      - ${profile.out}/models_cluttered/koopman/n${cluttered.n}
+      - ${profile.out}/models_cluttered/nn/n${cluttered.n}
+      - ${profile.out}/models_cluttered/dmd/n${cluttered.n}
+      - ${profile.out}/models_cluttered/edmdc/n${cluttered.n}
+      - ${profile.out}/runs/cluttered/calibrate/koopman
+      - ${profile.out}/runs/cluttered/calibrate/nn
+      - ${profile.out}/runs/cluttered/calibrate/dmd
+      - ${profile.out}/runs/cluttered/calibrate/edmdc
+    params:
+      - ${profile.params}:
+          - study
+          - cluttered.n
+          - cluttered.seed
+          - cluttered.spread_seeds
+    outs:
+      - ${profile.out}/runs/cluttered/random_starts_lead/summary.json:
+          cache: false
+      - ${profile.out}/runs/cluttered/random_starts_lead/results.csv:
+          cache: false
+      - ${profile.out}/runs/cluttered/random_starts_lead/summary.csv:
+          cache: false
+      - ${profile.out}/runs/cluttered/random_starts_lead/config.json:   # its resolved settings
+          cache: false
+      - ${profile.out}/runs/cluttered/random_starts_lead/trajectories.npz
+
+  random_starts_lead_paper_like_cluttered:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/study.py --config-name random_starts_lead_paper_like world=cluttered
+      name=random_starts_lead_paper_like_cluttered workers=${study.workers}
+      starts.seed=${study.evaluation_seed} starts.count=${study.starts}
+      models.dir=${profile.out}/models_cluttered models.n=${cluttered.n}
+      models.seed=${cluttered.seed} models.bounds=${profile.out}/runs/cluttered/calibrate
+      out=${profile.out}/runs/cluttered/random_starts_lead_paper_like
+    deps: *lead_study_cluttered_deps
+    params:
+      - ${profile.params}:
+          - study.evaluation_seed
+          - study.starts
+          - cluttered.n
+          - cluttered.seed
+    outs:
+      - ${profile.out}/runs/cluttered/random_starts_lead_paper_like/summary.json:
+          cache: false
+      - ${profile.out}/runs/cluttered/random_starts_lead_paper_like/results.csv:
+          cache: false
+      - ${profile.out}/runs/cluttered/random_starts_lead_paper_like/summary.csv:
+          cache: false
+      - ${profile.out}/runs/cluttered/random_starts_lead_paper_like/config.json:   # its resolved settings
+          cache: false
+      - ${profile.out}/runs/cluttered/random_starts_lead_paper_like/trajectories.npz
+
   # The report: reproduces Table 1 and Figs. 3-5 and the studies, from the outputs above only.
   report:
     wdir: ${profile.wdir}

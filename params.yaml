@@ -45,3 +45,11 @@ calibrate:                  # stage calibrate (stackguide.analysis.conformal), o
   coverage_runs: 100        # coverage's sd over runs is ~0.01-0.015 (60 + 60: ~0.02; 200 + 200:
                             # 0.006-0.011, but ~2 min a learner)
   workers: 2                # processes the closed loops run on
+cluttered:                  # our cluttered world (conf/world/cluttered.yaml) through the same stages:
+                            # its own data, models, error bounds and lead studies (the *_cluttered
+                            # stages); every other size and setting is the paper world's above
+  n: 10000                  # trajectories of its data stage (S = data.length, seed data.seed); its
+                            # models train at N = n (0.8 n trajectories, the fixed 20% held out)
+  seeds: 0,1,2              # model seeds per learner, a Hydra sweep in each learner's cell
+  seed: 0                   # the model seed calibrate and the lead studies plan with ...
+  spread_seeds: 1,2         # ... and the lead study's model-seed spread (on study.spread_starts)

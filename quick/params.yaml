@@ -39,3 +39,8 @@ calibrate:
   coverage_seed: 1002
   coverage_runs: 2
   workers: 1                # the closed loops in the stage's process
+cluttered:                  # the cluttered world's stages, at the quick data size
+  n: 1000
+  seeds: 0,1
+  seed: 0
+  spread_seeds: 1           # as study.spread_seeds: one other model seed

@@ -1,9 +1,10 @@
 """The whole pipeline, end to end: the quick profile in a temporary git clone.
 
 `dvc repro quick/dvc.yaml` runs every stage (generate, train, evaluate, ablation, guide, the
-three studies, calibrate, the report) at toy scale; the report's numbers are then recomputed
-from the stage outputs they came from (the per-run files, not the report's own tables), and a
-second `dvc repro` must be a no-op.
+three studies, calibrate, the report, and the cluttered world's data, models, bounds and lead
+studies) at toy scale; the report's numbers are then recomputed from the stage outputs they came
+from (the per-run files, not the report's own tables), and a second `dvc repro` must be a
+no-op.
 """
 
 import json
@@ -174,6 +175,28 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
         sizes["starts"] * 2)
     assert f"at most {settings['guidance']['max_steps']} steps" in report
 
+    # the cluttered world's lead studies: in its world, with its models, every planner from
+    # each start (the hard set with the model-seed spread), each summary row its runs' count
+    cluttered = yaml.safe_load((q / "params.yaml").read_text())["cluttered"]
+    for study, spread in (("random_starts_lead", sizes["spread_starts"]
+                           * sweep_size(cluttered["spread_seeds"])),
+                          ("random_starts_lead_paper_like", 0)):
+        folder = q / "runs" / "cluttered" / study
+        results = pd.read_csv(folder / "results.csv")
+        assert set(results.reason) <= {*REASONS, "error"}
+        recount_continuous_safety(folder, results)
+        settings = json.loads((folder / "config.json").read_text())
+        assert settings["name"] == f"{study}_cluttered"
+        assert len(settings["world"]["obstacles"]) == len(yaml.safe_load(
+            (clone / "conf" / "world" / "cluttered.yaml").read_text())["obstacles"])
+        assert settings["models"]["dir"] == "quick/models_cluttered"
+        assert len(results) == sizes["starts"] * (len(planners) + 1) + spread * len(learned)
+        summary = pd.read_csv(folder / "summary.csv")
+        for _, row in summary.iterrows():
+            rows = results[(results.planner == row.planner)
+                           & (results.model_seed == row.model_seed)]
+            assert row.runs == len(rows) and row.successes == int(rows.success.sum())
+
     # every claim's row in the report prints the verdict numbers.json records
     rows = report.splitlines()
     for claim, verdict in numbers["claims"].items():
@@ -202,10 +225,11 @@ def test_every_stage_run_is_tracked_with_its_data_commit_and_outputs(quick):
     guide = params["guide"]
     guide_runs = ((len(guide["learned"]) + 1) * sweep_size(guide["leaders"])
                   * sweep_size(guide["starts"]))
+    cluttered_seeds = sweep_size(params["cluttered"]["seeds"])  # its 4 train cells' sweeps
     assert {name: len(every) for name, every in runs.items()} == {
-        "generate": 1, "train": 5 + 4 * seeds + ablation_seeds, "table1": 1, "guide": guide_runs,
-        "evaluate": 1, "ablation": 1, "study": 7, "report": 1, "headline": 1,
-        "calibrate": len(guide["learned"])}
+        "generate": 2, "train": 5 + 4 * seeds + ablation_seeds + 4 + 4 * cluttered_seeds,
+        "table1": 1, "guide": guide_runs, "evaluate": 1, "ablation": 1, "study": 7 + 2,
+        "report": 1, "headline": 1, "calibrate": len(guide["learned"]) + 4}
     for name in runs:
         kind = client.get_experiment_by_name(name).tags["mlflow.experimentKind"]
         assert kind == "custom_model_development", name
@@ -213,17 +237,24 @@ def test_every_stage_run_is_tracked_with_its_data_commit_and_outputs(quick):
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=clone, capture_output=True,
                             text=True, check=True).stdout.strip()
     data = q / "data" / "interactions.npz"
-    n, length = params["data"]["n"], params["data"]["length"]
+    length = params["data"]["length"]
+    files = {md5(data): (params["data"]["n"], 4 * seeds + ablation_seeds),  # paper, cluttered
+             md5(q / "data" / "cluttered" / "interactions.npz"): (
+                 params["cluttered"]["n"], 4 * cluttered_seeds)}
     jobs = [r for r in runs["train"] if "mlflow.parentRunId" in r.data.tags]
-    assert len(jobs) == 4 * seeds + ablation_seeds
+    assert len(jobs) == sum(count for _, count in files.values())
+    trained_on = []
     for run in jobs:
         (given,) = run.inputs.dataset_inputs
-        assert given.dataset.name == "interactions.npz" and given.dataset.digest == md5(data)
+        assert given.dataset.name == "interactions.npz" and given.dataset.digest in files
+        trained_on.append(given.dataset.digest)
+        n = files[given.dataset.digest][0]
         tags = {t.key: t.value for t in given.tags}
         assert (tags["N"], tags["S"], tags["mlflow.data.context"]) == (
             str(n), str(length), "training")
         assert json.loads(given.dataset.profile)["features_shape"]["xf"] == [n, length + 1, 4]
         assert run.data.tags[GIT_COMMIT_TAG] == commit
+    assert {d: trained_on.count(d) for d in files} == {d: c for d, (_, c) in files.items()}
 
     (table1,) = runs["table1"]
     assert table1.data.metrics["models"] == len(list((q / "models").glob("*/n*/s*/model.json")))
