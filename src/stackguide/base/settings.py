@@ -35,8 +35,9 @@ def guide_settings(cfg: Any) -> dict:
 
 
 def study_settings(cfg: Any) -> dict:
-    """The settings of one study (an ``analysis.study_config.StudyConfig``) as a JSON-ready dict: name,
-    world, follower, leader, planners, starts, spread, conditions, models, guidance, seed."""
+    """The settings of one study (an ``analysis.study_config.StudyConfig``) as a JSON-ready
+    dict: name, world, follower, leader, planners, starts, spread, conditions, models,
+    guidance, seed."""
     record = dataclasses.asdict(cfg)
     for key in ("out", "workers"):
         record.pop(key, None)
