@@ -829,8 +829,10 @@ stages:
       - ${profile.out}/runs/robustness_lead/config.json
       - ${profile.out}/runs/no_guidance/trajectories.npz
       - ${profile.out}/runs/random_starts_lead/trajectories.npz
-      # the learned planners' error bounds (radii and held-out coverage)
+      # the learned planners' error bounds (radii and held-out coverage), and the cluttered
+      # world's bounds and lead studies
       - ${profile.out}/runs/calibrate
+      - ${profile.out}/runs/cluttered
     outs:
       - ${profile.out}/reports/numbers.json:
           cache: false

@@ -15,6 +15,7 @@ typed into the report.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -76,7 +77,10 @@ ODDS = {"random_starts": (0.2, 0.35, 0.15, 0.1, 0.12, 0.05, 0.03),
         "random_starts_lead_paper_like": (0.9, 0.0, 0.04, 0.03, 0.03, 0.0, 0.0),
         "robustness": (0.15, 0.4, 0.15, 0.1, 0.2, 0.0, 0.0),
         "robustness_lead": (0.8, 0.0, 0.1, 0.05, 0.05, 0.0, 0.0),
-        "no_guidance": (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0)}
+        "no_guidance": (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
+        # the cluttered world's lead studies: more collisions than the paper world's
+        "random_starts_lead_cluttered": (0.7, 0.12, 0.06, 0.04, 0.04, 0.02, 0.02),
+        "random_starts_lead_paper_like_cluttered": (0.75, 0.1, 0.06, 0.04, 0.05, 0.0, 0.0)}
 # the paper's starts: the outcome of each (leader problem, planner, start)
 GUIDE = {"paper": {"koopman": "reached standstill near_miss", "nn": "wandering standstill "
                    "reached", "dmd": "reached standstill near_miss",
@@ -121,6 +125,20 @@ def study_configs(root: Path) -> dict[str, StudyConfig]:
                                  ("koopman", "model_based", NO_MODEL), starts=ROBUST_STARTS,
                                  conditions=CONDITIONS),
     }
+
+
+def cluttered_configs(root: Path) -> dict[str, StudyConfig]:
+    """The cluttered world's two lead studies (runs/cluttered/<study>, named <study>_cluttered,
+    their models under models_cluttered), shaped like the pipeline's stages; the synthetic
+    runs are drawn in the paper's world all the same."""
+    base = study_configs(root)
+    out = {}
+    for name in ("random_starts_lead", "random_starts_lead_paper_like"):
+        cfg = base[name]
+        out[name] = dataclasses.replace(
+            cfg, name=f"{name}_cluttered", out=str(root / "runs" / "cluttered" / name),
+            models=dataclasses.replace(cfg.models, dir=str(root / "models_cluttered")))
+    return out
 
 
 # ---------------------------------------------------------------------------- synthetic runs
@@ -290,8 +308,8 @@ def write_tables_and_metrics(root: Path, rng: np.random.Generator) -> None:
     pd.DataFrame(ab).to_csv(metrics / "ablation.csv", index=False)
 
 
-def write_calibration_outputs(root: Path, rng: np.random.Generator) -> None:
-    """runs/calibrate/<learner>/calibration.json for every learner, from the stage's own
+def write_calibration_outputs(runs: Path, rng: np.random.Generator) -> None:
+    """<runs>/calibrate/<learner>/calibration.json for every learner, from the stage's own
     ``conformal.calibrate`` and ``conformal.report`` on synthetic k-step errors (40 runs of 30
     steps per set, errors growing with k at a learner's own rate)."""
     from stackguide.analysis import conformal
@@ -303,7 +321,7 @@ def write_calibration_outputs(root: Path, rng: np.random.Generator) -> None:
                                            * rng.exponential(1.0, (30, cfg.horizon)))
                        for i in range(40)] for name in ("calibration", "coverage")}
         result = conformal.calibrate(sets, cfg.delta, cfg.horizon)
-        folder = root / "runs" / "calibrate" / learner
+        folder = runs / "calibrate" / learner
         folder.mkdir(parents=True)
         (folder / "calibration.json").write_text(json.dumps(conformal.report(
             cfg, result, sets, {"learner": learner}, 1.0)))
@@ -312,9 +330,10 @@ def write_calibration_outputs(root: Path, rng: np.random.Generator) -> None:
 def write_all(root: Path) -> dict[str, StudyConfig]:
     """Every input of the report under ``root``; returns the studies' configs."""
     write_tables_and_metrics(root, np.random.default_rng(0))
-    write_calibration_outputs(root, np.random.default_rng(1))
+    write_calibration_outputs(root / "runs", np.random.default_rng(1))
+    write_calibration_outputs(root / "runs" / "cluttered", np.random.default_rng(2))
     write_guide_outputs(root)
     configs = study_configs(root)
-    for i, cfg in enumerate(configs.values()):
+    for i, cfg in enumerate([*configs.values(), *cluttered_configs(root).values()]):
         write_study_outputs(cfg, i)
     return configs

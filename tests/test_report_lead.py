@@ -335,11 +335,14 @@ def test_what_the_model_buys_is_recounted_from_the_runs_start_by_start(study):
     """Each lead planner's paired row against no_model, recounted here by walking the starts
     of the synthetic results.csv; the headline paragraph carries the same verdicts; the
     bounds table's radii are calibration.json's."""
-    labels = {"random_starts_lead": "hard starts",
-              "random_starts_lead_paper_like": "paper-like starts"}
+    labels = {("random_starts_lead", ""): "paper world, hard starts",
+              ("random_starts_lead_paper_like", ""): "paper world, paper-like starts",
+              ("random_starts_lead", "cluttered"): "cluttered world, hard starts",
+              ("random_starts_lead_paper_like", "cluttered"): "cluttered world, paper-like starts"}
     paired = study["numbers"]["model_buys"]["paired"]
-    for name, label in labels.items():
-        df = main(results(study, name))
+    assert set(paired) == set(labels.values())
+    for (name, world), label in labels.items():
+        df = main(pd.read_csv(study["root"] / "runs" / world / name / "results.csv"))
         base = {r.start: r for r in df[df.planner == ri.NO_MODEL].itertuples()}
         rows = {r["planner"]: r for r in paired[label]}
         assert set(rows) == set(df.planner) - {ri.NO_MODEL}
@@ -353,10 +356,12 @@ def test_what_the_model_buys_is_recounted_from_the_runs_start_by_start(study):
             assert (row["runs"], row["gained"], row["lost"]) == (len(starts), gained, lost)
             assert row["median_steps_saved"] == (np.median(saved) if saved else None) or (
                 not saved and np.isnan(row["median_steps_saved"]))
-    for learner, b in study["numbers"]["model_buys"]["bounds"].items():
-        cal = json.loads((study["root"] / "runs" / "calibrate" / learner
-                          / "calibration.json").read_text())
-        assert b["radius_m"] == cal["radius_m"] and b["coverage"] == cal["coverage"]
+    bounds = study["numbers"]["model_buys"]["bounds"]
+    for world, folder in (("paper world", ""), ("cluttered world", "cluttered")):
+        for learner, b in bounds[world].items():
+            cal = json.loads((study["root"] / "runs" / folder / "calibrate" / learner
+                              / "calibration.json").read_text())
+            assert b["radius_m"] == cal["radius_m"] and b["coverage"] == cal["coverage"]
     intro = study["md"].split("\n## ")[0]  # the title and the paragraphs before any section
     assert "What the follower model buys" in intro
     for label, rows in paired.items():

@@ -49,6 +49,8 @@ PAPER_RS, GEODESIC_RS = "random_starts", "random_starts_geodesic"
 LEAD_RS, LEAD_PAPER_LIKE = "random_starts_lead", "random_starts_lead_paper_like"
 NO_GUIDANCE, ROBUST, ROBUST_LEAD = "no_guidance", "robustness", "robustness_lead"
 STUDIES = (PAPER_RS, GEODESIC_RS, NO_GUIDANCE, ROBUST, LEAD_RS, LEAD_PAPER_LIKE, ROBUST_LEAD)
+CLUTTERED = "cluttered"  # runs/cluttered/: our cluttered world's bounds and lead studies
+CLUTTERED_STUDIES = (LEAD_RS, LEAD_PAPER_LIKE)
 TRAJECTORY_STUDIES = (PAPER_RS, NO_GUIDANCE, LEAD_RS)  # the ones it measures
 LEADERS = ("paper", "geodesic", "lead")
 # the random-start studies compared in the lead section, with their labels
@@ -114,7 +116,8 @@ class Inputs:
     # name -> {"summary", "results": DataFrame, "settings": dict, "traj": arrays or None}
     studies: dict
     ablation: pd.DataFrame
-    bounds: dict  # learner -> its calibration.json (stage calibrate)
+    bounds: dict  # world label -> learner -> its calibration.json (stage calibrate)
+    cluttered: dict  # name -> {"results": DataFrame, "settings": dict}: runs/cluttered/<name>
 
     @classmethod
     def load(cls, cfg: ReportConfig) -> Inputs:
@@ -137,9 +140,14 @@ class Inputs:
                    pd.read_csv(metrics / "prediction_models.csv"),
                    pd.read_csv(metrics / "prediction_single.csv"), guide, studies,
                    pd.read_csv(metrics / "ablation.csv"),
-                   {learner: json.loads((runs / "calibrate" / learner / "calibration.json")
-                                        .read_text())
-                    for learner in cfg.planners if learner in LEARNERS})
+                   {world: {learner: json.loads((folder / "calibrate" / learner
+                                                 / "calibration.json").read_text())
+                            for learner in cfg.planners if learner in LEARNERS}
+                    for world, folder in (("paper world", runs),
+                                          ("cluttered world", runs / CLUTTERED))},
+                   {name: {"results": pd.read_csv(runs / CLUTTERED / name / "results.csv"),
+                           "settings": load_settings(runs / CLUTTERED / name)}
+                    for name in CLUTTERED_STUDIES})
 
 
 def _load_npz(path: Path) -> dict:
@@ -714,9 +722,12 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
         return f"figures/{name}"
 
     lead_blocks, numbers["lead"] = lead_section(inp, cfg, save, world)
-    buys = {"hard starts": inp.studies[LEAD_RS], "paper-like starts": inp.studies[LEAD_PAPER_LIKE]}
-    buys_blocks, numbers["model_buys"] = model_buys.section(
-        buys, inp.studies[LEAD_RS]["settings"]["models"]["seed"], inp.bounds)
+    buys = {f"{world}, {kind}": (study["results"], study["settings"]["models"]["seed"])
+            for world, studies in (("paper world", inp.studies), ("cluttered world",
+                                                                  inp.cluttered))
+            for name, kind in ((LEAD_RS, "hard starts"), (LEAD_PAPER_LIKE, "paper-like starts"))
+            for study in [studies[name]]}
+    buys_blocks, numbers["model_buys"] = model_buys.section(buys, inp.bounds)
     why, numbers["mechanism"] = mechanism(inp, cfg)
     rates = numbers["mechanism"]["rates"]
     count = inp.studies[PAPER_RS]["settings"]["starts"]["count"]

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
+import pandas as pd
+
 from stackguide.analysis.paired import BASELINE, paired_rows, verdict
 from stackguide.report.document import Heading, Paragraph, Table
 from stackguide.report.formatting import num, words
@@ -57,9 +59,9 @@ def bound_steps(horizon: int) -> list[int]:
     return sorted({1, (horizon + 1) // 2, horizon})
 
 
-def bounds_table(bounds: Mapping[str, dict]) -> Table:
+def bounds_table(bounds: Mapping[str, dict], world: str) -> Table:
     """Per learner: its k-step error radii at ``bound_steps`` and the held-out coverage range
-    over every k (all learners calibrated over the same horizon)."""
+    over every k (all learners calibrated over the same horizon), in ``world``."""
     steps = bound_steps(max(len(b["radius_m"]) for b in bounds.values()))
     rows = []
     for learner, b in bounds.items():
@@ -68,16 +70,17 @@ def bounds_table(bounds: Mapping[str, dict]) -> Table:
                      f"{num(min(cov), 3)}-{num(max(cov), 3)}", num(1 - b["delta"], 3)])
     return Table(["learner", *(f"r_{k} m" for k in steps),
                   f"held-out coverage, k = 1..{steps[-1]}", "target"], rows,
-                 caption="Split-conformal radii of the k-step position error (calibration runs) "
-                         "and their coverage on held-out closed-loop runs")
+                 caption=f"{world}: split-conformal radii of the k-step position error "
+                         "(calibration runs) and their coverage on held-out closed-loop runs")
 
 
-def section(studies: Mapping[str, dict], model_seed: int,
-            bounds: Mapping[str, dict]) -> tuple[list, dict]:
-    """``studies``: label -> a lead study's ``results`` DataFrame under key ``results`` (its
-    runs include ``no_model``); ``bounds``: learner -> its calibration.json. Returns the blocks
-    and the numbers: per label the paired rows, per learner its radii and coverage."""
-    sets = {label: paired_rows(study["results"], model_seed) for label, study in studies.items()}
+def section(studies: Mapping[str, tuple[pd.DataFrame, int]],
+            bounds: Mapping[str, Mapping[str, dict]]) -> tuple[list, dict]:
+    """``studies``: label -> (a lead study's results.csv, whose runs include ``no_model``, and
+    its main model seed); ``bounds``: world label -> learner -> its calibration.json. Returns
+    the blocks and the numbers: per label the paired rows, per world and learner its radii and
+    coverage."""
+    sets = {label: paired_rows(results, seed) for label, (results, seed) in studies.items()}
     blocks: list = [
         Heading("What the follower model buys"),
         Paragraph(
@@ -95,11 +98,15 @@ def section(studies: Mapping[str, dict], model_seed: int,
     blocks.append(Paragraph(
         "The learned planners keep these radii around their predictions of the follower: the "
         "first step along his observed heading, within r_1 of the predicted run; later steps "
-        "judged on the prediction itself (`control/lead.py`). Source: "
-        "`runs/calibrate/<learner>/calibration.json` (stage `calibrate`)."))
-    blocks.append(bounds_table(bounds))
+        "judged on the prediction itself (`control/lead.py`). Sources: "
+        "`runs/calibrate/<learner>/calibration.json` and "
+        "`runs/cluttered/calibrate/<learner>/calibration.json` (stages `calibrate`, "
+        "`calibrate_cluttered`)."))
+    blocks += [bounds_table(b, world) for world, b in bounds.items() if b]
     numbers = {"paired": sets,
-               "bounds": {learner: {"radius_m": list(b["radius_m"]),
-                                    "coverage": list(b["coverage"]), "delta": b["delta"]}
-                          for learner, b in bounds.items()}}
+               "bounds": {world: {learner: {"radius_m": list(c["radius_m"]),
+                                            "coverage": list(c["coverage"]),
+                                            "delta": c["delta"]}
+                                  for learner, c in b.items()}
+                          for world, b in bounds.items()}}
     return blocks, numbers
