@@ -38,18 +38,33 @@ def paired_table(rows: Sequence[dict], label: str) -> Table:
         caption=f"{label}: each planner against {BASELINE} from the same start pairs")
 
 
+def _span(values: Sequence[float]) -> str:
+    """'a to b' over the finite values (one value alone; '-' without any)."""
+    finite = [v for v in values if v == v]
+    if not finite:
+        return "-"
+    lo, hi = min(finite), max(finite)
+    return num(lo) if num(lo) == num(hi) else f"{num(lo)} to {num(hi)}"
+
+
 def summary_sentence(sets: Mapping[str, Sequence[dict]]) -> str:
     """What the model buys, set by set, in words: the planners whose model reaches more, fewer,
-    or no differently from the no-model law (sign test at 0.05)."""
+    or no differently from the no-model law (sign test at 0.05); the paired medians of steps
+    and control cost saved where both reached, over the planners; the unsafe ends of each."""
     parts = []
     for label, rows in sets.items():
         said = []
         for v, phrase in (("more reached", "reached more often than"),
                           ("fewer reached", "reached less often than"),
-                          ("no difference in reaching", "not told apart from")):
+                          ("no difference in reaching", "not told apart in reaching from")):
             planners = [r["planner"] for r in rows if verdict(r) == v]
             if planners:
                 said.append(f"{words(planners)} {phrase} {BASELINE}")
+        said.append("where both reached, steps saved "
+                    f"{_span([r['median_steps_saved'] for r in rows])} and control cost saved "
+                    f"{_span([r['median_cost_saved'] for r in rows])} (paired medians)")
+        said.append(f"unsafe ends {_span([r['unsafe_ends'] for r in rows])} a planner against "
+                    f"{rows[0]['unsafe_ends_baseline']} for {BASELINE}")
         parts.append(f"{label}: " + "; ".join(said))
     return ". ".join(parts) + "."
 
