@@ -1,7 +1,7 @@
 """The paper's claims, one function each: the numbers the claim needs in, a :class:`Claim` out
 (the statement, the paper's number, ours, the rule, the verdict).
 
-The functions know nothing about files: ``report_study.claims`` takes the numbers from the stage
+The functions know nothing about files: ``report.sections.claims`` takes the numbers from the stage
 outputs and calls them, and the tests call them on synthetic numbers, each both ways. A verdict
 is one of ``VERDICTS``; ``partly reproduced`` is used where the paper's claim has two halves and
 only one holds.
