@@ -114,3 +114,57 @@ def test_the_paper_box_keeps_the_grid_it_always_had(world):
     for spacing in (0.05, 0.1):
         nodes = DistanceField.compute(world, spacing=spacing, clearance=0.15).nodes
         np.testing.assert_array_equal(nodes, np.arange(round(10 / spacing) + 1) * spacing)
+
+
+def visibility_distance(p: np.ndarray, target: np.ndarray, centre: np.ndarray,
+                        half: float) -> float:
+    """The exact shortest path from p to target around the open square |x - centre|_inf < half:
+    Dijkstra (Floyd-Warshall) over the visibility graph of p, target and the square's corners,
+    an edge wherever no point of the segment (2001 samples) lies strictly inside."""
+    corners = [centre + half * np.array(s) for s in ((1, 1), (1, -1), (-1, 1), (-1, -1))]
+    nodes = [np.asarray(p, float), *corners, np.asarray(target, float)]
+    t = np.linspace(0.0, 1.0, 2001)[:, None]
+    n = len(nodes)
+    d = np.full((n, n), np.inf)
+    for i in range(n):
+        for j in range(n):
+            seg = nodes[i] + t * (nodes[j] - nodes[i])
+            if not (np.abs(seg - centre).max(axis=1) < half - 1e-9).any():
+                d[i, j] = np.hypot(*(nodes[j] - nodes[i]))
+    for k in range(n):
+        d = np.minimum(d, d[:, k:k + 1] + d[k:k + 1, :])
+    return float(d[0, -1])
+
+
+def test_the_field_is_the_shortest_path_around_an_obstacle_by_its_visibility_graph():
+    """One square obstacle: the Dijkstra field at grid nodes against the exact shortest path
+    around the square grown by the margin and the field's clearance. The grid path is never
+    shorter (bar the segment checks' resolution at a corner) and at most the 16-neighbour
+    stencil's ~2.8% longer."""
+    from stackguide.sim.world import Obstacle
+
+    world = World(obstacles=(Obstacle(centre=(5.0, 5.0), radius=1.0, norm="linf",
+                                      scale=(1.0, 1.0)),))
+    spacing, clearance = 0.05, 0.15
+    field = DistanceField.compute(world, spacing, clearance)
+    half = 1.0 + world.margin + clearance
+    nodes = field.nodes
+    rng = np.random.default_rng(4)
+    checked = 0
+    for _ in range(400):
+        i, j = rng.integers(0, len(nodes), 2)
+        p = np.array([nodes[i], nodes[j]])
+        if not world.in_box(p) or np.abs(p - 5.0).max() < half + 2 * spacing:
+            continue
+        exact = visibility_distance(p, np.asarray(world.target), np.array([5.0, 5.0]), half)
+        got = field.values[i, j]
+        assert exact - 0.02 <= got <= 1.028 * exact + 0.02, (p, exact, got)
+        checked += 1
+    assert checked > 200
+    # the far corner: straight through the square is blocked, round its corner is the way
+    k = round((1.0 - field.origin) / spacing)
+    exact = 2 * np.hypot(5.0 - half - 1.0, 5.0 + half - 1.0)
+    assert visibility_distance(np.array([1.0, 1.0]), np.asarray(world.target),
+                               np.array([5.0, 5.0]), half) == pytest.approx(exact)
+    assert exact - 0.02 <= field.values[k, k] <= 1.028 * exact + 0.02
+    assert exact > np.hypot(8.0, 8.0) + 0.5  # the detour is real

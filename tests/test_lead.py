@@ -108,6 +108,25 @@ def test_clamp_keeps_every_predicted_follower_position_valid(seed, angle, speed)
         assert (stopped < planner.horizon * speed - 1e-9).all()
 
 
+def test_the_clamp_stops_him_at_the_margin_he_would_walk_through():
+    """By hand: the circle of radius 1 at (7, 2) with margin 0.1, the follower at (7, 4) and a
+    model drifting him 0.3 m straight down a step. Unclamped he is at y = 4 - 0.3 k: inside
+    the margin (below y = 3.1) and the body (below y = 3) at k = 4..9. Clamped
+    he stops on the margin line, y = 3.1, at k = 3 and stays there."""
+    model = Drift(np.array([0.0, -0.3]))
+    xf = heading_state(7.0, 4.0, -np.pi / 2)
+    xl = heading_state(2.0, 8.0, 0.0)  # far away: she plays no part in his drift
+    y_free = make_lead_planner(W, LeadSpec(clamp=False), None, model).evaluate(
+        xl, xf, np.array([[1.0, 0.0]])).xf[0, 1:, 1]
+    np.testing.assert_allclose(y_free, 4.0 - 0.3 * np.arange(1, 11), atol=1e-12)
+    assert (np.abs(y_free[3:9] - 2.0) < 1.0).all()  # k = 4..9: in the body
+    y_cut = make_lead_planner(W, LeadSpec(clamp=True), None, model).evaluate(
+        xl, xf, np.array([[1.0, 0.0]])).xf[0, 1:, 1]
+    np.testing.assert_allclose(y_cut[:2], [3.7, 3.4], atol=1e-12)
+    np.testing.assert_allclose(y_cut[2:], 3.1, atol=1e-6)
+    assert W.is_valid(np.column_stack([np.full(10, 7.0), y_cut])).all()
+
+
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**31))
 def test_sliding_leader_stays_valid_near_obstacles(seed):
