@@ -398,3 +398,28 @@ def test_a_stage_pointed_at_someone_elses_database_exits_2_and_keeps_it(tmp_path
         db, "holds tables MLflow did not create (customers), so it is not an MLflow store; "
         "choose another file"))
     assert state(tmp_path) == before
+
+
+@pytest.mark.parametrize("marker", [b'{"stage": "study"}\n',
+                                    sio.marker_bytes("study", ["results.csv"])],
+                         ids=["older version", "listing its files"])
+def test_dvcs_gitignore_in_an_output_is_kept_and_does_not_block_the_rerun(tmp_path, marker):
+    """`dvc repro` deletes a stage's declared outputs before running it and leaves the folder's
+    .gitignore, DVC's own list of its cached outputs (/trajectories.npz): the rerun replaces
+    the folder and keeps that file byte for byte. A .gitignore with anything else in it (a
+    pattern, a path below the folder) is not DVC's and still blocks the replace."""
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / MARKER).write_bytes(marker)
+    (out / ".gitignore").write_bytes(b"/trajectories.npz\n")
+    assert sio.output_dir_problem(out, "study") is None
+    write_output(out, "study", "results.csv")
+    assert (out / ".gitignore").read_bytes() == b"/trajectories.npz\n"
+    assert (out / MARKER).read_bytes() == sio.marker_bytes("study", ["results.csv"])
+    for theirs in (b"*.log\n", b"/trajectories.npz\n/sub/notes.txt\n", b"/keep!\n"):
+        (out / ".gitignore").write_bytes(theirs)
+        before = state(tmp_path)
+        assert ".gitignore" in sio.output_dir_problem(out, "study")
+        with pytest.raises(sio.OutputError), sio.atomic_dir(out, stage="study") as tmp:
+            (tmp / "results.csv").write_text("never")
+        assert state(tmp_path) == before

@@ -77,10 +77,11 @@ def atomic_dir(path: str | os.PathLike, *, stage: str) -> Iterator[Path]:
     The folder gets the marker file naming ``stage`` and the files written in the block
     (written last, before the rename). An existing ``path`` is replaced only if it is an
     earlier output of the same stage holding only the files its marker lists, or an empty
-    folder (nothing to lose); anything else raises OutputError and is left as it was
-    (``output_dir_problem``). The rule is checked on entry and again just before the rename,
-    since the folder may appear or change while the block runs. On any exception the temporary
-    folder is removed and ``path`` is left as it was.
+    folder (nothing to lose), DVC's ``.gitignore`` of the folder aside (kept as it is);
+    anything else raises OutputError and is left as it was (``output_dir_problem``). The rule
+    is checked on entry and again just before the rename, since the folder may appear or change
+    while the block runs. On any exception the temporary folder is removed and ``path`` is left
+    as it was.
     """
     path = Path(path)
     _refuse_dir(path, stage)
@@ -94,6 +95,8 @@ def atomic_dir(path: str | os.PathLike, *, stage: str) -> Iterator[Path]:
         (tmp / MARKER).write_bytes(marker_bytes(stage, _entries(tmp)))
         os.chmod(tmp, 0o777 & ~_UMASK)
         _refuse_dir(path, stage)
+        if path.is_dir() and dvc_gitignore(path) and not (tmp / DVC_GITIGNORE).exists():
+            shutil.copy2(path / DVC_GITIGNORE, tmp / DVC_GITIGNORE)  # DVC's file: kept
         old = None
         if path.exists():
             old = path.with_name(f".{path.name}.old-{os.getpid()}")
@@ -205,6 +208,27 @@ def marker_stage(folder: str | os.PathLike) -> str | None:
     return None if found is None else found[0]
 
 
+DVC_GITIGNORE = ".gitignore"  # DVC's own list of the cached outputs in a folder: /<name> lines
+_DVC_GITIGNORE_MAX_BYTES = 1 << 16
+
+
+def dvc_gitignore(folder: Path) -> bool:
+    """Whether ``folder`` holds DVC's bookkeeping for outputs inside it: a regular file
+    ``.gitignore`` whose every non-blank line is ``/<name>`` (DVC writes one such line for each
+    cached output of the folder), no pattern, no path below the folder."""
+    path = folder / DVC_GITIGNORE
+    try:
+        if path.is_symlink() or not path.is_file() or (
+                path.stat().st_size > _DVC_GITIGNORE_MAX_BYTES):
+            return False
+        lines = [line.strip() for line in path.read_text().splitlines() if line.strip()]
+    except (OSError, UnicodeDecodeError):
+        return False
+    return bool(lines) and all(
+        line.startswith("/") and len(line) > 1 and not any(c in line[1:] for c in "/*?[!\\")
+        for line in lines)
+
+
 def _entries(folder: Path) -> list[str]:
     """Everything under ``folder`` but its subfolders (files, links, ...), as sorted relative
     posix paths, the marker excepted; OSError if a subfolder cannot be read."""
@@ -277,7 +301,9 @@ def output_dir_problem(path: str | os.PathLike, stage: str) -> str | None:
     An existing folder is accepted only if it is empty (nothing to lose) or an earlier output
     of the same stage (its marker names ``stage``) holding no file but those its marker lists.
     A marker without a list (written by an older version) cannot tell the stage's files from
-    anyone else's, so its folder is accepted only if it holds nothing but the marker. The
+    anyone else's, so its folder is accepted only if it holds nothing but the marker. DVC's
+    ``.gitignore`` of the folder's cached outputs (``dvc_gitignore``) is neither: it is
+    allowed, and ``atomic_dir`` carries it over unchanged. The
     nearest existing ancestor must be a writable folder outside any folder output
     (``parent_problem``).
     """
@@ -310,6 +336,8 @@ def output_dir_problem(path: str | os.PathLike, stage: str) -> str | None:
         entries = _entries(path)
     except OSError as err:
         return f"it cannot be read ({err.strerror or err})"
+    if dvc_gitignore(path):  # DVC's, about the outputs in it: kept by atomic_dir
+        entries = [e for e in entries if e != DVC_GITIGNORE]
     if listed is None:
         if not entries:
             return None
