@@ -278,4 +278,4 @@ def test_a_forced_rerun_replaces_a_study_folder_holding_dvcs_gitignore(quick):
     assert b"/trajectories.npz" in gitignore
     sh("dvc repro --force --single-item quick/dvc.yaml:no_guidance", clone)
     assert (folder / ".gitignore").read_bytes() == gitignore
-    assert "up to date" in sh("dvc status --single-item quick/dvc.yaml:no_guidance", clone)
+    assert "up to date" in sh("dvc status quick/dvc.yaml:no_guidance", clone)
