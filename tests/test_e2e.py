@@ -270,12 +270,13 @@ def test_every_stage_run_is_tracked_with_its_data_commit_and_outputs(quick):
 @pytest.mark.slow
 def test_a_forced_rerun_replaces_a_study_folder_holding_dvcs_gitignore(quick):
     """`dvc repro` deletes a stage's outputs before running it and leaves their folder's
-    .gitignore (DVC's list of the cached trajectories.npz): the rerun of a study must replace
+    .gitignore, DVC's list of its cached outputs (written in the full profile, whose runs/
+    git does not ignore as a whole, as `/trajectories.npz`): the rerun of a study must replace
     its folder and keep that file. Last in this module: it adds an MLflow run."""
     clone, _ = quick
     folder = clone / "quick" / "runs" / "no_guidance"
-    gitignore = (folder / ".gitignore").read_bytes()
-    assert b"/trajectories.npz" in gitignore
+    gitignore = b"/trajectories.npz\n"
+    (folder / ".gitignore").write_bytes(gitignore)
     sh("dvc repro --force --single-item quick/dvc.yaml:no_guidance", clone)
     assert (folder / ".gitignore").read_bytes() == gitignore
     assert "up to date" in sh("dvc status quick/dvc.yaml:no_guidance", clone)
