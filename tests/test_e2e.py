@@ -70,7 +70,6 @@ def test_a_second_repro_runs_nothing(quick):
     assert all(f.startswith("quick/") for f in changed), changed
 
 
-@pytest.mark.slow
 def recount_continuous_safety(folder: Path, results: pd.DataFrame) -> None:
     """The least separation and the follower's least swept body clearance of every run,
     recounted by brute force from trajectories.npz: 201 points of each step, both robots moving
@@ -101,6 +100,7 @@ def recount_continuous_safety(folder: Path, results: pd.DataFrame) -> None:
             assert row.min_swept_clearance_follower >= body - 0.006 - written
 
 
+@pytest.mark.slow
 def test_the_report_numbers_are_the_stage_outputs(quick):
     clone, _ = quick
     q = clone / "quick"
