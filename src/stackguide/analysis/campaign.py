@@ -2,20 +2,31 @@
 guidance, robustness to a perturbed or noisily observed follower), run.
 
 A study (``analysis.study_config``) is a list of jobs (``analysis.jobs``), each one closed-loop
-run of ``guidance.guide``. Jobs of the same planner and model share one built planner; they are
-split over ``workers`` processes (joblib), each building its planners once. Every run gives one
-row of numbers (``analysis.study_rows``) and its trajectories for the figures. A run that
-raises (or whose planner cannot be built) becomes a row with reason and failure ``error`` and
-its ``error_message``; the study goes on.
+run of ``guidance.guide``. Jobs of the same planner and model are cut into chunks of at most
+``CHUNK_RUNS`` runs in job order, each chunk building its planner once; the cut depends on the
+jobs alone, never on the workers or the backend, so the results do not either (a casadi
+planner's solver memory is carried from one run of a chunk to the next and changes its later
+runs: in the full study up to 150 more fallback solves in one run, and one outcome).
+The chunks run through joblib: on ``workers`` local processes (``backend: local``)
+or on the workers of a Dask cluster (``backend: dask``, ``scheduler``: its address). Every run
+gives one row of numbers (``analysis.study_rows``) and its trajectories for the figures. A run
+that raises (or whose planner cannot be built) becomes a row with reason and failure ``error``
+and its ``error_message``; the study goes on. Chunks already run (``done``) are not run again,
+and each chunk is handed to ``finished`` as it ends (the study stage keeps them on disk, so a
+killed study resumes).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import logging
+import os
+import threading
 import time
 from collections import defaultdict
+from collections.abc import Callable, Iterator
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -24,6 +35,7 @@ from stackguide.analysis.jobs import Job
 from stackguide.analysis.observation import noisy_observation
 from stackguide.analysis.study_config import NO_LEADER, StudyConfig, model_path
 from stackguide.analysis.study_rows import ERROR, error_row, one_line, result_row
+from stackguide.base.errors import StageError
 from stackguide.control.config import GuidanceConfig
 from stackguide.control.guidance import TrueFollower, guide
 from stackguide.control.planners import Planner
@@ -33,39 +45,109 @@ from stackguide.sim.world import World, heading_state
 log = logging.getLogger(__name__)
 
 
-def run_jobs(cfg: StudyConfig, jobs: list[Job], progress: bool = True) -> list[dict]:
-    """Run the jobs on cfg.workers processes; one result dict per job, in the jobs' order,
-    with the summary numbers, the labels, and the trajectories ``xl``, ``xf`` (K+1, 4). A job
-    that raised is an error row (``error_row``), logged here as a warning."""
-    from joblib import Parallel, delayed
+CHUNK_RUNS = 20  # runs of one planner and model seed per chunk (one planner build each)
+PARENT_POLL_S = 0.5  # how often a local worker checks that the study's process still lives
 
+
+def chunk_jobs(jobs: list[Job]) -> list[tuple[tuple, list[Job], np.ndarray]]:
+    """The chunks of a study: per (planner, model seed), in order of first appearance, runs
+    of at most ``CHUNK_RUNS`` consecutive jobs; each (key, jobs, their indices (n,))."""
     groups: dict[tuple, list[int]] = defaultdict(list)
     for k, job in enumerate(jobs):
         groups[(job.planner, job.model_seed)].append(k)
-    chunks = []
-    for key, idx in groups.items():
-        for part in np.array_split(np.asarray(idx), min(cfg.workers, len(idx))):
-            chunks.append((key, [jobs[k] for k in part], part))
+    return [(key, [jobs[k] for k in idx[s:s + CHUNK_RUNS]], np.asarray(idx[s:s + CHUNK_RUNS]))
+            for key, idx in groups.items() for s in range(0, len(idx), CHUNK_RUNS)]
+
+
+def run_jobs(cfg: StudyConfig, jobs: list[Job], progress: bool = True,
+             done: dict[int, list[dict]] | None = None,
+             finished: Callable[[int, list[dict]], None] | None = None) -> list[dict]:
+    """Run the jobs' chunks (``chunk_jobs``) on cfg.backend; one result dict per job, in the
+    jobs' order, with the summary numbers, the labels, and the trajectories ``xl``, ``xf``
+    (K+1, 4). ``done``: chunk index -> its rows from an earlier attempt, not run again;
+    ``finished(index, rows)`` is called in this process as each chunk ends. A job that raised
+    is an error row (``error_row``), logged here as a warning."""
+    from joblib import Parallel, delayed
+
+    chunks = chunk_jobs(jobs)
+    done = done or {}
     results: list[dict | None] = [None] * len(jobs)
-    parallel = Parallel(n_jobs=cfg.workers, return_as="generator_unordered")
-    bar = tqdm(total=len(jobs), desc=cfg.name, disable=not progress)
-    for part, rows in parallel(delayed(_run_chunk)(cfg, key, chunk, part)
-                               for key, chunk, part in chunks):
-        for k, row in zip(part, rows, strict=True):
+    for i, rows in done.items():
+        for k, row in zip(chunks[i][2], rows, strict=True):
             results[k] = row
-            if row["failure"] == ERROR:
-                log.warning("%s: run %s, model seed %s, start %d, condition %s failed: %s",
-                            cfg.name, row["planner"], row["model_seed"], row["start"],
-                            row["condition"], row["error_message"])
-        bar.update(len(rows))
-    bar.close()
+    todo = [i for i in range(len(chunks)) if i not in done]
+    parent = os.getpid() if cfg.backend == "local" else None
+    with _backend(cfg):
+        bar = tqdm(total=len(jobs), initial=len(jobs) - sum(len(chunks[i][1]) for i in todo),
+                   desc=cfg.name, disable=not progress)
+        parallel = Parallel(n_jobs=cfg.workers if cfg.backend == "local" else -1,
+                            return_as="generator_unordered")
+        for i, rows in parallel(delayed(_run_chunk)(cfg, chunks[i][0], chunks[i][1], i, parent)
+                                for i in todo):
+            for k, row in zip(chunks[i][2], rows, strict=True):
+                results[k] = row
+                if row["failure"] == ERROR:
+                    log.warning("%s: run %s, model seed %s, start %d, condition %s failed: %s",
+                                cfg.name, row["planner"], row["model_seed"], row["start"],
+                                row["condition"], row["error_message"])
+            if finished is not None:
+                finished(i, rows)
+            bar.update(len(rows))
+        bar.close()
     return results
 
 
-def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job],
-               part: np.ndarray) -> tuple[np.ndarray, list[dict]]:
-    """Build the chunk's planner once and run its jobs (in a worker process); a job that
-    raises, or every job when the planner cannot be built, gives an error row."""
+@contextlib.contextmanager
+def _backend(cfg: StudyConfig) -> Iterator[None]:
+    """joblib's backend for the study: its own default (local processes), or the Dask cluster
+    at ``cfg.scheduler`` through a ``distributed.Client`` (a StageError naming the key when it
+    cannot be reached within Dask's connect timeout, ``distributed.comm.timeouts.connect``)."""
+    if cfg.backend == "local":
+        yield
+        return
+    import dask
+    import joblib
+    from distributed import Client
+
+    try:
+        client = Client(cfg.scheduler)
+    except (OSError, TimeoutError) as err:
+        wait = dask.config.get("distributed.comm.timeouts.connect")
+        raise StageError(f"scheduler={cfg.scheduler!r}: no Dask scheduler answers there "
+                         f"within {wait} ({one_line(err)})") from err
+    try:
+        with joblib.parallel_config(backend="dask"):
+            yield
+    finally:
+        client.close()
+
+
+def _watch_parent(parent: int) -> None:
+    """In a local worker process: exit as soon as the study's process ``parent`` is gone (a
+    SIGKILL gives it no chance to stop its workers), by a daemon thread started once."""
+    global _WATCHING
+    if _WATCHING or os.getpid() == parent:  # the stage's own process (workers: 1) is no worker
+        return
+    _WATCHING = True
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="stackguide-parent-watch", daemon=True).start()
+
+
+_WATCHING = False
+
+
+def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job], index: int,
+               parent: int | None) -> tuple[int, list[dict]]:
+    """Build the chunk's planner once and run its jobs (in a worker process, which exits when
+    the study's process ``parent`` dies; None on a cluster's workers); a job that raises, or
+    every job when the planner cannot be built, gives an error row. Returns (index, rows)."""
+    if parent is not None:
+        _watch_parent(parent)
     world, leader = cfg.world, cfg.leader
     name, seed = key
     start = time.perf_counter()
@@ -84,7 +166,7 @@ def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job],
             except Exception as err:
                 row = error_row(job, one_line(err), build)
         rows.append(row)
-    return part, rows
+    return index, rows
 
 
 def _build_planner(cfg: StudyConfig, name: str, seed: int | None, world: World,

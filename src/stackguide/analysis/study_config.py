@@ -28,6 +28,7 @@ MAX_MODEL_N = 10**9
 MAX_WORKERS = max(32, 4 * (os.cpu_count() or 1))  # processes of a study
 WEIGHT_FACTORS = (1e-3, 1e3)  # the range a condition may scale the follower's weights in
 START_KINDS = ("hard", "paper_like")
+BACKENDS = ("local", "dask")  # where a study's closed loops run: local processes, a Dask cluster
 
 
 @dataclass
@@ -181,7 +182,9 @@ class StudyConfig:
     models: ModelsConfig = field(default_factory=ModelsConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     seed: int = 0  # of the weight perturbations and observation noise per (condition, start)
-    workers: int = 2
+    workers: int = 2  # local processes (backend local); a cluster runs on all of its workers
+    backend: str = "local"  # local | dask: where the closed loops run (analysis.campaign)
+    scheduler: str = ""  # backend dask: the scheduler's address, e.g. tcp://10.0.0.5:8786
     out: str = "runs/study"  # a folder written as a whole; its marker names the study's name
 
     def validate(self) -> None:
@@ -198,6 +201,13 @@ class StudyConfig:
         self.spread.validate(self.starts.count, self.models.seed)
         check_seed("seed", self.seed)
         require(self.workers >= 1, "workers", self.workers, "at least 1")
+        require(self.backend in BACKENDS, "backend", self.backend, f"one of {', '.join(BACKENDS)}")
+        if self.backend == "dask":
+            require(bool(self.scheduler), "scheduler", self.scheduler,
+                    "the Dask scheduler's address for backend=dask, e.g. tcp://host:8786")
+        else:
+            require(not self.scheduler, "scheduler", self.scheduler,
+                    "no address with backend=local (set backend=dask to use a cluster)")
         require(self.workers <= MAX_WORKERS, "workers", self.workers,
                 f"an integer in 1..{MAX_WORKERS} (processes, each building its planners)")
         require(bool(self.conditions), "conditions", self.conditions, "at least one condition")

@@ -1,8 +1,15 @@
-"""The body of the study stages: run a campaign's jobs, write its folder as a whole, track it."""
+"""The body of the study stages: run a campaign's jobs, write its folder as a whole, track it;
+keep the chunks already run beside it until then, so a killed study resumes."""
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import logging
+import os
+import pickle
+import shutil
 import time
 from dataclasses import asdict, is_dataclass
 from pathlib import Path
@@ -10,11 +17,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from stackguide.analysis.campaign import run_jobs
+from stackguide.analysis.campaign import CHUNK_RUNS, chunk_jobs, run_jobs
 from stackguide.analysis.jobs import make_jobs
 from stackguide.analysis.study_config import StudyConfig
 from stackguide.analysis.study_rows import ERROR, summarize_runs
-from stackguide.base.io import atomic_dir, json_text, save_npz
+from stackguide.base.errors import StageError
+from stackguide.base.io import (
+    MARKER,
+    OutputError,
+    atomic_dir,
+    json_text,
+    marker_bytes,
+    marker_stage,
+    save_npz,
+)
 from stackguide.base.settings import SETTINGS_FILE, settings_text, study_settings
 from stackguide.pipeline.tracking import flatten, tracked_run
 
@@ -53,14 +69,86 @@ def write_study(out: str | Path, rows: list[dict], settings: dict, stage: str) -
     return summary
 
 
+PARTIAL = ".partial"  # <out>.partial/: the chunks of an unfinished study
+
+
+class PartialStudy:
+    """The chunks of a study already run, kept in ``<out>.partial/`` (a folder of ours: its
+    marker names stage ``<name>.partial``) until the study's folder is written, so a killed
+    study resumes where it stopped.
+
+    ``study.json`` holds the key of the study (sha256 of its settings without where it runs,
+    with ``CHUNK_RUNS`` and its chunk count); each finished chunk is ``chunk-<i>.pkl`` (its
+    rows, written atomically). A partial folder of other settings is ours and stale: replaced,
+    with a warning; a folder of that name that is not ours stops the stage (StageError).
+    """
+
+    def __init__(self, cfg: StudyConfig, chunks: int) -> None:
+        self.folder = Path(f"{cfg.out}{PARTIAL}")
+        self.stage = f"{cfg.name}{PARTIAL}"
+        settings = study_settings(dataclasses.replace(cfg, backend="local", scheduler=""))
+        text = json_text({"settings": settings, "chunk_runs": CHUNK_RUNS, "chunks": chunks})
+        self.key = hashlib.sha256(text.encode()).hexdigest()
+
+    def check(self) -> None:
+        """StageError unless ``<out>.partial`` is absent or ours (before any work)."""
+        if self.folder.exists() and marker_stage(self.folder) != self.stage:
+            raise StageError(f"{self.folder}: a folder this study did not write, where it keeps "
+                             f"its unfinished runs; move it away or set out=... elsewhere")
+
+    def open(self) -> dict[int, list[dict]]:
+        """The chunks an earlier attempt of this study finished (index -> rows); a stale
+        folder (other settings) is removed. The folder is made by the first ``save``."""
+        self.check()
+        if not self.folder.exists():
+            return {}
+        if _read_json(self.folder / "study.json").get("key") == self.key:
+            return {int(p.stem.split("-")[1]): pickle.loads(p.read_bytes())
+                    for p in sorted(self.folder.glob("chunk-*.pkl"))}
+        log.warning("%s: partial runs of other settings, discarded", self.folder)
+        shutil.rmtree(self.folder)
+        return {}
+
+    def save(self, index: int, rows: list[dict]) -> None:
+        """Keep a finished chunk: written beside, then renamed (a kill leaves none half)."""
+        path = self.folder / f"chunk-{index}.pkl"
+        tmp = path.with_suffix(".tmp")
+        try:
+            if not self.folder.exists():
+                self.folder.mkdir(parents=True)
+                (self.folder / MARKER).write_bytes(marker_bytes(self.stage, ["study.json"]))
+                (self.folder / "study.json").write_text(json_text({"key": self.key}))
+            tmp.write_bytes(pickle.dumps(rows, protocol=pickle.HIGHEST_PROTOCOL))
+            os.replace(tmp, path)
+        except OSError as err:
+            raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
+
+    def close(self) -> None:
+        """Remove the folder, if any (the study is written)."""
+        if self.folder.exists():
+            shutil.rmtree(self.folder)
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        found = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return found if isinstance(found, dict) else {}
+
+
 def run_stage(cfg: StudyConfig) -> None:
     """The body of the study stages: run every job, write ``<out>/`` as a whole
     (``write_study``: results.csv, summary.csv / summary.json, trajectories.npz and the
     resolved settings in config.json), track one MLflow run (experiment ``study``) with each
-    cell's success rate. A study with errors is still written whole.
+    cell's success rate. A study with errors is still written whole. Each chunk is kept in
+    ``<out>.partial/`` as it ends (``PartialStudy``); a rerun of the same study after a kill
+    runs only the chunks missing there.
     """
     import mlflow  # heavy: see stackguide.pipeline.tracking
     jobs = make_jobs(cfg)
+    partial = PartialStudy(cfg, len(chunk_jobs(jobs)))
+    partial.check()
     record = {"starts": cfg.starts, "spread": cfg.spread, "conditions": cfg.conditions,
               "models": cfg.models, "guidance": cfg.guidance, "seed": cfg.seed,
               "planners": sorted(cfg.planners)}
@@ -71,9 +159,14 @@ def run_stage(cfg: StudyConfig) -> None:
     with tracked_run("study", cell=f"study:{out.resolve()}", run_name=cfg.name,
                      tags={"study": cfg.name}, params=params):
         start = time.perf_counter()
-        rows = run_jobs(cfg, jobs)
+        done = partial.open()
+        if done:
+            log.info("%s: resuming, %d of %d chunks already run (%s)", cfg.name, len(done),
+                     len(chunk_jobs(jobs)), partial.folder)
+        rows = run_jobs(cfg, jobs, done=done, finished=partial.save)
         seconds = time.perf_counter() - start
         summary = write_study(out, rows, study_settings(cfg), cfg.name)
+        partial.close()
         errors = sum(r["failure"] == ERROR for r in rows)
         mlflow.log_metrics({"study_seconds": seconds, "runs": len(rows), "errors": errors} | {
             f"success_rate.{s['condition']}.{s['planner']}.s{s['model_seed']}": s["success_rate"]
