@@ -209,6 +209,54 @@ stages:
       outs:
         - ${profile.out}/runs/calibrate/${item}
 
+  # Planning time per step of every planner under every leader problem, in one process and one
+  # thread, interleaved by start (A, B, C and the first bench.random hard pairs of the evaluation
+  # seed): the report's timing tables and the planning-time claim read it. Its times are the
+  # machine's of the day: a rerun changes them (dvc repro bench -f to measure again).
+  bench:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/bench.py named=[${bench.named}] random.count=${bench.random} random.seed=${study.evaluation_seed}
+      models.dir=${profile.out}/models models.n=${guide.n} models.seed=${guide.seed}
+      models.bounds=${profile.out}/runs/calibrate out=${profile.out}/metrics
+    deps:
+      - stages/bench.py
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/analysis
+      - src/stackguide/bench
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/tracking.py
+      - conf/bench.yaml
+      - conf/common.yaml
+      - conf/world
+      - conf/follower
+      - conf/leader
+      - conf/planner
+      - conf/planner_base
+      - conf/start
+      - ${profile.out}/models/koopman/n${guide.n}/s${guide.seed}
+      - ${profile.out}/models/nn/n${guide.n}/s${guide.seed}
+      - ${profile.out}/models/dmd/n${guide.n}/s${guide.seed}
+      - ${profile.out}/models/edmdc/n${guide.n}/s${guide.seed}
+      - ${profile.out}/runs/calibrate
+    params:
+      - ${profile.params}:
+          - bench
+          - guide.n
+          - guide.seed
+          - study.evaluation_seed
+    outs:  # in git, not the DVC cache; not DVC metrics (dvc metrics show: the headline files)
+      - ${profile.out}/metrics/bench.json:
+          cache: false
+      - ${profile.out}/metrics/bench_steps.csv:
+          cache: false
+
   # Open-loop prediction errors of every trained model on the fixed held-out 20%.
   evaluate:
     wdir: ${profile.wdir}
@@ -801,6 +849,8 @@ stages:
       - ${profile.out}/metrics/prediction_models.csv
       - ${profile.out}/metrics/prediction_single.csv
       - ${profile.out}/metrics/ablation.csv
+      - ${profile.out}/metrics/bench.json
+      - ${profile.out}/metrics/bench_steps.csv
       - ${profile.out}/runs/guide
       - ${profile.out}/runs/random_starts/summary.csv
       - ${profile.out}/runs/random_starts/results.csv

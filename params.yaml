@@ -45,6 +45,9 @@ calibrate:                  # stage calibrate (stackguide.analysis.conformal), o
   coverage_runs: 100        # coverage's sd over runs is ~0.01-0.015 (60 + 60: ~0.02; 200 + 200:
                             # 0.006-0.011, but ~2 min a learner)
   workers: 2                # processes the closed loops run on
+bench:                      # stage bench (stackguide.bench.timing): one process, one thread
+  named: A,B,C              # conf/start presets, then ...
+  random: 20                # ... the first this many hard pairs of study.evaluation_seed
 cluttered:                  # our cluttered world (conf/world/cluttered.yaml) through the same stages:
                             # its own data, models, error bounds and lead studies (the *_cluttered
                             # stages); every other size and setting is the paper world's above

@@ -39,6 +39,9 @@ calibrate:
   coverage_seed: 1002
   coverage_runs: 2
   workers: 1                # the closed loops in the stage's process
+bench:                      # stage bench: one named start and one random pair
+  named: A
+  random: 1
 cluttered:                  # the cluttered world's stages, at the quick data size
   n: 1000
   seeds: 0,1

@@ -327,9 +327,50 @@ def write_calibration_outputs(runs: Path, rng: np.random.Generator) -> None:
             cfg, result, sets, {"learner": learner}, 1.0)))
 
 
+BENCH_RANDOM = 5  # the timing stage's random starts, after A, B, C
+# median plan() time [ms] of each planner under each problem (lognormal steps around it)
+BENCH_MS = {"paper": {"koopman": 0.4, "nn": 4.0, "dmd": 0.5, "edmdc": 0.45, "model_based": 1.0},
+            "geodesic": {"koopman": 0.9, "nn": 6.0, "dmd": 1.0, "edmdc": 0.95,
+                         "model_based": 2.0},
+            "lead": {"koopman": 2.0, "nn": 5.0, "dmd": 2.1, "edmdc": 2.2, "model_based": 9.0,
+                     NO_MODEL: 0.3}}
+
+
+def write_bench_outputs(metrics: Path, rng: np.random.Generator) -> None:
+    """metrics/bench_steps.csv and metrics/bench.json as stage bench writes them: synthetic
+    per-step times (lognormal, sigma 0.3, around ``BENCH_MS``; 20-40 steps a run, a failed
+    step now and then) summarised by the stage's own ``bench.timing.summarize``."""
+    from stackguide.base.io import write_json
+    from stackguide.bench.timing import BenchConfig, summarize
+
+    cfg = BenchConfig(world=W, problems={"paper": PAPER_LEADER, "geodesic": GEODESIC_LEADER,
+                                         "lead": LEAD_LEADER},
+                      planners=planner_configs((*PLANNERS, NO_MODEL)), named=list(STARTS),
+                      random=dataclasses.replace(HARD, count=BENCH_RANDOM, seed=9))
+    starts = [*STARTS, *(f"r{i}" for i in range(BENCH_RANDOM))]
+    rows, order = [], 0
+    for start in starts:
+        for problem, planner in cfg.pairs():
+            k = int(rng.integers(20, 41))
+            ms = BENCH_MS[problem][planner] * rng.lognormal(0.0, 0.3, k)
+            failed = rng.random(k) < 0.03
+            reason = "reached" if rng.random() < 0.8 else "max_steps"
+            rows += [{"order": order, "start": start, "problem": problem, "planner": planner,
+                      "step": i, "plan_ms": round(ms[i], 6), "solver_ms": round(0.8 * ms[i], 6),
+                      "status": "fail_shifted" if failed[i] else "ok", "reason": reason}
+                     for i in range(k)]
+            order += 1
+    machine = {"cores": 2, "threads": {"torch": 1, "blas": 1}, "processor": "x86_64",
+               "python": "3.11",
+               "load_before": [0.5, 0.4, 0.3], "load_after": [0.7, 0.5, 0.3], "seconds": 12.0}
+    pd.DataFrame(rows).to_csv(metrics / "bench_steps.csv", index=False, float_format="%.6f")
+    write_json(metrics / "bench.json", summarize(cfg, rows, machine))
+
+
 def write_all(root: Path) -> dict[str, StudyConfig]:
     """Every input of the report under ``root``; returns the studies' configs."""
     write_tables_and_metrics(root, np.random.default_rng(0))
+    write_bench_outputs(root / "metrics", np.random.default_rng(3))
     write_calibration_outputs(root / "runs", np.random.default_rng(1))
     write_calibration_outputs(root / "runs" / "cluttered", np.random.default_rng(2))
     write_guide_outputs(root)

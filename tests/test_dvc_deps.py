@@ -9,7 +9,8 @@ import yaml
 from import_closure import ROOT, SRC, closure, direct_imports, module_file
 
 # the library's layers, lowest first: a module may import its own layer and the ones below
-LAYERS = ("base", "sim", "data", "models", "control", "analysis", "plots", "report", "pipeline")
+LAYERS = ("base", "sim", "data", "models", "control", "analysis", "bench", "plots", "report",
+          "pipeline")
 
 
 def stages() -> list[tuple[str, str, list[str]]]:

@@ -109,19 +109,23 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
     report = (q / "reports" / "study.md").read_text()
 
     # Fig. 4: each outcome is the reason in that run's own summary; planning times are the
-    # medians of the per-step solve times in the runs' trajectory files
+    # timing stage's: the medians of its per-step plan() times, one row per step of every
+    # closed loop it ran, interleaved (every pair once per start, the starts in order)
     planners = ["koopman", "nn", "dmd", "edmdc", "model_based"]
+    bench = pd.read_csv(q / "metrics" / "bench_steps.csv")
+    loops = bench.groupby("order").first()
+    pairs = len(loops) // loops.start.nunique()
+    assert list(loops.start) == [s for s in loops.start.unique() for _ in range(pairs)]
+    assert (bench.groupby("order").step.max() + 1 == bench.groupby("order").size()).all()
     for leader, suffix in (("paper", ""), ("geodesic", "_geodesic"), ("lead", "_lead")):
         for p in planners:
-            times = []
             for s in "ABC":
                 run = q / "runs" / "guide" / p / leader / s
                 summary = json.loads((run / "summary.json").read_text())
                 assert numbers["guide" + suffix][p][s] == summary["reason"]
-                with np.load(run / "trajectory.npz") as z:
-                    times.append(z["solve_time"])
+            times = bench[(bench.problem == leader) & (bench.planner == p)].plan_ms
             assert numbers["planning_ms_median" + suffix][p] == pytest.approx(
-                1e3 * np.median(np.concatenate(times)), rel=1e-12)
+                np.median(times), rel=1e-12)
 
     # Fig. 3: the headline prediction errors are the evaluate stage's, recomputed from its
     # per-model rows (mean over seeds at the largest N)
@@ -229,7 +233,7 @@ def test_every_stage_run_is_tracked_with_its_data_commit_and_outputs(quick):
     assert {name: len(every) for name, every in runs.items()} == {
         "generate": 2, "train": 5 + 4 * seeds + ablation_seeds + 4 + 4 * cluttered_seeds,
         "table1": 1, "guide": guide_runs, "evaluate": 1, "ablation": 1, "study": 7 + 2,
-        "report": 1, "headline": 1, "calibrate": len(guide["learned"]) + 4}
+        "report": 1, "headline": 1, "calibrate": len(guide["learned"]) + 4, "bench": 1}
     for name in runs:
         kind = client.get_experiment_by_name(name).tags["mlflow.experimentKind"]
         assert kind == "custom_model_development", name

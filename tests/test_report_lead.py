@@ -124,22 +124,33 @@ def test_failure_kinds_and_success_radii_are_recounted(study):
     assert {"standstill", "pinned", "near_miss", "wandering", "error"} <= kinds
 
 
+def bench_steps(study):
+    return pd.read_csv(study["root"] / "metrics" / "bench_steps.csv")
+
+
 def test_planning_times_per_step_lead_against_paper(study):
+    """The timing stage's steps recounted: medians and p95 of the whole plan() call, our
+    problem over the paper's; the studies' own times beside them."""
     got = study["numbers"]["lead"]["planning_ms"]
+    steps = bench_steps(study)
     for p in ri.PLANNERS:
         for leader in ("lead", "paper"):
-            ms = 1e3 * np.concatenate([trajectory(study, leader, p, s)["solve_time"]
-                                       for s in ri.STARTS])
+            ms = steps[(steps.problem == leader) & (steps.planner == p)].plan_ms
+            assert len(ms) > 20 * (len(ri.STARTS) + ri.BENCH_RANDOM)
             assert got[p][leader]["median"] == pytest.approx(np.median(ms), rel=1e-12)
             assert got[p][leader]["p95"] == pytest.approx(np.percentile(ms, 95), rel=1e-12)
+        r = got[p]["lead_over_paper"]
+        assert r["ratio"] == pytest.approx(got[p]["lead"]["median"] / got[p]["paper"]["median"])
+        assert r["lo"] <= r["ratio"] <= r["hi"]
         for key, name in (("lead_random", "random_starts_lead"), ("paper_random",
                                                                  "random_starts")):
             rows = main(results(study, name))
             rows = rows[(rows.planner == p) & (rows.failure != "error")]
             assert got[p][key]["median"] == pytest.approx(rows.planning_ms_median.median())
             assert got[p][key]["p95"] == pytest.approx(rows.planning_ms_p95.median())
-    # the synthetic lead planner is slower: the table says so per planner
+    # the synthetic lead planner is slower (ri.BENCH_MS): the table says so per planner
     assert got["koopman"]["lead"]["median"] > got["koopman"]["paper"]["median"]
+    assert "under parallel load" in study["md"]
 
 
 def test_control_cost_is_paired_by_planner_start_and_model_seed(study):
@@ -263,9 +274,17 @@ def test_every_claim_has_a_verdict_in_the_report(study):
     b = next(c for c in verdicts if "fails from B" in c)
     assert f"{ri.HORIZON}-step receding horizon" in b
     ratio = study["numbers"]["planning_ratio"]
-    ms = {p: np.median(trajectory(study, "paper", p, "C")["solve_time"])
-          for p in ("koopman", "model_based")}
+    steps = bench_steps(study)
+    paper = steps[steps.problem == "paper"]
+    c = paper[paper.start == "C"]
+    ms = {p: np.median(c[c.planner == p].plan_ms) for p in ("koopman", "model_based")}
     assert ratio["C"] == pytest.approx(ms["koopman"] / ms["model_based"])
+    pooled = {p: np.median(paper[paper.planner == p].plan_ms) for p in ("koopman", "model_based")}
+    assert ratio["pooled"] == pytest.approx(pooled["koopman"] / pooled["model_based"])
+    # synthetic: 0.4 ms against 1.0 ms, its interval below the rule of one half
+    assert ratio["pooled_hi"] < 0.5
+    half = next(c for c in verdicts if "half the baseline" in c)
+    assert verdicts[half] == cl.REPRODUCED
     assert "start C alone (Fig. 5a's start)" in study["md"]
 
 
@@ -308,13 +327,19 @@ def test_fig4_claims_both_ways():
 
 
 def test_fig5_claims_both_ways():
-    fast = cl.koopman_half_time({"koopman": 1.0, "model_based": 4.0},
-                                {"koopman": 2.0, "model_based": 3.0}, ["A", "B", "C"], "C", 0.5)
+    def half(ratio, lo, hi):
+        return cl.koopman_half_time({"ratio": ratio, "lo": lo, "hi": hi},
+                                    {"koopman": 1.0, "model_based": 4.0},
+                                    {"koopman": 2.0, "model_based": 3.0}, "A, B, C", "C", 0.5)
+
+    fast = half(0.25, 0.2, 0.5)  # the interval's upper end at the rule: reproduced
     assert fast.verdict == cl.REPRODUCED
-    assert "ratio 0.25" in fast.ours and "start C alone" in fast.ours and "ratio 0.67" in fast.ours
-    slow = cl.koopman_half_time({"koopman": 3.0, "model_based": 4.0},
-                                {"koopman": 1.0, "model_based": 4.0}, ["A", "B", "C"], "C", 0.5)
-    assert slow.verdict == cl.NOT_REPRODUCED  # judged on the pooled ratio
+    assert "ratio 0.25 [0.2, 0.5]" in fast.ours and "start C alone" in fast.ours
+    assert "[0.501, 0.7]" in half(0.56, 0.501, 0.7).ours  # an end near the rule, to 3 digits
+    assert "ratio 0.67" in fast.ours
+    assert half(0.6, 0.51, 0.7).verdict == cl.NOT_REPRODUCED  # judged on the interval ...
+    assert half(0.45, 0.3, 0.6).verdict == cl.UNDECIDED  # ... straddling the rule
+    assert half(0.55, 0.5, 0.6).verdict == cl.UNDECIDED  # the lower end at the rule
     cost = {"koopman": 10.0, "model_based": 8.0, "nn": 7.0}
     assert cl.baseline_lowest_cost(cost, ["koopman", "model_based"], "C").verdict == \
         cl.REPRODUCED

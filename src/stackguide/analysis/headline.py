@@ -31,7 +31,7 @@ from stackguide.base.io import check_output, read_input
 
 MAX_INPUT_BYTES = 64 << 20  # the full study's numbers.json is about 40 kB
 VERDICTS = {"reproduced": "reproduced", "partly reproduced": "partly",
-            "not reproduced": "not_reproduced"}
+            "not reproduced": "not_reproduced", "undecided": "undecided"}
 
 
 @dataclass

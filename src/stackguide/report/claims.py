@@ -4,7 +4,7 @@
 The functions know nothing about files: ``report.sections.claims`` takes the numbers from the stage
 outputs and calls them, and the tests call them on synthetic numbers, each both ways. A verdict
 is one of ``VERDICTS``; ``partly reproduced`` is used where the paper's claim has two halves and
-only one holds.
+only one holds, ``undecided`` where the claim is judged on an interval that straddles its rule.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from dataclasses import dataclass
 REPRODUCED = "reproduced"
 PARTLY = "partly reproduced"
 NOT_REPRODUCED = "not reproduced"
-VERDICTS = (REPRODUCED, PARTLY, NOT_REPRODUCED)
+UNDECIDED = "undecided"
+VERDICTS = (REPRODUCED, PARTLY, NOT_REPRODUCED, UNDECIDED)
 
 # The paper's own numbers that its claims are stated in (quoted, not settings of ours)
 PAPER_EARLY_STEPS = 3  # Fig. 3b: "the NN is best for the first ~3 steps"
@@ -127,22 +128,30 @@ def nn_fails_b_dmd_twice(fails: Mapping[str, Sequence[str]], horizon: int) -> Cl
         verdict(list(fails["nn"]) == ["B"] and len(fails["dmd"]) == 2))
 
 
-def koopman_half_time(pooled: Mapping[str, float], detail: Mapping[str, float],
-                      starts: Sequence[str], detail_start: str, rule: float) -> Claim:
-    """Fig. 5a. ``pooled`` / ``detail``: planner -> median planning time per step [ms] over
-    every step from ``starts`` / from ``detail_start`` alone; holds if the pooled ratio
-    Koopman / baseline is at most ``rule``."""
-    ratio = pooled["koopman"] / pooled["model_based"]
+def koopman_half_time(ratio: Mapping[str, float], medians: Mapping[str, float],
+                      detail: Mapping[str, float], starts: str, detail_start: str,
+                      rule: float) -> Claim:
+    """Fig. 5a, on the timing stage. ``ratio``: Koopman's pooled median plan() time over the
+    baseline's under the paper's problem, with its bootstrap interval over starts (keys ratio,
+    lo, hi); ``medians`` / ``detail``: planner -> median time per step [ms] over every step of
+    ``starts`` (their description) / from ``detail_start`` alone. Reproduced if the interval's
+    upper end is at most ``rule``, not reproduced if its lower end exceeds it, undecided
+    otherwise."""
+    lo, hi = ratio["lo"], ratio["hi"]
+    judged = REPRODUCED if hi <= rule else NOT_REPRODUCED if lo > rule else UNDECIDED
     ratio_d = detail["koopman"] / detail["model_based"]
     return Claim(
         "Koopman planning takes about half the baseline's time (Fig. 5a)", "about 1/2",
-        f"pooled over {_starts(starts)}: Koopman {_num(pooled['koopman'])} ms, baseline "
-        f"{_num(pooled['model_based'])} ms per step (median), ratio {_num(ratio, 2)}; start "
-        f"{detail_start} alone (Fig. 5a's start): Koopman {_num(detail['koopman'])} ms, baseline "
-        f"{_num(detail['model_based'])} ms, ratio {_num(ratio_d, 2)}",
-        f"Koopman's median planning time over all steps from {_starts(starts)} is at most "
-        f"{rule:g} x the baseline's, both with the fastest solver we measured (the start-"
-        f"{detail_start} ratio is shown beside it)", verdict(ratio <= rule))
+        f"pooled over {starts}: Koopman {_num(medians['koopman'])} ms, baseline "
+        f"{_num(medians['model_based'])} ms per step (median), ratio {_num(ratio['ratio'])} "
+        f"[{_num(lo)}, {_num(hi)}]; start {detail_start} alone (Fig. 5a's start): Koopman "
+        f"{_num(detail['koopman'])} ms, baseline {_num(detail['model_based'])} ms, ratio "
+        f"{_num(ratio_d, 2)}",
+        f"the ratio of Koopman's median planning time (the whole plan() call, one process, one "
+        f"thread, interleaved by start) to the baseline's, both with the fastest solver we "
+        f"measured: reproduced if its 95% bootstrap interval over starts lies at or below "
+        f"{rule:g}, not reproduced if above, undecided if it straddles {rule:g} (the start-"
+        f"{detail_start} ratio is shown beside it)", judged)
 
 
 def baseline_lowest_cost(cost: Mapping[str, float], reached: Sequence[str],

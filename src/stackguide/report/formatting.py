@@ -24,6 +24,11 @@ def mean_ci(mean: float, lo: float, hi: float) -> str:
     return num(mean) if math.isnan(lo) else f"{num(mean)} [{num(lo)}, {num(hi)}]"
 
 
+def ratio_interval(r: dict) -> str:
+    """A ratio with its interval, ``r`` = {"ratio", "lo", "hi"}: "0.559 [0.501, 0.707]"."""
+    return f"{num(r['ratio'])} [{num(r['lo'])}, {num(r['hi'])}]"
+
+
 def pct(lo: float, hi: float) -> str:
     return f"[{100 * lo:.0f}%, {100 * hi:.0f}%]"
 

@@ -81,6 +81,8 @@ class Inputs:
     ablation: pd.DataFrame
     bounds: dict  # world label -> learner -> its calibration.json (stage calibrate)
     cluttered: dict  # name -> {"results": DataFrame, "settings": dict}: runs/cluttered/<name>
+    bench: dict  # stage bench: metrics/bench.json (stackguide.bench.timing.summarize)
+    bench_steps: pd.DataFrame  # stage bench: one row per timed step (metrics/bench_steps.csv)
 
     @property
     def n_max(self) -> int:
@@ -115,7 +117,9 @@ class Inputs:
                                           ("cluttered world", runs / CLUTTERED))},
                    {name: {"results": pd.read_csv(runs / CLUTTERED / name / "results.csv"),
                            "settings": load_settings(runs / CLUTTERED / name)}
-                    for name in CLUTTERED_STUDIES})
+                    for name in CLUTTERED_STUDIES},
+                   json.loads((metrics / "bench.json").read_text()),
+                   pd.read_csv(metrics / "bench_steps.csv"))
 
 
 def _load_npz(path: Path) -> dict:

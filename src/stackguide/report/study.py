@@ -24,6 +24,7 @@ from stackguide.report.sections import (
     reproduce,
     robustness,
     table1,
+    timing,
 )
 
 __all__ = ["Inputs", "ReportConfig", "build"]
@@ -47,7 +48,7 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
     sections = [headline.section(inp, cfg, save), (buys_blocks, {"model_buys": buys_numbers}),
                 mechanism.section(inp, cfg), claims.section(inp, cfg), table1.section(inp),
                 prediction.section(inp, save), paper_starts.section(inp, cfg, save),
-                (planning.section(inp, cfg, save, figs), {}),
+                (planning.section(inp, cfg, save, figs), {}), timing.section(inp, cfg),
                 random_starts.section(inp, cfg, save), no_guidance.section(inp),
                 robustness.section(inp), geodesic.section(inp, cfg, save), ablation.section(inp),
                 (reproduce.section(), {})]

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from stackguide.report.document import Table
-from stackguide.report.formatting import num, pct, percent, values, words
+from stackguide.report.formatting import num, pct, percent, values
 
 
 # ---------------------------------------------------------------------------- settings
@@ -84,11 +84,6 @@ def conditions_text(conditions: list[dict]) -> str:
 
 
 # ---------------------------------------------------------------------------- measures
-def solve_ms(runs: dict, planner: str, starts: list[str]) -> np.ndarray:
-    """Planning time per step [ms] (K_total,) of one planner over the given starts."""
-    return 1e3 * np.concatenate([runs[(planner, s)]["traj"]["solve_time"] for s in starts])
-
-
 def max_heading_change(xf: np.ndarray) -> float:
     """The largest heading change [rad] of any run from its start, xf (runs, K+1, 4) padded
     with NaN."""
@@ -147,11 +142,26 @@ def outcomes(runs: dict, planners: list[str], starts: list[str]) -> dict:
     return {p: {s: runs[(p, s)]["summary"]["reason"] for s in starts} for p in planners}
 
 
-def planning_medians(runs: dict, planners: list[str], starts: list[str]) -> dict:
-    return {p: float(np.median(solve_ms(runs, p, starts))) for p in planners}
+def bench_medians(bench: dict, problem: str, planners: list[str]) -> dict:
+    """Planner -> median plan() time per step [ms] under ``problem``, from the timing stage."""
+    return {p: bench["planners"][problem][p]["median_ms"] for p in planners}
 
 
-# ---------------------------------------------------------------------------- tables
+def bench_starts(bench: dict) -> str:
+    """The timing stage's starts in words, e.g. "A, B, C and 20 hard random starts (seed 2027)"."""
+    r = bench["random"]
+    return (f"{', '.join(bench['named'])} and {r['count']} {r['kind'].replace('_', '-')} random "
+            f"starts (seed {r['seed']})")
+
+
+def bench_source(bench: dict) -> str:
+    """How the timing stage measured, for a caption."""
+    m = bench["machine"]
+    return (f"stage `bench`, `metrics/bench.json`: the whole plan() call, one process and one "
+            f"thread on a {m['cores']}-core machine, interleaved by start, load average "
+            f"{m['load_before'][0]:.2f} before and {m['load_after'][0]:.2f} after")
+
+
 def outcome_table(runs: dict, planners: list[str], starts: list[str]) -> Table:
     rows = [[p, *(f"{runs[(p, s)]['summary']['reason']}, {runs[(p, s)]['summary']['steps']} "
                   f"steps, {num(runs[(p, s)]['summary']['final_distance'])} from goal"
@@ -159,15 +169,16 @@ def outcome_table(runs: dict, planners: list[str], starts: list[str]) -> Table:
     return Table(["planner", *starts], rows, caption="Outcome of each planner and start")
 
 
-def planning_table(runs: dict, planners: list[str], starts: list[str]) -> Table:
-    rows = []
-    for p in planners:
-        ms = solve_ms(runs, p, starts)
-        fails = sum(runs[(p, s)]["summary"]["failed_solves"] for s in starts)
-        rows.append([p, num(float(np.median(ms))), num(float(np.percentile(ms, 95))),
-                     num(float(ms.max())), str(len(ms)), str(fails)])
-    return Table(["planner", "median [ms]", "p95 [ms]", "max [ms]", "steps", "failed solves"],
-                 rows, caption=f"Planning time per step over starts {words(starts)}")
+def bench_table(bench: dict, problem: str, planners: list[str]) -> Table:
+    """Planning time per step of each planner under ``problem``, from the timing stage."""
+    cells = bench["planners"][problem]
+    rows = [[p, num(c["median_ms"]), num(c["p95_ms"]), num(c["max_ms"]), str(c["steps"]),
+             str(c["failed_steps"]), f"{c['reached']}/{c['runs']}"]
+            for p in planners for c in [cells[p]]]
+    return Table(["planner", "median [ms]", "p95 [ms]", "max [ms]", "steps", "failed solves",
+                  "reached"], rows,
+                 caption=f"Planning time per step over {bench_starts(bench)} "
+                         f"({bench_source(bench)})")
 
 
 def study_table(summary: pd.DataFrame) -> Table:

@@ -12,11 +12,11 @@ from stackguide.report.document import Heading, Paragraph
 from stackguide.report.formatting import words
 from stackguide.report.inputs import GEODESIC_RS, Inputs, ReportConfig
 from stackguide.report.sections.common import (
+    bench_medians,
+    bench_table,
     outcome_table,
     outcomes,
     paths,
-    planning_medians,
-    planning_table,
     study_rates,
     study_table,
 )
@@ -39,12 +39,12 @@ def section(inp: Inputs, cfg: ReportConfig,
                          "guidance_geodesic.png"),
                     "Guidance with the geodesic target cost, one row per planner"),
         outcome_table(geo, cfg.planners, cfg.starts),
-        planning_table(geo, cfg.planners, cfg.starts),
+        bench_table(inp.bench, "geodesic", cfg.planners),
         Paragraph(
             f"The random-start study's start pairs with the geodesic target cost, "
             f"{words(sorted(gs['settings']['planners']))}. Source: `runs/{GEODESIC_RS}/` (stage "
             f"`{GEODESIC_RS}`)."), study_table(gs["summary"])]
     return blocks, {"guide_geodesic": outcomes(geo, cfg.planners, cfg.starts),
-                    "planning_ms_median_geodesic": planning_medians(geo, cfg.planners,
-                                                                    cfg.starts),
+                    "planning_ms_median_geodesic": bench_medians(inp.bench, "geodesic",
+                                                                 cfg.planners),
                     GEODESIC_RS: study_rates(gs["summary"])}

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
@@ -12,7 +11,14 @@ from stackguide.plots.figures import guidance_grid
 from stackguide.report.document import Figure as FigureBlock
 from stackguide.report.document import Heading, Paragraph, Table
 from stackguide.report.figures import fig_random_outcomes
-from stackguide.report.formatting import diag, num, percent, seeds_text, values, words
+from stackguide.report.formatting import (
+    diag,
+    num,
+    percent,
+    ratio_interval,
+    seeds_text,
+    values,
+)
 from stackguide.report.inputs import (
     GEODESIC_RS,
     LEAD_PAPER_LIKE,
@@ -24,6 +30,9 @@ from stackguide.report.inputs import (
     ReportConfig,
 )
 from stackguide.report.sections.common import (
+    bench_medians,
+    bench_source,
+    bench_starts,
     by_planner,
     conditions_text,
     guide_setting,
@@ -32,11 +41,9 @@ from stackguide.report.sections.common import (
     outcome_table,
     outcomes,
     paths,
-    planning_medians,
     rate,
     rate_cell,
     records,
-    solve_ms,
     starts_text,
     study_rates,
     study_table,
@@ -65,7 +72,7 @@ def section(inp: Inputs, cfg: ReportConfig,
         ", `runs/random_starts_lead_paper_like/`."))
     blocks += [study_table(hard["summary"]), study_table(like["summary"])]
     numbers = {"lead": lead_numbers, "guide_lead": lead_numbers["guide"],
-               "planning_ms_median_lead": planning_medians(lead, cfg.planners, cfg.starts),
+               "planning_ms_median_lead": bench_medians(inp.bench, "lead", cfg.planners),
                **{name: study_rates(st[name]["summary"])
                   for name in (LEAD_RS, LEAD_PAPER_LIKE, ROBUST_LEAD)}}
     return blocks, numbers
@@ -202,18 +209,22 @@ def _random_starts(st: dict, cfg: ReportConfig,
 
 
 def _planning(inp: Inputs, cfg: ReportConfig) -> tuple[list, dict]:
-    """Planning time per step of both problems, from the paper's starts and random ones."""
-    st = inp.studies
+    """Planning time per step of both problems: the timing stage's (one process, one thread),
+    our problem's over the paper's with its interval, and the hard random-start studies' own
+    times (under parallel load)."""
+    st, bench = inp.studies, inp.bench
     planning: dict = {}
     rows = []
     for p in cfg.planners:
         row = [p]
         planning[p] = {}
         for leader in ("lead", "paper"):
-            ms = solve_ms(inp.guide[leader], p, cfg.starts)
-            planning[p][leader] = {"median": float(np.median(ms)),
-                                   "p95": float(np.percentile(ms, 95))}
-            row += [num(planning[p][leader]["median"]), num(planning[p][leader]["p95"])]
+            cell = bench["planners"][leader][p]
+            planning[p][leader] = {"median": cell["median_ms"], "p95": cell["p95_ms"]}
+            row += [num(cell["median_ms"]), num(cell["p95_ms"])]
+        r = bench["lead_over_paper"][p]
+        planning[p]["lead_over_paper"] = r
+        row.append(ratio_interval(r))
         for leader, name in (("lead_random", LEAD_RS), ("paper_random", PAPER_RS)):
             res = main_rows(st[name]["results"], st[name]["settings"])
             res = res[(res.planner == p) & (res.failure != "error")]
@@ -223,11 +234,13 @@ def _planning(inp: Inputs, cfg: ReportConfig) -> tuple[list, dict]:
         rows.append(row)
     table = Table(
         ["planner", "ours: median", "ours: p95", "paper's: median", "paper's: p95",
-         "ours, random: median", "ours, random: p95", "paper's, random: median",
-         "paper's, random: p95"], rows,
-        caption=f"Planning time per step [ms]: every step from {words(cfg.starts)} (median and "
-                "95th percentile), and over the hard random starts (the median over runs of "
-                "each run's median and 95th percentile)")
+         "ours / paper's (median)", "study, ours: median", "study, ours: p95",
+         "study, paper's: median", "study, paper's: p95"], rows,
+        caption=f"Planning time per step [ms] over {bench_starts(bench)}, median and 95th "
+                f"percentile over every step ({bench_source(bench)}); the ratio's 95% bootstrap "
+                "interval is over starts. The study columns are the hard random-start studies' "
+                "own times, taken under parallel load (two workers on the machine's cores): "
+                "the median over runs of each run's median and 95th percentile")
     return [table], {"planning_ms": planning}
 
 

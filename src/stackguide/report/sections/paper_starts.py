@@ -11,13 +11,13 @@ from stackguide.report.document import Figure as FigureBlock
 from stackguide.report.document import Heading, Paragraph
 from stackguide.report.inputs import Inputs, ReportConfig
 from stackguide.report.sections.common import (
+    bench_medians,
+    bench_table,
     guide_setting,
     model_label,
     outcome_table,
     outcomes,
     paths,
-    planning_medians,
-    planning_table,
 )
 
 
@@ -37,6 +37,6 @@ def section(inp: Inputs, cfg: ReportConfig,
                          "fig4_guidance.png"),
                     "Fig. 4: leader (blue) and follower (red) paths, one row per planner"),
         outcome_table(paper, cfg.planners, cfg.starts),
-        planning_table(paper, cfg.planners, cfg.starts)]
+        bench_table(inp.bench, "paper", cfg.planners)]
     return blocks, {"guide": outcomes(paper, cfg.planners, cfg.starts),
-                    "planning_ms_median": planning_medians(paper, cfg.planners, cfg.starts)}
+                    "planning_ms_median": bench_medians(inp.bench, "paper", cfg.planners)}
