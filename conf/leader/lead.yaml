@@ -1,7 +1,7 @@
 # Our leader problem (not the paper's): receding-horizon search over closed-loop lead policies,
 # rolled out against the planner's follower model (a learned model, or the exact follower for
 # model_based) and scored by the FOLLOWER's geodesic distance to the destination
-# (src/stackguide/planners/lead.py). Of the paper's leader keys only r is used: the control
+# (src/stackguide/control/lead.py). Of the paper's leader keys only r is used: the control
 # cost reported for every run, so runs of all leader problems compare.
 defaults:
   - paper

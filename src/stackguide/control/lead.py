@@ -472,7 +472,7 @@ class LeadPlanner(LeadPolicies):
         slack = min_distance_moving_run(xl[:, :2], xl_next[:, :2], p, d,
                                         np.minimum(lo, stretch), taken_hi) - world.separation
         jump = self.jump_slack(np.broadcast_to(p, (len(hi), 2)), np.broadcast_to(d, (len(hi), 2)),
-                               np.full(len(hi), stretch), hi)
+                               np.full(len(hi), stretch), hi, np.full(len(hi), landing))
         return np.minimum(slack, jump)
 
     def ray_landing(self, p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -488,18 +488,21 @@ class LeadPlanner(LeadPolicies):
         return stretch, landing
 
     def jump_slack(self, p: np.ndarray, d: np.ndarray, stretch: np.ndarray,
-                   wanted: np.ndarray) -> np.ndarray:
+                   wanted: np.ndarray, landing: np.ndarray | None = None) -> np.ndarray:
         """The slack [m] (B,) of his step along p + s d ((B, 2) each, d unit) when his free
         stretch there is ``stretch`` and he may want a run up to ``wanted`` ((B,) each): where
         a valid landing lies across a gap within his reach v_max dt and the segment to it
         enters an obstacle's body, the half-way run to the landing (past which the nearest
-        valid run is the landing) less ``wanted``; +inf where no such landing exists."""
+        valid run is the landing) less ``wanted``; +inf where no such landing exists.
+        ``landing`` (B,): the rays' first valid runs past their stretch when known
+        (``ray_landing``), else found here."""
         world = self.world
         out = np.full(len(p), np.inf)
         rows = np.flatnonzero(wanted > stretch)
         if rows.size == 0:
             return out
-        _, landing = self.ray_landing(p[rows], d[rows])
+        landing = (self.ray_landing(p[rows], d[rows])[1] if landing is None
+                   else landing[rows])
         near = landing <= world.v_max * world.dt
         rows, landing = rows[near], landing[near]
         ends = p[rows] + landing[:, None] * d[rows]

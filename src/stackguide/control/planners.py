@@ -1,7 +1,7 @@
 """Leader planners: the learned-model planner (eq. 10), the model-based baseline (eq. 5), our
-lead planner (``planners.lead``, with either follower model), its no-model baseline (one fixed
+lead planner (``control.lead``, with either follower model), its no-model baseline (one fixed
 lead policy, ``lead.NoModelPlanner``) and a fixed-control leader; all answer
-``plan(xl, xf) -> Plan`` (see ``planners.ocp``).
+``plan(xl, xf) -> Plan`` (see ``control.ocp``).
 
     planner = make_planner(cfg.planner, world, leader_spec, follower_cost, model)
     plan = planner.plan(xl, xf)      # xl, xf: (4,) states [px, py, cos th, sin th]
