@@ -15,10 +15,12 @@ from stackguide.sim.world import World
 SMALL = {"n": 400, "length": 30, "seed": 0}  # the shared data set's size and seed
 
 
-def generate(n: int, length: int, seed: int) -> datamod.Interactions:
+def generate(n: int, length: int, seed: int, world: World | None = None
+             ) -> datamod.Interactions:
     """n trajectories of ``length`` steps from the real generator and the exact follower, with
-    the data stage's default leader (half goal-seeking, followers within 2 of her start)."""
-    world = World()
+    the data stage's default leader (half goal-seeking, followers within 2 of her start), in
+    ``world`` (the paper's by default)."""
+    world = World() if world is None else world
     leader = LeaderDataConfig().generator(world)
     return datamod.generate(world, FollowerCost(), n, length, seed, leader, 0.5, 2.0,
                             progress=False)

@@ -321,3 +321,17 @@ def test_the_artifact_root_of_each_local_store(tmp_path, monkeypatch, uri, besid
     monkeypatch.chdir(tmp_path)
     fill = {"tmp": tmp_path, "cwd": Path.cwd()}
     assert tracking.artifact_root(uri.format(**fill)) == Path(beside.format(**fill)) / "mlartifacts"
+
+
+def test_the_ui_opens_on_the_runs_table_by_the_readmes_url():
+    """README's link to an experiment's runs (`?workflowType=machine_learning`): the installed
+    MLflow UI reads that search parameter and prefers it to the browser's stored view (seen in
+    headless Chromium: the runs table, not "Send your first trace"; docs/results.md)."""
+    import mlflow
+
+    build = Path(mlflow.__file__).parent / "server" / "js" / "build" / "static" / "js"
+    bundle = "".join(p.read_text(errors="replace") for p in build.glob("main.*.js"))
+    assert 'MACHINE_LEARNING="machine_learning"' in bundle  # the view's value ...
+    assert '.get("workflowType")' in bundle  # ... read from the URL's search parameters
+    assert '"mlflow.workflowType"' in bundle  # (the stored choice it is preferred to)
+    assert "?workflowType=machine_learning" in (ROOT / "README.md").read_text()
