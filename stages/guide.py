@@ -3,8 +3,11 @@
     python stages/guide.py planner=koopman start=A [leader=lead] [model.path=...] [out=...]
     python stages/guide.py planner=model_based start.name=mine start.leader=[1,8,1] \
         start.follower=[0.1,8.5,0.1]
+    python stages/guide.py planner=herding leader=lead start.name=three start.leader=[1,8,1] \
+        start.followers=[[0.1,8.5,0.1],[1.5,9,0],[0.5,7,1]]     # a group (no_model, herding)
 
-Writes ``<out>/trajectory.npz`` (xl, xf (K+1, 4); ul, uf (K, 2); solve_time (K,) seconds;
+Writes ``<out>/trajectory.npz`` (xl, xf (K+1, 4); ul, uf (K, 2), a group's xf (K+1, k, 4) and
+uf (K, k, 2); solve_time (K,) seconds;
 iterations (K,); status (K,) strings; fallback (K,) bools), ``<out>/summary.json``,
 ``<out>/config.json`` (the run's resolved settings, ``stackguide.base.settings``) and
 ``<out>/trajectory.png``, and one MLflow run (experiment ``guide``) with the summary, per-step
@@ -83,6 +86,8 @@ def log_run(run_id: str, summary: dict, solve_time: np.ndarray, control_cost: np
     import mlflow  # heavy: see stackguide.pipeline.tracking
     mlflow.log_metrics({k: float(v) for k, v in summary.items()
                         if isinstance(v, int | float) and not isinstance(v, str)})
+    for i, numbers in enumerate(summary.get("followers", [])):  # a group's, per follower
+        mlflow.log_metrics({f"follower{i}_{k}": float(v) for k, v in numbers.items()})
     mlflow.set_tag("reason", summary["reason"])
     batch = MetricBatch(run_id)
     for k, (t, c) in enumerate(zip(solve_time, control_cost, strict=True)):

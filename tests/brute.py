@@ -15,8 +15,10 @@ from stackguide.sim.world import World
 
 def brute_force(world: World, cost: FollowerCost, xf: np.ndarray, xl_next: np.ndarray,
                 n_grid: int = 101, n_starts: int = 3, levels: int = 12,
-                chunk: int = 40) -> tuple[np.ndarray, np.ndarray]:
-    """Best cost and control per row: (B,), (B, 2); +inf / NaN where no grid point is valid."""
+                chunk: int = 40, keep_from: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Best cost and control per row: (B,), (B, 2); +inf / NaN where no grid point is valid.
+    ``keep_from`` (B, M, 2): points the next position must keep ``world.separation`` from."""
     best_j = np.full(len(xf), np.inf)
     best_u = np.full((len(xf), 2), np.nan)
     lo, hi = np.array([0.0, -world.w_max]), np.array([world.v_max, world.w_max])
@@ -26,7 +28,8 @@ def brute_force(world: World, cost: FollowerCost, xf: np.ndarray, xl_next: np.nd
     h0 = (hi - lo) / (n_grid - 1)
     for s in range(0, len(xf), chunk):
         x, xl = xf[s:s + chunk], xl_next[s:s + chunk]
-        j = _costs(world, cost, x, xl, np.broadcast_to(grid, (len(x), *grid.shape)))
+        keep = None if keep_from is None else keep_from[s:s + chunk]
+        j = _costs(world, cost, x, xl, np.broadcast_to(grid, (len(x), *grid.shape)), keep)
         for start in np.argsort(j, axis=1)[:, :n_starts].T:
             u = grid[start]
             ju = j[np.arange(len(x)), start]
@@ -36,7 +39,7 @@ def brute_force(world: World, cost: FollowerCost, xf: np.ndarray, xl_next: np.nd
                 local = np.stack(np.meshgrid(offs, offs, indexing="ij"), -1).reshape(-1, 2)
                 cand = np.clip(u[:, None] + local[None] * h[:, None], lo, hi)
                 cand = np.concatenate([u[:, None], cand], axis=1)  # keep the incumbent
-                jc = _costs(world, cost, x, xl, cand)
+                jc = _costs(world, cost, x, xl, cand, keep)
                 k = np.argmin(jc, axis=1)
                 u, ju = cand[np.arange(len(x)), k], jc[np.arange(len(x)), k]
                 h = h * 0.2
@@ -46,11 +49,16 @@ def brute_force(world: World, cost: FollowerCost, xf: np.ndarray, xl_next: np.nd
     return best_j, best_u
 
 
-def _costs(world, cost, x, xl, u):
-    """Costs of controls u (B, G, 2) from x, xl (B, 4); +inf where the next state is invalid."""
+def _costs(world, cost, x, xl, u, keep_from=None):
+    """Costs of controls u (B, G, 2) from x, xl (B, 4); +inf where the next state is invalid
+    or, with ``keep_from`` (B, M, 2), closer than ``world.separation`` to one of its points."""
     g = u.shape[1]
     xb = np.broadcast_to(x[:, None], (len(x), g, 4))
     xlb = np.broadcast_to(xl[:, None], (len(x), g, 4))
     j = cost.evaluate(world, xb, xlb, u)
-    ok = world.is_valid(world.step(xb, u)[..., :2])
+    p = world.step(xb, u)[..., :2]
+    ok = world.is_valid(p)
+    if keep_from is not None:
+        gap = np.linalg.norm(p[:, :, None] - keep_from[:, None], axis=-1)  # (B, G, M)
+        ok &= (gap >= world.separation).all(axis=-1)
     return np.where(ok, j, np.inf)

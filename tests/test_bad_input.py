@@ -71,6 +71,31 @@ CONFIG_CASES = [
      "start.leader=[1.0, 8.0, nan]: expected finite numbers"),
     ("guide", ["planner=model_based", "+planner.horizon=5"],
      "unknown config key 'planner.horizon'"),
+    # a group's starts (start.followers): each named by its index
+    ("guide", ["planner=herding", "leader=lead", "start.name=g", "start.followers=[]"],
+     "start.followers=[]: expected at least one follower, [[x, y, theta], ...]"),
+    ("guide", ["planner=herding", "leader=lead", "start.name=g",
+               "start.followers=[[0.1,8.5,0.1],[1.5,9]]"],
+     "start.followers[1]=[1.5, 9]: expected [x, y, theta] as 3 finite numbers"),
+    ("guide", ["planner=herding", "leader=lead", "start.name=g", "start.followers=[1,2]"],
+     "start.followers[0]=1: expected [x, y, theta] as 3 finite numbers"),
+    ("guide", ["planner=herding", "leader=lead", "start.name=g",
+               "start.followers=[[0.1,8.5,0.1],[0.2,8.5,0]]"],
+     "start.followers[1]=[0.2, 8.5, 0]: expected a position at least world.separation=0.2 m "
+     "from start.followers[0]'s (it is 0.1 m)"),
+    ("guide", ["planner=herding", "leader=lead", "start.name=g",
+               "start.followers=[[0.1,8.5,0.1],[1.05,8.05,0]]"],
+     "start.followers[1]=[1.05, 8.05, 0]: expected a position at least world.separation=0.2 m "
+     "from start.leader's (it is 0.0707 m)"),
+    ("guide", ["planner=herding", "leader=lead", "start.name=g",
+               "start.followers=[[0.1,8.5,0.1],[2,7,0]]"],
+     "start.followers[1]=[2.0, 7.0]: expected a collision-free position (it lies inside "
+     "obstacle 3 with its margin, clearance -1.100)"),
+    ("guide", ["planner=koopman", "leader=lead", "start.name=g",
+               "start.followers=[[0.1,8.5,0.1],[1.5,9,0]]"],
+     "planner.kind='learned': expected a planner for a group of 2 followers "
+     "(start.followers): one of no_model, herding (planner=no_model or planner=herding); "
+     "planner=koopman plans for one follower"),
     ("train", ["learner=dmd", "train.n=100", "train.threads=0", "data.path={data}"],
      "train.threads=0: expected at least 1"),
     ("train", ["learner=dmd", "train.n=0", "data.path={data}"],
@@ -104,6 +129,8 @@ def test_the_same_overrides_without_the_fault_pass(interactions_file):
     cli.preflight("generate", GenerateConfig, ["data.n=5"])
     cli.preflight("evaluate", EvaluateConfig, [])
     cli.preflight("guide", GuideConfig, ["planner=model_based"])
+    cli.preflight("guide", GuideConfig, ["planner=herding", "leader=lead", "start.name=g",
+                                         "start.followers=[[0.1,8.5,0.1],[1.5,9,0]]"])
     for learner in ("dmd", "edmdc"):
         cli.preflight("train", training.TrainConfig, [f"learner={learner}", "train.n=100",
                                                       f"data.path={interactions_file}"])

@@ -119,3 +119,26 @@ def test_the_lead_problem_guides_home_and_is_recorded(tmp_path, model_dir, plann
     assert run["tags.leader"] == "lead" and run["tags.mlflow.runName"] == f"lead/{planner}/C"
     assert run["params.leader.lead.gaps"] == "[1.0, 1.5, 2.2, 3.0]"
     assert run["params.leader.problem"] == "lead"
+
+
+@pytest.mark.slow
+def test_a_group_through_the_stage(tmp_path):
+    """start.followers of three with the no-model law: the group's shapes in trajectory.npz,
+    each follower in the summary and in MLflow, the settings naming the followers' starts."""
+    out = tmp_path / "three"
+    group = "[[0.1,8.5,0.1],[1.5,9,0],[0.5,7,1]]"
+    res = run_guide("planner=no_model", "leader=lead", "start.name=three",
+                    f"start.followers={group}", "guidance.max_steps=10", f"out={out}",
+                    cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    with np.load(out / "trajectory.npz") as z:
+        assert z["xl"].shape == (11, 4) and z["ul"].shape == (10, 2)
+        assert z["xf"].shape == (11, 3, 4) and z["uf"].shape == (10, 3, 2)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["reason"] == "max_steps" and len(summary["followers"]) == 3
+    assert summary["final_distance"] == max(f["final_distance"] for f in summary["followers"])
+    start = json.loads((out / "config.json").read_text())["start"]
+    assert "follower" not in start and start["followers"] == json.loads(group)
+    run = mlflow.search_runs(experiment_names=["guide"]).iloc[0]
+    assert run["metrics.follower2_final_distance"] == summary["followers"][2]["final_distance"]
+    assert (out / "trajectory.png").stat().st_size > 0

@@ -30,6 +30,8 @@ def guide_settings(cfg: Any) -> dict:
     record.pop("out", None)
     if cfg.planner.kind != "learned":
         record.pop("model", None)
+    # the followers' starts: ``follower`` or ``followers``, whichever the run used
+    record["start"].pop("follower" if cfg.start.followers is not None else "followers")
     _drop_unused_lead(record["leader"])
     return record
 

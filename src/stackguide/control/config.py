@@ -12,6 +12,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Optional
 
 import numpy as np
 from omegaconf import OmegaConf
@@ -25,7 +26,8 @@ from stackguide.data.config import box_side
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World, check_valid_position, heading_state
 
-PLANNER_KINDS = ("learned", "model_based", "no_model")
+PLANNER_KINDS = ("learned", "model_based", "no_model", "herding")
+GROUP_KINDS = ("no_model", "herding")  # the kinds that plan for a group of followers
 
 
 @dataclass
@@ -33,7 +35,8 @@ class PlannerConfig:
     """``kind: learned`` plans with the model at ``model.path``; ``kind: model_based`` knows the
     follower (``barrier`` is used by it only); ``kind: no_model`` is the no-model baseline of
     the lead problem (``control.lead.NoModelPlanner``): it applies the one lead policy
-    ``policy`` (used by it only) and needs ``leader.problem: lead`` (``leader=lead``)."""
+    ``policy`` and needs ``leader.problem: lead`` (``leader=lead``); ``kind: herding`` is the
+    herding baseline for a group (``control.herding``), with the same policy and needs."""
 
     name: str = "koopman"
     kind: str = "learned"
@@ -53,7 +56,7 @@ class PlannerConfig:
             require(bool(self.learner), f"{key}.learner", self.learner, "a learner name")
         self.solver.check(f"{key}.solver")
         self.barrier.check(f"{key}.barrier")
-        if self.kind == "no_model":
+        if self.kind in GROUP_KINDS:
             self.policy.check(f"{key}.policy", world)
         if leader is not None:
             self.check_leader(leader, key)
@@ -62,48 +65,79 @@ class PlannerConfig:
         """ConfigError naming ``<key>.kind`` and ``leader.problem`` unless this kind plans the
         leader problem ``leader``: the no-model baseline is one policy of the lead planner's
         family, so it needs the lead problem (its field and policy knobs)."""
-        if self.kind == "no_model":
+        if self.kind in GROUP_KINDS:
             require(leader.uses_lead, f"{key}.kind", self.kind,
-                    f"leader.problem='lead' (leader=lead) for the no-model baseline, which "
-                    f"applies one lead policy; leader={leader.name} has leader.problem="
+                    f"leader.problem='lead' (leader=lead) for the {self.kind} baseline, which "
+                    f"steers by the lead policies; leader={leader.name} has leader.problem="
                     f"{leader.problem!r}")
 
 
 @dataclass
 class StartConfig:
-    """Start states as [x, y, theta] (theta in radians); ``name`` labels the run."""
+    """Start states as [x, y, theta] (theta in radians); ``name`` labels the run. ``followers``
+    ([[x, y, theta], ...], k >= 1), when set, are the followers' starts in place of
+    ``follower``: a group when k >= 2."""
 
     name: str = "A"
     leader: list[float] = field(default_factory=lambda: [1.0, 8.0, 1.0])
     follower: list[float] = field(default_factory=lambda: [0.1, 8.5, 0.1])
+    followers: Optional[list[Any]] = None  # noqa: UP045 (OmegaConf reads no X | None)
+
+    @property
+    def follower_starts(self) -> list:
+        """The followers' [x, y, theta] starts: ``followers`` when set, else [``follower``]."""
+        return [self.follower] if self.followers is None else list(self.followers)
+
+    @property
+    def group(self) -> bool:
+        """Whether the start is a group's (k >= 2 followers)."""
+        return len(self.follower_starts) >= 2
 
     def states(self) -> tuple[np.ndarray, np.ndarray]:
-        """(x^L_0, x^F_0), each (4,) = [px, py, cos th, sin th]."""
-        return heading_state(*self.leader), heading_state(*self.follower)
+        """(x^L_0 (4,), x^F_0) as [px, py, cos th, sin th]: x^F_0 (4,) for one follower, (k, 4)
+        for a group."""
+        xf = [heading_state(*f) for f in self.follower_starts]
+        return heading_state(*self.leader), (np.stack(xf) if self.group else xf[0])
 
     def validate(self, world: World, key: str = "start", presets: Path | None = None) -> None:
         require_name(self.name, f"{key}.name")  # it names the run's output folder
-        for robot in ("leader", "follower"):
-            value = getattr(self, robot)
-            require(len(value) == 3 and all(np.isfinite(np.asarray(value, dtype=float))),
-                    f"{key}.{robot}", list(value), "[x, y, theta] as 3 finite numbers")
-            check_valid_position(world, value[:2], f"{key}.{robot}")
+        robots = [(f"{key}.leader", self.leader)]
+        if self.followers is None:
+            robots.append((f"{key}.follower", self.follower))
+        else:
+            require(len(self.followers) >= 1, f"{key}.followers", list(self.followers),
+                    "at least one follower, [[x, y, theta], ...]")
+            robots += [(f"{key}.followers[{i}]", f) for i, f in enumerate(self.followers)]
+        for name, value in robots:
+            require(_is_pose(value), name, value, "[x, y, theta] as 3 finite numbers")
+            check_valid_position(world, value[:2], name)
             if abs(value[2]) > 2 * np.pi:
-                warnings.warn(f"{key}.{robot}: heading {value[2]!r} is read as radians (it is "
+                warnings.warn(f"{name}: heading {value[2]!r} is read as radians (it is "
                               "outside [-2 pi, 2 pi]; for degrees convert, e.g. 90 -> 1.5708)",
                               stacklevel=2)
-        apart = float(np.hypot(*np.subtract(self.leader[:2], self.follower[:2])))
-        require(apart >= world.separation, f"{key}.follower", list(self.follower),
-                f"a position at least world.separation={world.separation:g} m from the leader's "
-                f"(it is {apart:.3g} m)")
+        for i, (name, value) in enumerate(robots[1:], start=1):
+            for other, there in robots[:i]:
+                apart = float(np.hypot(*np.subtract(value[:2], there[:2])))
+                require(apart >= world.separation, name, list(value),
+                        f"a position at least world.separation={world.separation:g} m from "
+                        f"{other}'s (it is {apart:.3g} m)")
         preset = presets / f"{self.name}.yaml" if presets is not None else None
         if preset is not None and preset.is_file():
             ref = OmegaConf.load(preset)
-            same = all(np.allclose(np.asarray(getattr(self, r), dtype=float),
-                                   np.asarray(ref[r], dtype=float)) for r in ("leader", "follower"))
+            same = self.followers is None and all(
+                np.allclose(np.asarray(getattr(self, r), dtype=float),
+                            np.asarray(ref[r], dtype=float)) for r in ("leader", "follower"))
             require(same, f"{key}.name", self.name,
                     f"a new name for a start that differs from the preset {preset.name} "
                     "(set start.name=... so the run does not pass for the preset)")
+
+
+def _is_pose(value: Any) -> bool:
+    """Whether ``value`` is [x, y, theta]: a list of 3 finite numbers."""
+    try:
+        return len(value) == 3 and bool(np.isfinite(np.asarray(value, dtype=float)).all())
+    except (TypeError, ValueError):
+        return False
 
 
 @dataclass
@@ -186,7 +220,13 @@ class GuideConfig:
         self.leader.check(world=self.world)
         self.planner.validate(leader=self.leader, world=self.world)
         self.start.validate(self.world, presets=presets)
-        start = float(self.world.distance_to_target(np.asarray(self.start.follower[:2], float)))
+        if self.start.group:
+            require(self.planner.kind in GROUP_KINDS, "planner.kind", self.planner.kind,
+                    f"a planner for a group of {len(self.start.follower_starts)} followers "
+                    f"(start.followers): one of {', '.join(GROUP_KINDS)} (planner=no_model or "
+                    f"planner=herding); planner={self.planner.name} plans for one follower")
+        start = min(float(self.world.distance_to_target(np.asarray(f[:2], float)))
+                    for f in self.start.follower_starts)
         self.guidance.validate(world=self.world, start_distance=(
             start, "the follower's start distance from the destination"))
         check_output_dir(self.out, "out", "guide")

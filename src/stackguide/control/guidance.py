@@ -2,19 +2,26 @@
 
 Each step k: the leader observes the follower (``observe``, identity by default), plans from
 (x^L_k, observed x^F_k), applies the first control; the true follower answers the leader's next
-state with his exact best response. A run ends with one of ``REASONS``:
+state with his exact best response. A group of k >= 2 followers (x^F_0 of shape (k, 4)) answers
+in index order, each also keeping ``world.separation`` from the other robots
+(``sim.follower.group_response``); the planner then plans from the whole group's states. A
+run ends with one of ``REASONS``:
 
-* ``reached`` (success): the follower is within ``reach_radius`` of the destination;
+* ``reached`` (success): the follower (every follower of a group, at the same step) is within
+  ``reach_radius`` of the destination;
 * ``max_steps``: ``max_steps`` steps without reaching it;
 * ``collision_leader`` / ``collision_follower``: a robot's new state is not valid (exact
   clearance with margin, closed box), or its step entered an obstacle's body between the
   samples (``World.swept_clearance`` < 0), judged leader first;
-* ``separation``: the two robots came closer than ``world.separation`` at some instant of the
+* ``separation``: two robots came closer than ``world.separation`` at some instant of the
   step (both moving linearly in time, ``min_distance_moving``);
-* ``follower_infeasible``: no control keeps the follower valid (his row is NaN, see below).
+* ``follower_infeasible``: no control keeps the follower (a follower of a group) valid (his
+  row is NaN, see below).
 
 ``hit`` says which robot and what: ``"follower: obstacle 3 between samples"``,
-``"leader: the box"``, ``"leader and follower 0.13 m apart"``; "" when the run did not collide.
+``"leader: the box"``, ``"leader and follower 0.13 m apart"``; in a group the followers are
+numbered from 0 (``"follower 1 and follower 2 0.13 m apart"``); "" when the run did not
+collide.
 
 A failed solve is never applied: the loop applies the previous successful plan shifted by one
 more step (status ``fail_shifted``) or, when that plan is used up or there is none, stops the
@@ -42,7 +49,7 @@ from tqdm.auto import tqdm
 from stackguide.control.lead import UNSAFE
 from stackguide.control.planners import Planner
 from stackguide.control.problem import LeaderSpec
-from stackguide.sim.follower import FollowerCost, best_response
+from stackguide.sim.follower import FollowerCost, best_response, group_response
 from stackguide.sim.world import World, min_distance_moving
 
 log = logging.getLogger(__name__)
@@ -62,21 +69,26 @@ class TrueFollower:
     cost: FollowerCost = field(default_factory=FollowerCost)
     world: World = field(default_factory=World)
 
-    def respond(self, xf: np.ndarray, xl_next: np.ndarray) -> tuple[np.ndarray, bool]:
-        """His exact best response u (2,) from xf (4,) to the leader's next state (4,)."""
+    def respond(self, xf: np.ndarray, xl_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """His exact best response u (2,) and whether he has one, from xf (4,) to the leader's
+        next state (4,); for a group xf (k, 4), the group's responses u (k, 2) and (k,) bools
+        (``group_response``)."""
+        if xf.ndim == 2:
+            u, ok = group_response(xf[None], xl_next[None], self.cost, self.world)
+            return u[0], ok[0]
         u, ok = best_response(xf[None], xl_next[None], self.cost, self.world)
-        return u[0], bool(ok[0])
+        return u[0], ok[0]
 
 
 @dataclass(frozen=True)
 class GuidanceRun:
     """A closed-loop run of K steps.
 
-    xl, xf (K+1, 4) states; ul, uf (K, 2) controls; solve_time (K,) seconds of the solver
-    calls; iterations (K,); status (K,) strings in ``STATUSES``; fallback (K,) whether the
-    fallback solver was needed; reason in ``REASONS``; hit: which robot and what it hit (see
-    the module docstring). When the run ends ``follower_infeasible``, the follower's last
-    control and state are NaN.
+    xl, xf (K+1, 4) states; ul, uf (K, 2) controls (a group's xf (K+1, k, 4), uf (K, k, 2));
+    solve_time (K,) seconds of the solver calls; iterations (K,); status (K,) strings in
+    ``STATUSES``; fallback (K,) whether the fallback solver was needed; reason in
+    ``REASONS``; hit: which robot and what it hit (see the module docstring). When the run
+    ends ``follower_infeasible``, the follower's last control and state are NaN.
     """
 
     xl: np.ndarray
@@ -98,20 +110,33 @@ class GuidanceRun:
     def success(self) -> bool:
         return self.reason == "reached"
 
+    @property
+    def group(self) -> bool:
+        """Whether the run guided a group of followers (xf (K+1, k, 4))."""
+        return self.xf.ndim == 3
+
 
 def guide(planner: Planner, world: World, xl0: np.ndarray, xf0: np.ndarray,
           follower: TrueFollower | None = None, observe: Observation | None = None,
           max_steps: int = 150, reach_radius: float = 0.5,
           progress: bool = False) -> GuidanceRun:
-    """Run Algorithm 1 from x^L_0, x^F_0 (4,) each; see the module docstring."""
+    """Run Algorithm 1 from x^L_0 (4,) and x^F_0, (4,) for one follower or (k, 4) for a group
+    of k >= 2; see the module docstring."""
     follower = TrueFollower(world=world) if follower is None else follower
     observe = (lambda x: x) if observe is None else observe
     target = np.asarray(world.target)
     xl, xf = [np.asarray(xl0, dtype=float)], [np.asarray(xf0, dtype=float)]
+    if xf[0].ndim == 2 and len(xf[0]) < 2:
+        raise ValueError(f"a group has k >= 2 followers (one follower's state is (4,)), got "
+                         f"x^F_0 of shape {xf[0].shape}")
     ul, uf, times, iters, status, fallback = [], [], [], [], [], []
     planner.reset()
     last, age = None, 0  # last successful plan and how many of its steps were applied
-    reason = "reached" if np.hypot(*(xf[0][:2] - target)) <= reach_radius else None
+
+    def home(x: np.ndarray) -> bool:  # every follower within reach_radius of the destination
+        return bool((np.hypot(*np.moveaxis(x[..., :2] - target, -1, 0)) <= reach_radius).all())
+
+    reason = "reached" if home(xf[0]) else None
     hit = ""
     bar = tqdm(total=max_steps, desc="guide", disable=not progress, leave=False)
     while reason is None:
@@ -137,40 +162,59 @@ def guide(planner: Planner, world: World, xl0: np.ndarray, xf0: np.ndarray,
         xl.append(xl_next)
         xf.append(xf_next)
         bar.update()
-        if not feasible:
+        if not np.all(feasible):
             reason = "follower_infeasible"
         elif (broken := step_hit(world, xl[-2], xl_next, xf[-2], xf_next)) is not None:
             reason, hit = broken
-        elif np.hypot(*(xf_next[:2] - target)) <= reach_radius:
+        elif home(xf_next):
             reason = "reached"
         elif len(ul) >= max_steps:
             reason = "max_steps"
     bar.close()
     k = len(ul)
     return GuidanceRun(np.stack(xl), np.stack(xf), np.reshape(ul, (k, 2)),
-                       np.reshape(uf, (k, 2)), np.asarray(times, dtype=float),
+                       np.reshape(uf, (k, *xf[0].shape[:-1], 2)), np.asarray(times, dtype=float),
                        np.asarray(iters, dtype=int), np.asarray(status, dtype=str),
                        np.asarray(fallback, dtype=bool), reason, hit)
 
 
 def step_hit(world: World, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
              xf_next: np.ndarray) -> tuple[str, str] | None:
-    """(reason, hit) if the step from the states xl, xf to xl_next, xf_next (4,) each breaks
-    the world's safety, leader first, sampled states before the segments; else None."""
-    for robot, p0, p1 in (("leader", xl[:2], xl_next[:2]), ("follower", xf[:2], xf_next[:2])):
+    """(reason, hit) if the step from the states xl, xf to xl_next, xf_next breaks the world's
+    safety, leader first, then the followers in index order, sampled states before the
+    segments, then the separation of every pair of robots; else None. xl, xl_next (4,); xf,
+    xf_next (4,) for one follower, (k, 4) for a group."""
+    robots = [("leader", xl[:2], xl_next[:2]), *zip(
+        follower_names(xf), np.reshape(xf[..., :2], (-1, 2)),
+        np.reshape(xf_next[..., :2], (-1, 2)), strict=True)]
+    for robot, p0, p1 in robots:
         if not world.in_box(p1):
-            return f"collision_{robot}", f"{robot}: the box"
+            return f"collision_{kind(robot)}", f"{robot}: the box"
         clear = world.clearance(p1)
         if (clear < 0).any():
-            return f"collision_{robot}", f"{robot}: obstacle {int(np.argmin(clear))} (margin)"
+            return (f"collision_{kind(robot)}",
+                    f"{robot}: obstacle {int(np.argmin(clear))} (margin)")
         body = world.swept_clearance(p0, p1)
         if (body < 0).any():
-            return (f"collision_{robot}",
+            return (f"collision_{kind(robot)}",
                     f"{robot}: obstacle {int(np.argmin(body))} between samples")
-    gap = float(min_distance_moving(xl[:2], xl_next[:2], xf[:2], xf_next[:2]))
-    if gap < world.separation:
-        return "separation", f"leader and follower {gap:.3g} m apart"
+    for i, (a, a0, a1) in enumerate(robots):
+        for b, b0, b1 in robots[i + 1:]:
+            gap = float(min_distance_moving(a0, a1, b0, b1))
+            if gap < world.separation:
+                return "separation", f"{a} and {b} {gap:.3g} m apart"
     return None
+
+
+def follower_names(xf: np.ndarray) -> list[str]:
+    """"follower" for one follower's state (4,), "follower 0" .. "follower k-1" for a group's
+    (k, 4)."""
+    return ["follower"] if xf.ndim == 1 else [f"follower {i}" for i in range(len(xf))]
+
+
+def kind(robot: str) -> str:
+    """The robot's role in a reason: "leader" or "follower" ("follower 2" is a follower)."""
+    return robot.split()[0]
 
 
 def summarize(run: GuidanceRun, world: World, leader: LeaderSpec) -> dict:
@@ -179,28 +223,42 @@ def summarize(run: GuidanceRun, world: World, leader: LeaderSpec) -> dict:
     Distances and clearances in workspace units (clearance: exact, margin included, minimum
     over obstacles and samples; swept clearance: to the bodies, margin 0, minimum over the
     steps' segments; +inf without obstacles, written as null in JSON; separation: the least
-    distance of the two robots at any instant); control cost sum_k u_k^T R u_k with the
-    leader's R; times in ms.
+    distance of two robots at any instant); control cost sum_k u_k^T R u_k with the
+    leader's R; times in ms. A group's run gives the group's numbers (the largest final
+    distance, the least clearances and separation over all followers and pairs of robots)
+    and, under ``followers``, each follower's (his separation: to any other robot).
     """
-    finite = np.isfinite(run.xf).all(axis=1)
-    steps = finite[1:] & finite[:-1]  # the follower's steps with both ends known
-    last_f = run.xf[finite][-1]
     ms = 1e3 * run.solve_time
     has = len(ms) > 0
-    return {
+    if run.group:
+        each = [follower_numbers(run.xl, run.xf[:, i], world) for i in range(run.xf.shape[1])]
+        group = {"final_distance": max(f["final_distance"] for f in each),
+                 "min_clearance_follower": min(f["min_clearance"] for f in each),
+                 "min_swept_clearance_follower": min(f["min_swept_clearance"] for f in each),
+                 "min_separation": min(f["min_separation"] for f in each)}
+        for i, f in enumerate(each):  # his separation from the other followers
+            for j in range(i + 1, len(each)):
+                gap = pair_separation(run.xf[:, i], run.xf[:, j])
+                f["min_separation"] = min(f["min_separation"], gap)
+                each[j]["min_separation"] = min(each[j]["min_separation"], gap)
+                group["min_separation"] = min(group["min_separation"], gap)
+    else:
+        only = follower_numbers(run.xl, run.xf, world)
+        group = {"final_distance": only["final_distance"],
+                 "min_clearance_follower": only["min_clearance"],
+                 "min_swept_clearance_follower": only["min_swept_clearance"],
+                 "min_separation": only["min_separation"]}
+    numbers = {
         "success": run.success,
         "reason": run.reason,
         "steps": run.steps,
-        "final_distance": float(world.distance_to_target(last_f[:2])),
+        "final_distance": group["final_distance"],
         "min_clearance_leader": float(world.min_clearance(run.xl[:, :2]).min()),
-        "min_clearance_follower": float(world.min_clearance(run.xf[finite, :2]).min()),
+        "min_clearance_follower": group["min_clearance_follower"],
         "min_swept_clearance_leader": float(world.min_swept_clearance(
             run.xl[:-1, :2], run.xl[1:, :2]).min(initial=np.inf)),
-        "min_swept_clearance_follower": float(world.min_swept_clearance(
-            run.xf[:-1][steps, :2], run.xf[1:][steps, :2]).min(initial=np.inf)),
-        "min_separation": float(min_distance_moving(
-            run.xl[:-1][steps, :2], run.xl[1:][steps, :2], run.xf[:-1][steps, :2],
-            run.xf[1:][steps, :2]).min(initial=np.hypot(*(run.xl[0, :2] - run.xf[0, :2])))),
+        "min_swept_clearance_follower": group["min_swept_clearance_follower"],
+        "min_separation": group["min_separation"],
         "hit": run.hit,
         "control_cost": float(leader.control_cost(run.ul).sum()),
         "planning_ms_median": float(np.median(ms)) if has else 0.0,
@@ -210,6 +268,34 @@ def summarize(run: GuidanceRun, world: World, leader: LeaderSpec) -> dict:
         "unsafe_steps": int(np.sum(run.status == UNSAFE)),
         "fallback_solves": int(np.sum(run.fallback)),
     }
+    return numbers | ({"followers": each} if run.group else {})
+
+
+def follower_numbers(xl: np.ndarray, xf: np.ndarray, world: World) -> dict:
+    """One follower's numbers in a run (``summarize``): final distance, least clearance,
+    least swept clearance and least separation from the leader; xl, xf (K+1, 4), his NaN
+    states (after an infeasible step) left out."""
+    finite = np.isfinite(xf).all(axis=1)
+    steps = finite[1:] & finite[:-1]  # his steps with both ends known
+    return {
+        "final_distance": float(world.distance_to_target(xf[finite][-1][:2])),
+        "min_clearance": float(world.min_clearance(xf[finite, :2]).min()),
+        "min_swept_clearance": float(world.min_swept_clearance(
+            xf[:-1][steps, :2], xf[1:][steps, :2]).min(initial=np.inf)),
+        "min_separation": float(min_distance_moving(
+            xl[:-1][steps, :2], xl[1:][steps, :2], xf[:-1][steps, :2],
+            xf[1:][steps, :2]).min(initial=np.hypot(*(xl[0, :2] - xf[0, :2])))),
+    }
+
+
+def pair_separation(a: np.ndarray, b: np.ndarray) -> float:
+    """The least distance [m] of two followers' paths a, b (K+1, 4) at any instant, over the
+    steps where both ends of both are known; their start distance included."""
+    known = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+    steps = known[1:] & known[:-1]
+    return float(min_distance_moving(a[:-1][steps, :2], a[1:][steps, :2], b[:-1][steps, :2],
+                                     b[1:][steps, :2]).min(
+        initial=np.hypot(*(a[0, :2] - b[0, :2]))))
 
 
 # ---------------------------------------------------------------------------- failure kinds
@@ -252,8 +338,12 @@ def classify_run(run: GuidanceRun, world: World, leader: LeaderSpec,
        destination while both still move).
 
     ``error`` (the run raised, no trajectory) is set by the caller
-    (``stackguide.analysis.study_rows``).
+    (``stackguide.analysis.study_rows``). One follower's runs only (the studies of groups
+    judge theirs by the group's own rules).
     """
+    if run.group:
+        raise ValueError("classify_run judges one follower's run, got a group's "
+                         f"(x^F of shape {run.xf.shape})")
     finite = np.isfinite(run.xf).all(axis=1)
     d = np.where(finite, world.distance_to_target(np.nan_to_num(run.xf[:, :2])), np.inf)
     collided = run.reason in COLLISIONS

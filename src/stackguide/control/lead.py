@@ -257,10 +257,16 @@ class LeadPolicies:
         """Controls u^L (B, 2) of the policies (walk steps to the lead point, cos and sin of the
         heading offset; (B,) each) at states xl, xf (B, 4), before the cap of v dt by her
         largest collision-free step (``evaluate`` applies it)."""
-        spec, world = self.spec, self.world
         q, delta = self.field.lead(xf[:, :2], steps)
         hx = cos_o * delta[:, 0] - sin_o * delta[:, 1]
         hy = sin_o * delta[:, 0] + cos_o * delta[:, 1]
+        return self.steer(xl, q, hx, hy)
+
+    def steer(self, xl: np.ndarray, q: np.ndarray, hx: np.ndarray, hy: np.ndarray) -> np.ndarray:
+        """Controls u^L (B, 2) at her states xl (B, 4) toward lead points q (B, 2) with heading
+        targets (hx, hy) ((B,) each, unit): the aim, sliding, turn and speed of the module
+        docstring, before the cap of v dt."""
+        spec, world = self.spec, self.world
         pl = xl[:, :2]
         d = q - pl
         dist = np.hypot(d[:, 0], d[:, 1])
@@ -551,26 +557,40 @@ class NoModelPlanner(LeadPolicies):
 
     def control(self, xl: np.ndarray, xf: np.ndarray) -> np.ndarray:
         """The law's capped controls u^L (B, 2) at states xl, xf (B, 4)."""
-        world = self.world
         u = self.policy(xl, xf, np.broadcast_to(self._steps, len(xl)),
                         np.broadcast_to(self._cos, len(xl)), np.broadcast_to(self._sin, len(xl)))
+        return self.capped(xl, u)
+
+    def capped(self, xl: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Controls u (B, 2) at her states xl (B, 4) with v dt capped by her largest
+        collision-free step less the braking buffer (in place, returned)."""
+        world = self.world
         reach, buffer = world.v_max * world.dt, self.spec.brake_buffer
         free = world.max_free_step(xl[:, :2], xl[:, 2:], reach + buffer)
         u[:, 0] = np.minimum(u[:, 0], braked(free, buffer, reach) * (1.0 / world.dt))
         return u
 
+    def lead_control(self, xl: np.ndarray, xf: np.ndarray) -> np.ndarray:
+        """Her control (1, 2) from xl (4,) and the observed follower xf (4,): the law's; for a
+        group xf (k, 4), the law applied to its straggler, the follower farthest from the
+        destination along the field D."""
+        if xf.ndim == 2:
+            xf = xf[int(np.argmax(self.field.distance(xf[:, :2])))]
+        return self.control(xl[None], xf[None])
+
     def plan(self, xl: np.ndarray, xf: np.ndarray) -> Plan:
-        """The law's control (1, 2) from the leader's xl (4,) and the observed follower's xf
-        (4,); she predicts her own next state only (his prediction is NaN: no model)."""
+        """Her control (1, 2) from the leader's xl (4,) and the observed follower's xf (4,), or
+        a group's (k, 4) (``lead_control``); she predicts her own next state only (his
+        prediction is NaN: no model)."""
         start = time.perf_counter()
         xl, xf = np.asarray(xl, dtype=float), np.asarray(xf, dtype=float)
-        ul = self.control(xl[None], xf[None])
+        ul = self.lead_control(xl, xf)
         ok = bool(np.isfinite(ul).all())
         seconds = time.perf_counter() - start
         world = self.world
 
         def predict() -> tuple[np.ndarray, np.ndarray]:
-            xf_pred = np.full((2, 4), np.nan)
+            xf_pred = np.full((2, *xf.shape), np.nan)
             xf_pred[0] = xf
             return np.stack([xl, world.step(xl, ul[0])]), xf_pred
 

@@ -1,7 +1,7 @@
 """Leader planners: the learned-model planner (eq. 10), the model-based baseline (eq. 5), our
 lead planner (``control.lead``, with either follower model), its no-model baseline (one fixed
-lead policy, ``lead.NoModelPlanner``) and a fixed-control leader; all answer
-``plan(xl, xf) -> Plan`` (see ``control.ocp``).
+lead policy, ``lead.NoModelPlanner``), the herding baseline for a group (``control.herding``)
+and a fixed-control leader; all answer ``plan(xl, xf) -> Plan`` (see ``control.ocp``).
 
     planner = make_planner(cfg.planner, world, leader_spec, follower_cost, model)
     plan = planner.plan(xl, xf)      # xl, xf: (4,) states [px, py, cos th, sin th]
@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from stackguide.control.herding import HerdingPlanner
 from stackguide.control.lead import LeadPlanner, NoModelPlanner, make_lead_planner
 from stackguide.control.learned import LearnedPlanner, condense
 from stackguide.control.model_based import BarrierSpec, ModelBasedPlanner
@@ -69,13 +70,15 @@ def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower:
     ``follower`` is the cost the model-based leader believes the follower has, ``model`` the
     learned model (learned kind); a model loaded from a folder must be of ``cfg.learner`` and
     fit in the world (ModelFileError naming its model.json). The no-model baseline
-    (``no_model``) uses neither ``follower`` nor ``model`` and needs the lead problem
-    (ConfigError naming planner.kind and leader.problem otherwise). ``margins`` (H,) [m] are a
+    (``no_model``) and the herding baseline (``herding``) use neither ``follower`` nor
+    ``model`` and need the lead problem (ConfigError naming planner.kind and leader.problem
+    otherwise). ``margins`` (H,) [m] are a
     learned lead planner's error radii of the model's k-step predictions (its conformal
     bounds); without them its predictions are judged as they are."""
-    if cfg.kind == "no_model":
+    if cfg.kind in ("no_model", "herding"):
         cfg.check_leader(leader)
-        return NoModelPlanner(world, leader.lead, cfg.policy)
+        law = NoModelPlanner if cfg.kind == "no_model" else HerdingPlanner
+        return law(world, leader.lead, cfg.policy)
     if cfg.kind == "learned" and model is None:
         raise ValueError("a learned planner needs a model")
     if cfg.kind == "learned" and model.header is not None:  # a model loaded from a folder
@@ -88,7 +91,7 @@ def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower:
     return LearnedPlanner(model, world, leader, cfg.solver)
 
 
-__all__ = ["SOLVERS", "BarrierSpec", "FixedControls", "LeadPlanner", "LeadSpec", "LeaderSpec",
-           "LearnedPlanner",
+__all__ = ["SOLVERS", "BarrierSpec", "FixedControls", "HerdingPlanner", "LeadPlanner", "LeadSpec",
+           "LeaderSpec", "LearnedPlanner",
            "ModelBasedPlanner", "NoModelPlanner", "Plan", "Planner", "SolverSpec", "condense",
            "make_planner"]

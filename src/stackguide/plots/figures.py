@@ -31,9 +31,24 @@ def draw_world(ax: Axes, world: World, resolution: int = 500) -> None:
     ax.set_aspect("equal")
 
 
+# a group's followers, in index order (one follower is drawn in the first)
+FOLLOWER_COLOURS = ("tab:red", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive")
+
+
+def robots(xl: np.ndarray, xf: np.ndarray) -> list[tuple[np.ndarray, str, str]]:
+    """(states (K+1, 4), colour, label) of each robot: the leader (xl (K+1, 4)), then the
+    follower (xf (K+1, 4)) or each follower of a group (xf (K+1, k, 4), "follower 0" ...)."""
+    if xf.ndim == 2:
+        return [(xl, "tab:blue", "leader"), (xf, FOLLOWER_COLOURS[0], "follower")]
+    return [(xl, "tab:blue", "leader")] + [
+        (xf[:, i], FOLLOWER_COLOURS[i % len(FOLLOWER_COLOURS)], f"follower {i}")
+        for i in range(xf.shape[1])]
+
+
 def draw_paths(ax: Axes, xl: np.ndarray, xf: np.ndarray, legend: bool = True) -> None:
-    """The leader's and the follower's paths, xl and xf (K+1, 4), with start markers."""
-    for x, colour, name in ((xl, "tab:blue", "leader"), (xf, "tab:red", "follower")):
+    """The leader's and the followers' paths, xl (K+1, 4) and xf (K+1, 4) or a group's
+    (K+1, k, 4), with start markers."""
+    for x, colour, name in robots(xl, xf):
         ok = np.isfinite(x).all(axis=1)
         ax.plot(x[ok, 0], x[ok, 1], color=colour, linewidth=1.4, label=name)
         ax.plot(x[0, 0], x[0, 1], marker="o", color=colour, linestyle="none")
@@ -43,7 +58,7 @@ def draw_paths(ax: Axes, xl: np.ndarray, xf: np.ndarray, legend: bool = True) ->
 
 
 def guidance_figure(world: World, xl: np.ndarray, xf: np.ndarray, title: str) -> Figure:
-    """The leader's and the follower's paths, xl and xf (K+1, 4), over the world."""
+    """The leader's and the followers' paths (``draw_paths``) over the world."""
     fig = Figure(figsize=(5.5, 5.5), layout="constrained")
     ax = fig.subplots()
     draw_world(ax, world)
@@ -71,7 +86,8 @@ def guidance_grid(world: World, runs: dict, planners: list[str], starts: list[st
 
 def animation_frames(world: World, xl: np.ndarray, xf: np.ndarray, title: str,
                      every: int = 2) -> list:
-    """PIL images of the run drawn up to step k for k = 0, every, 2 every, ..., K.
+    """PIL images of the run (xl (K+1, 4); xf (K+1, 4) or a group's (K+1, k, 4)) drawn up to
+    step k for k = 0, every, 2 every, ..., K.
 
     The world is drawn once: the layout is made and frozen on the first draw, and each frame
     restores that background and draws only what moves (the paths, the robots, the legend
@@ -83,16 +99,16 @@ def animation_frames(world: World, xl: np.ndarray, xf: np.ndarray, title: str,
     canvas = FigureCanvasAgg(fig)
     ax = fig.subplots()
     draw_world(ax, world, resolution=250)
-    (line_l,) = ax.plot([], [], color="tab:blue", linewidth=1.4, label="leader")
-    (line_f,) = ax.plot([], [], color="tab:red", linewidth=1.4, label="follower")
-    (dot_l,) = ax.plot([], [], "o", color="tab:blue")
-    (dot_f,) = ax.plot([], [], "o", color="tab:red")
+    paths = robots(xl, xf)
+    lines = [ax.plot([], [], color=colour, linewidth=1.4, label=name)[0]
+             for _, colour, name in paths]
+    dots = [ax.plot([], [], "o", color=colour)[0] for _, colour, _ in paths]
     legend = ax.legend(loc="lower right", fontsize=8)
     steps = list(range(0, len(xl), every))
     if steps[-1] != len(xl) - 1:
         steps.append(len(xl) - 1)
     ax.set_title(f"{title}, step {steps[-1]}", fontsize=10)  # the layout makes room for it
-    moving = (line_l, line_f, dot_l, dot_f, legend, ax.title)  # in drawing order
+    moving = (*lines, *dots, legend, ax.title)  # in drawing order
     for artist in moving:
         artist.set_animated(True)
     canvas.draw()
@@ -100,7 +116,7 @@ def animation_frames(world: World, xl: np.ndarray, xf: np.ndarray, title: str,
     background = canvas.copy_from_bbox(fig.bbox)
     frames = []
     for k in steps:
-        for line, dot, x in ((line_l, dot_l, xl), (line_f, dot_f, xf)):
+        for line, dot, (x, _, _) in zip(lines, dots, paths, strict=True):
             ok = np.isfinite(x[:k + 1]).all(axis=1)
             line.set_data(x[:k + 1][ok, 0], x[:k + 1][ok, 1])
             if ok[-1]:

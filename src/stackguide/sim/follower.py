@@ -85,11 +85,16 @@ class FollowerCost:
 
 
 def best_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None = None,
-                  world: World | None = None) -> tuple[np.ndarray, np.ndarray]:
+                  world: World | None = None, keep_from: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """The follower's globally optimal control against the leader's next state.
 
     xf, xl_next: (B, 4). Returns ``(u, feasible)``: u (B, 2), NaN in rows where no control keeps
     the follower valid, and ``feasible`` (B,) bool. From a valid state v = 0 is always valid.
+    ``keep_from`` (B, M, 2): positions [m] his next position must also keep
+    ``world.separation`` from (centre to centre; NaN rows ignored), the other robots of a group
+    (``group_response``); then v = 0 is valid only where his position keeps it already. None:
+    the paper's follower, with no such constraint.
     """
     cost = FollowerCost() if cost is None else cost
     world = World() if world is None else world
@@ -98,16 +103,22 @@ def best_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None
     if xf.ndim != 2 or xf.shape[1] != 4 or xl_next.shape != xf.shape:
         raise ValueError(f"best_response expects xf and xl_next of shape (B, 4), got "
                          f"{xf.shape} and {xl_next.shape}")
-    v, feasible = _best_speed(xf, xl_next, cost, world)
+    if keep_from is not None:
+        keep_from = np.asarray(keep_from, dtype=float)
+        if keep_from.ndim != 3 or keep_from.shape[0] != len(xf) or keep_from.shape[2] != 2:
+            raise ValueError(f"best_response expects keep_from of shape ({len(xf)}, M, 2), "
+                             f"got {keep_from.shape}")
+    v, feasible = _best_speed(xf, xl_next, cost, world, keep_from)
     w = _best_turn(xf, xl_next, cost, world)
     u = np.stack([v, w], axis=-1)
     u[~feasible] = np.nan
     return u, feasible
 
 
-def _best_speed(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost,
-                world: World) -> tuple[np.ndarray, np.ndarray]:
-    """Exact minimiser of the v-part over the valid speeds. -> v (B,), feasible (B,)."""
+def _best_speed(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost, world: World,
+                keep_from: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Exact minimiser of the v-part over the valid speeds, also keeping ``world.separation``
+    from ``keep_from`` (B, M, 2) when given. -> v (B,), feasible (B,)."""
     p, e = xf[:, :2], world.dt * xf[:, 2:]  # p' = p + v e
     q1, q2 = np.asarray(cost.q_leader), np.asarray(cost.q_target)
     a = e**2 @ (q1 + q2) + cost.r[0]
@@ -125,10 +136,66 @@ def _best_speed(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost,
     np.copyto(cand, 0.0, where=~np.isfinite(cand))
     np.clip(cand, 0.0, world.v_max, out=cand)
     # Feasibility is judged by the same numeric check used everywhere else in the study.
-    valid = world.is_valid_xy(p[:, 0] + cand * e[:, 0], p[:, 1] + cand * e[:, 1])
+    if keep_from is not None:
+        cand = np.concatenate([cand, _separation_ends(p, e, keep_from, world.separation,
+                                                      world.v_max)])
+    px, py = p[:, 0] + cand * e[:, 0], p[:, 1] + cand * e[:, 1]
+    valid = world.is_valid_xy(px, py)
+    if keep_from is not None:
+        gap = np.hypot(px[..., None] - keep_from[None, :, :, 0],
+                       py[..., None] - keep_from[None, :, :, 1])  # (C, B, M)
+        valid &= np.where(np.isnan(gap), True, gap >= world.separation).all(axis=-1)
     j = np.where(valid, a * cand**2 + b * cand, np.inf)
     best, cols = j.argmin(axis=0), np.arange(len(p))
     return cand[best, cols], valid[best, cols]
+
+
+def _separation_ends(p: np.ndarray, e: np.ndarray, keep_from: np.ndarray, separation: float,
+                     v_max: float) -> np.ndarray:
+    """(2M, B): the ends of the speeds v at which p + v e (p, e (B, 2)) comes closer than
+    ``separation`` to keep_from[:, m] (B, M, 2), an open interval per point (the roots of
+    |p + v e - q|^2 = separation^2), each moved into its valid side and clipped to
+    [0, v_max]; 0 where the line keeps the separation or a point is NaN."""
+    r = p[:, None, :] - keep_from  # (B, M, 2)
+    ee = (e * e).sum(-1)[:, None]  # |e|^2, (B, 1)
+    er = (e[:, None, :] * r).sum(-1)  # (B, M)
+    disc = er * er - ee * ((r * r).sum(-1) - separation**2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = np.sqrt(disc)
+        lo, hi = (-er - root) / ee, (-er + root) / ee
+    lo -= _BOUNDARY_BACKOFF * (1 + np.abs(lo))
+    hi += _BOUNDARY_BACKOFF * (1 + np.abs(hi))
+    ends = np.concatenate([lo, hi], axis=1).T  # (2M, B)
+    np.copyto(ends, 0.0, where=~np.isfinite(ends))
+    return np.clip(ends, 0.0, v_max)
+
+
+def group_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None = None,
+                   world: World | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The best responses of a group of k followers to the leader's next state, resolved in
+    index order: follower i keeps ``world.separation`` from the leader's next position, from
+    the next positions of followers 0..i-1 and from the current ones of followers i+1..k-1.
+
+    xf: (B, k, 4), xl_next: (B, 4). Returns ``(u, feasible)``: (B, k, 2) with NaN rows where
+    no speed keeps follower i valid and apart, and (B, k) bool. A follower with no valid
+    control is ignored by those after him.
+    """
+    cost = FollowerCost() if cost is None else cost
+    world = World() if world is None else world
+    xf = np.asarray(xf, dtype=float)
+    xl_next = np.asarray(xl_next, dtype=float)
+    if xf.ndim != 3 or xf.shape[2] != 4 or xl_next.shape != (len(xf), 4):
+        raise ValueError(f"group_response expects xf (B, k, 4) and xl_next (B, 4), got "
+                         f"{xf.shape} and {xl_next.shape}")
+    k = xf.shape[1]
+    u = np.empty((len(xf), k, 2))
+    feasible = np.empty((len(xf), k), dtype=bool)
+    moved = xf[:, :, :2].copy()  # positions as resolved so far: next for 0..i-1
+    for i in range(k):
+        others = np.concatenate([xl_next[:, None, :2], moved[:, :i], moved[:, i + 1:]], axis=1)
+        u[:, i], feasible[:, i] = best_response(xf[:, i], xl_next, cost, world, others)
+        moved[:, i] = world.step(xf[:, i], u[:, i])[:, :2]
+    return u, feasible
 
 
 @functools.cache
