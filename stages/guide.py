@@ -49,7 +49,8 @@ def run(cfg: GuideConfig) -> None:
                      params=flatten(record)) as active:
         start = time.perf_counter()
         planner = make_planner(cfg.planner, world, leader, follower, model,
-                               cfg.bounds.margins(cfg.planner, leader))
+                               cfg.bounds.margins(cfg.planner, leader),
+                               group=cfg.group if cfg.start.group else None)
         build_seconds = time.perf_counter() - start
         xl0, xf0 = cfg.start.states()
         result = guide(planner, world, xl0, xf0, TrueFollower(follower, world),

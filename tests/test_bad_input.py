@@ -91,11 +91,13 @@ CONFIG_CASES = [
                "start.followers=[[0.1,8.5,0.1],[2,7,0]]"],
      "start.followers[1]=[2.0, 7.0]: expected a collision-free position (it lies inside "
      "obstacle 3 with its margin, clearance -1.100)"),
-    ("guide", ["planner=koopman", "leader=lead", "start.name=g",
+    ("guide", ["planner=koopman", "start.name=g", "start.followers=[[0.1,8.5,0.1],[1.5,9,0]]"],
+     "leader.problem='horizon': expected 'lead' (leader=lead) for planner=koopman to guide a "
+     "group of 2 followers (start.followers): the paper's horizon problem plans for one "
+     "follower"),
+    ("guide", ["planner=model_based", "leader=lead", "start.name=g", "group.max_weight=-1",
                "start.followers=[[0.1,8.5,0.1],[1.5,9,0]]"],
-     "planner.kind='learned': expected a planner for a group of 2 followers "
-     "(start.followers): one of no_model, herding (planner=no_model or planner=herding); "
-     "planner=koopman plans for one follower"),
+     "group.max_weight=-1.0: expected a number in [0, 100]"),
     ("train", ["learner=dmd", "train.n=100", "train.threads=0", "data.path={data}"],
      "train.threads=0: expected at least 1"),
     ("train", ["learner=dmd", "train.n=0", "data.path={data}"],

@@ -250,3 +250,97 @@ def test_the_figure_and_the_animation_draw_every_follower(world):
     assert len(frames) == 3
     assert all(np.array_equal(a, b) for a, b in zip(frames, again, strict=True))
     assert np.array_equal(frames[0], other[0]) and not np.array_equal(frames[2], other[2])
+
+
+# ---------------------------------------------------------------- the group's lead planner
+def test_a_separated_run_is_the_last_one_that_keeps_apart_below_the_wanted_run(world):
+    """Against a scan of 20001 runs along each ray: the largest run at or below the wanted one
+    whose end keeps the separation from every point."""
+    from stackguide.sim.follower import separated_run
+
+    rng = np.random.default_rng(11)
+    b, m = 300, 3
+    p = rng.uniform(3, 7, (b, 2))
+    angle = rng.uniform(-np.pi, np.pi, b)
+    d = np.column_stack([np.cos(angle), np.sin(angle)])
+    wanted = rng.uniform(0, 0.4, b)
+    points = p[:, None] + rng.uniform(0, 0.5, (b, m, 1)) * d[:, None] \
+        + rng.normal(0, 0.15, (b, m, 2))
+    ours = separated_run(p, d, wanted, points, world.separation)
+    s = np.linspace(0, 1, 20001)[None] * wanted[:, None]  # (B, S)
+    ends = p[:, None] + s[..., None] * d[:, None]
+    ok = (np.linalg.norm(ends[:, :, None] - points[:, None], axis=-1)
+          >= world.separation).all(axis=-1)
+    scan = np.where(ok, s, -np.inf).max(axis=1)
+    found = np.isfinite(scan)
+    assert np.all(np.abs(ours[found] - scan[found]) <= wanted[found] / 20000 + 1e-9)
+    assert np.all(ours[~found] == 0.0)
+    assert 0.2 < np.mean(ours < wanted) < 0.9  # cut and uncut rays both occur
+    end = p + ours[:, None] * d
+    apart = np.linalg.norm(end[:, None] - points, axis=-1).min(axis=1)
+    assert (apart[found] >= world.separation).all()
+
+
+def group_planner(world, model=None):
+    from stackguide.control.group_lead import make_group_lead_planner
+    from stackguide.control.problem import GroupSpec, LeadSpec
+
+    return make_group_lead_planner(world, LeadSpec(), GroupSpec(), FollowerCost(), model,
+                                   None if model is None else np.full(10, 0.2))
+
+
+def test_the_exact_group_planner_predicts_the_true_first_step_and_keeps_it_safe(world):
+    """model_based for k = 3: every plan's predicted first step is the group's true answer to
+    her first control (the same bits), and every step planned safe ("ok") is safe in
+    continuous time on the true group (no collision, no separation break); it brings the
+    group home from the example start."""
+    from stackguide.control.guidance import guide, step_hit
+
+    planner = group_planner(world)
+    xl0, xf0 = heading_state(*LEADER), heading_state(*np.array(GROUP).T)
+    run = guide(planner, world, xl0, xf0, max_steps=80)
+    assert run.reason == "reached", run.hit
+    planner.reset()
+    for t in range(run.steps):
+        plan = planner.plan(run.xl[t], run.xf[t])
+        np.testing.assert_array_equal(plan.ul[0], run.ul[t])
+        xf_pred = plan.predict()[1]
+        np.testing.assert_array_equal(xf_pred[1], run.xf[t + 1])
+        if plan.status == "ok":
+            assert step_hit(world, run.xl[t], run.xl[t + 1], run.xf[t], run.xf[t + 1]) is None
+
+
+def test_a_learned_group_planner_never_asks_the_exact_followers(world, monkeypatch):
+    from planning_helpers import dmd_model
+
+    from stackguide.control import group_lead
+    from stackguide.control.guidance import guide
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("a learned planner called the exact best response")
+
+    monkeypatch.setattr(group_lead, "group_response", forbidden)
+    planner = group_planner(world, dmd_model())
+    xl0, xf0 = heading_state(*LEADER), heading_state(*np.array(GROUP).T)
+    run = guide(planner, world, xl0, xf0, max_steps=15)
+    assert run.steps == 15 or run.reason != "max_steps"
+    assert run.status.size == run.steps
+
+
+def test_the_family_collects_and_drives(world):
+    """Every lead policy anchored on each follower (collect him) and on the centroid (drive):
+    |gaps| |offsets| (k + 1) candidates, and her first control of each anchor is the policy
+    applied to that anchor's position."""
+    planner = group_planner(world)
+    params, anchors = planner.family(3)
+    assert len(params) == 20 * 4 and sorted(set(anchors.tolist())) == [0, 1, 2, 3]
+    xl, xf = heading_state(*LEADER), heading_state(*np.array(GROUP).T)
+    result = planner.evaluate(xl, xf, params, anchors)
+    for anchor in range(4):
+        rows = anchors == anchor
+        at = xf[anchor] if anchor < 3 else np.r_[xf[:, :2].mean(axis=0), 1.0, 0.0]
+        u = planner.policy(np.tile(xl, (rows.sum(), 1)), np.tile(at, (rows.sum(), 1)),
+                           planner.field.steps(params[rows, 0]), np.cos(params[rows, 1]),
+                           np.sin(params[rows, 1]))
+        np.testing.assert_allclose(result.ul[rows, 0, 1], u[:, 1])
+        assert (result.ul[rows, 0, 0] <= u[:, 0] + 1e-15).all()  # her speed only capped

@@ -30,8 +30,11 @@ def guide_settings(cfg: Any) -> dict:
     record.pop("out", None)
     if cfg.planner.kind != "learned":
         record.pop("model", None)
-    # the followers' starts: ``follower`` or ``followers``, whichever the run used
+    # the followers' starts: ``follower`` or ``followers``, whichever the run used; the group
+    # terms only where a group is guided
     record["start"].pop("follower" if cfg.start.followers is not None else "followers")
+    if not cfg.start.group:
+        record.pop("group")
     _drop_unused_lead(record["leader"])
     return record
 

@@ -21,7 +21,7 @@ from stackguide.base.errors import ConfigError, require, require_name
 from stackguide.base.io import check_output_dir
 from stackguide.control.bounds import load_bounds
 from stackguide.control.model_based import BarrierSpec
-from stackguide.control.problem import LeaderSpec, LeadPolicy, SolverSpec
+from stackguide.control.problem import GroupSpec, LeaderSpec, LeadPolicy, SolverSpec
 from stackguide.data.config import box_side
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World, check_valid_position, heading_state
@@ -207,6 +207,7 @@ class GuideConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     bounds: BoundsConfig = field(default_factory=BoundsConfig)  # used by leader=lead only
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    group: GroupSpec = field(default_factory=GroupSpec)  # a group's lead planner (k >= 2)
     out: str = "runs/guide"
 
     def validate(self, presets: Path | None = None) -> None:
@@ -220,11 +221,13 @@ class GuideConfig:
         self.leader.check(world=self.world)
         self.planner.validate(leader=self.leader, world=self.world)
         self.start.validate(self.world, presets=presets)
+        self.group.check()
         if self.start.group:
-            require(self.planner.kind in GROUP_KINDS, "planner.kind", self.planner.kind,
-                    f"a planner for a group of {len(self.start.follower_starts)} followers "
-                    f"(start.followers): one of {', '.join(GROUP_KINDS)} (planner=no_model or "
-                    f"planner=herding); planner={self.planner.name} plans for one follower")
+            require(self.planner.kind in GROUP_KINDS or self.leader.uses_lead, "leader.problem",
+                    self.leader.problem,
+                    f"'lead' (leader=lead) for planner={self.planner.name} to guide a group of "
+                    f"{len(self.start.follower_starts)} followers (start.followers): the paper's "
+                    "horizon problem plans for one follower")
         start = min(float(self.world.distance_to_target(np.asarray(f[:2], float)))
                     for f in self.start.follower_starts)
         self.guidance.validate(world=self.world, start_distance=(

@@ -286,6 +286,42 @@ class LeadPolicies:
         v = np.minimum(spec.speed_gain * dist, world.v_max) * align * align
         return np.column_stack([v, w])
 
+    def ray_landing(self, p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Along the rays p + s d ((B, 2) each, d unit): his first free stretch (the run s
+        up to the first invalid point or the box) and the first valid run past it (inf when
+        none), (B,) each [m]."""
+        _, box_hi, enter, leave = self.world.ray_free_intervals(p, d)
+        crossed = (enter < leave) & (leave > 0.0)
+        stretch = np.minimum(box_hi, np.where(crossed, np.maximum(enter, 0.0), np.inf)
+                             .min(axis=-1, initial=np.inf))
+        landing = np.where(crossed & (leave > stretch[:, None]), leave, np.inf).min(
+            axis=-1, initial=np.inf)
+        return stretch, landing
+
+    def jump_slack(self, p: np.ndarray, d: np.ndarray, stretch: np.ndarray,
+                   wanted: np.ndarray, landing: np.ndarray | None = None) -> np.ndarray:
+        """The slack [m] (B,) of his step along p + s d ((B, 2) each, d unit) when his free
+        stretch there is ``stretch`` and he may want a run up to ``wanted`` ((B,) each): where
+        a valid landing lies across a gap within his reach v_max dt and the segment to it
+        enters an obstacle's body, the half-way run to the landing (past which the nearest
+        valid run is the landing) less ``wanted``; +inf where no such landing exists.
+        ``landing`` (B,): the rays' first valid runs past their stretch when known
+        (``ray_landing``), else found here."""
+        world = self.world
+        out = np.full(len(p), np.inf)
+        rows = np.flatnonzero(wanted > stretch)
+        if rows.size == 0:
+            return out
+        landing = (self.ray_landing(p[rows], d[rows])[1] if landing is None
+                   else landing[rows])
+        near = landing <= world.v_max * world.dt
+        rows, landing = rows[near], landing[near]
+        ends = p[rows] + landing[:, None] * d[rows]
+        hurts = world.min_swept_clearance(p[rows], ends) < 0.0
+        rows, landing = rows[hurts], landing[hurts]
+        out[rows] = (stretch[rows] + landing) / 2.0 - wanted[rows]
+        return out
+
 
 class Rollouts(NamedTuple):
     """C candidates rolled out for H steps (``LeadPlanner.evaluate``)."""
@@ -480,42 +516,6 @@ class LeadPlanner(LeadPolicies):
         jump = self.jump_slack(np.broadcast_to(p, (len(hi), 2)), np.broadcast_to(d, (len(hi), 2)),
                                np.full(len(hi), stretch), hi, np.full(len(hi), landing))
         return np.minimum(slack, jump)
-
-    def ray_landing(self, p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Along the rays p + s d ((B, 2) each, d unit): his first free stretch (the run s
-        up to the first invalid point or the box) and the first valid run past it (inf when
-        none), (B,) each [m]."""
-        _, box_hi, enter, leave = self.world.ray_free_intervals(p, d)
-        crossed = (enter < leave) & (leave > 0.0)
-        stretch = np.minimum(box_hi, np.where(crossed, np.maximum(enter, 0.0), np.inf)
-                             .min(axis=-1, initial=np.inf))
-        landing = np.where(crossed & (leave > stretch[:, None]), leave, np.inf).min(
-            axis=-1, initial=np.inf)
-        return stretch, landing
-
-    def jump_slack(self, p: np.ndarray, d: np.ndarray, stretch: np.ndarray,
-                   wanted: np.ndarray, landing: np.ndarray | None = None) -> np.ndarray:
-        """The slack [m] (B,) of his step along p + s d ((B, 2) each, d unit) when his free
-        stretch there is ``stretch`` and he may want a run up to ``wanted`` ((B,) each): where
-        a valid landing lies across a gap within his reach v_max dt and the segment to it
-        enters an obstacle's body, the half-way run to the landing (past which the nearest
-        valid run is the landing) less ``wanted``; +inf where no such landing exists.
-        ``landing`` (B,): the rays' first valid runs past their stretch when known
-        (``ray_landing``), else found here."""
-        world = self.world
-        out = np.full(len(p), np.inf)
-        rows = np.flatnonzero(wanted > stretch)
-        if rows.size == 0:
-            return out
-        landing = (self.ray_landing(p[rows], d[rows])[1] if landing is None
-                   else landing[rows])
-        near = landing <= world.v_max * world.dt
-        rows, landing = rows[near], landing[near]
-        ends = p[rows] + landing[:, None] * d[rows]
-        hurts = world.min_swept_clearance(p[rows], ends) < 0.0
-        rows, landing = rows[hurts], landing[hurts]
-        out[rows] = (stretch[rows] + landing) / 2.0 - wanted[rows]
-        return out
 
     def step_slack(self, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
                    xf_next: np.ndarray, radius: float, body: bool = True) -> np.ndarray:

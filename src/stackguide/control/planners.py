@@ -13,12 +13,13 @@ from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from stackguide.control.group_lead import GroupLeadPlanner, make_group_lead_planner
 from stackguide.control.herding import HerdingPlanner
 from stackguide.control.lead import LeadPlanner, NoModelPlanner, make_lead_planner
 from stackguide.control.learned import LearnedPlanner, condense
 from stackguide.control.model_based import BarrierSpec, ModelBasedPlanner
 from stackguide.control.ocp import Plan, rollout
-from stackguide.control.problem import SOLVERS, LeaderSpec, LeadSpec, SolverSpec
+from stackguide.control.problem import SOLVERS, GroupSpec, LeaderSpec, LeadSpec, SolverSpec
 from stackguide.models.base import FollowerModel
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World
@@ -64,6 +65,7 @@ class FixedControls:
 
 def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower: FollowerCost,
                  model: FollowerModel | None, margins: np.ndarray | None = None,
+                 group: GroupSpec | None = None,
                  ) -> LearnedPlanner | ModelBasedPlanner | LeadPlanner | NoModelPlanner:
     """The planner described by a validated ``PlannerConfig`` for the leader problem
     ``leader`` (the horizon NLP, or our lead planner when ``leader.problem`` is "lead");
@@ -74,7 +76,9 @@ def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower:
     ``model`` and need the lead problem (ConfigError naming planner.kind and leader.problem
     otherwise). ``margins`` (H,) [m] are a
     learned lead planner's error radii of the model's k-step predictions (its conformal
-    bounds); without them its predictions are judged as they are."""
+    bounds); without them its predictions are judged as they are. ``group``: the planner
+    guides a group of k >= 2 followers (the lead problem's ``GroupLeadPlanner``, with these
+    score terms; the no-model and herding baselines plan for a group as they are)."""
     if cfg.kind in ("no_model", "herding"):
         cfg.check_leader(leader)
         law = NoModelPlanner if cfg.kind == "no_model" else HerdingPlanner
@@ -83,6 +87,11 @@ def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower:
         raise ValueError("a learned planner needs a model")
     if cfg.kind == "learned" and model.header is not None:  # a model loaded from a folder
         model.header.check_fits(cfg.learner, world, f"planner {cfg.name}")
+    if leader.uses_lead and group is not None:
+        return make_group_lead_planner(world, leader.lead, group, follower,
+                                       model if cfg.kind == "learned" else None, margins)
+    if group is not None:
+        raise ValueError("only the lead problem's planners guide a group (leader=lead)")
     if leader.uses_lead:
         return make_lead_planner(world, leader.lead, follower,
                                  model if cfg.kind == "learned" else None, margins)
@@ -91,7 +100,7 @@ def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower:
     return LearnedPlanner(model, world, leader, cfg.solver)
 
 
-__all__ = ["SOLVERS", "BarrierSpec", "FixedControls", "HerdingPlanner", "LeadPlanner", "LeadSpec",
-           "LeaderSpec", "LearnedPlanner",
+__all__ = ["SOLVERS", "BarrierSpec", "FixedControls", "GroupLeadPlanner", "GroupSpec",
+           "HerdingPlanner", "LeadPlanner", "LeadSpec", "LeaderSpec", "LearnedPlanner",
            "ModelBasedPlanner", "NoModelPlanner", "Plan", "Planner", "SolverSpec", "condense",
            "make_planner"]

@@ -163,6 +163,24 @@ class LeadPolicy:
 
 
 @dataclass(frozen=True)
+class GroupSpec:
+    """The group terms of the lead planner's score for k >= 2 followers
+    (``control.group_lead``): the weight of the farthest follower's terminal distance beside
+    the mean's, and of the group's spread (m) at each rollout step."""
+
+    max_weight: float = 1.0
+    cohesion_weight: float = 0.2
+
+    def __post_init__(self) -> None:
+        freeze(self)
+
+    def check(self, key: str = "group") -> None:
+        number_in(f"{key}.max_weight", self.max_weight, 0.0, 100.0, "a number in [0, 100]")
+        number_in(f"{key}.cohesion_weight", self.cohesion_weight, 0.0, 100.0,
+                  "a number in [0, 100]")
+
+
+@dataclass(frozen=True)
 class LeaderSpec:
     """The leader's problem: its label, which problem, the horizon NLP's weights (diagonals),
     horizon and scenario switch (see ``control.ocp``), and the lead planner's knobs (used when

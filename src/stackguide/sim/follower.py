@@ -170,6 +170,26 @@ def _separation_ends(p: np.ndarray, e: np.ndarray, keep_from: np.ndarray, separa
     return np.clip(ends, 0.0, v_max)
 
 
+def separated_run(p: np.ndarray, d: np.ndarray, run: np.ndarray, keep_from: np.ndarray,
+                  separation: float) -> np.ndarray:
+    """The runs s (B,) at or below ``run`` (B,) along the rays p + s d (p, d (B, 2), d unit)
+    nearest to it at which the point keeps ``separation`` from every keep_from[:, m]
+    ((B, M, 2), NaN rows ignored): ``run`` itself where it keeps it, else the lower end of
+    the stretch too close to a point that holds it (through overlapping stretches); 0 where
+    even the ray's start is too close. A group's rule (``group_response``) applied to a
+    predicted step of a given length."""
+    m = keep_from.shape[1]
+    ends = _separation_ends(p, d, keep_from, separation, np.inf)
+    lo, hi = ends[:m].T, ends[m:].T  # (B, M): the open stretches (lo, hi) too close
+    s = np.asarray(run, dtype=float).copy()
+    for _ in range(m):
+        inside = (s[:, None] > lo) & (s[:, None] < hi)
+        if not inside.any():
+            break
+        s = np.where(inside.any(axis=1), np.where(inside, lo, np.inf).min(axis=1), s)
+    return s
+
+
 def group_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None = None,
                    world: World | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The best responses of a group of k followers to the leader's next state, resolved in
