@@ -191,7 +191,8 @@ def test_herding_switches_by_stromboms_rule(world):
     """Collect (lead the straggler toward the centroid, the law's gap ahead of him) when the
     follower farthest from the centroid is beyond r_a k^(2/3), r_a = world.separation; else
     drive (lead the centroid down the field, gap + r_a sqrt(k) ahead). Each against the
-    steering of the lead point computed here."""
+    steering of the lead point computed here (then kept apart from the group, tested
+    below)."""
     from stackguide.control.herding import HerdingPlanner
     from stackguide.control.problem import LeadPolicy
 
@@ -208,7 +209,7 @@ def test_herding_switches_by_stromboms_rule(world):
     assert planner.last_mode == "drive"
     q, delta = planner.field.lead(c[None], planner.field.steps(np.array([1.0 + r_a * np.sqrt(k)])))
     want = planner.capped(xl[None], planner.steer(xl[None], q, delta[:, 0], delta[:, 1]))
-    np.testing.assert_array_equal(u, want)
+    np.testing.assert_array_equal(u, planner.kept_apart(xl, tight, want))
 
     c = spread[:, :2].mean(axis=0)
     to_group = (c - spread[2, :2]) / np.linalg.norm(c - spread[2, :2])
@@ -216,7 +217,7 @@ def test_herding_switches_by_stromboms_rule(world):
     assert planner.last_mode == "collect"
     q = spread[2, :2] + 1.0 * to_group
     want = planner.capped(xl[None], planner.steer(xl[None], q[None], to_group[:1], to_group[1:]))
-    np.testing.assert_array_equal(u, want)
+    np.testing.assert_array_equal(u, planner.kept_apart(xl, spread, want))
 
 
 def test_the_no_model_law_leads_a_groups_straggler(world):
@@ -231,6 +232,28 @@ def test_the_no_model_law_leads_a_groups_straggler(world):
     alone = planner.plan(xl, group[1]).ul
     np.testing.assert_array_equal(planner.plan(xl, group).ul, alone)
     assert not np.array_equal(planner.plan(xl, group[0]).ul, alone)
+
+
+def test_the_model_free_laws_keep_their_distance_from_a_group(world):
+    """Heading straight at a follower 0.6 m ahead, the no-model law and herding stop her where
+    her next position is GROUP_GUARD separations from him (a ray meeting a circle: 0.6 - 0.3),
+    and not short of it; a follower behind her does not slow her."""
+    from stackguide.control.herding import HerdingPlanner
+    from stackguide.control.lead import GROUP_GUARD, NoModelPlanner
+    from stackguide.control.problem import LeadPolicy
+
+    xl = heading_state(4.0, 5.0, 0.0)
+    ahead = heading_state(np.array([4.6, 3.0]), np.array([5.0, 5.0]), np.zeros(2))
+    guard = GROUP_GUARD * world.separation
+    for law in (NoModelPlanner, HerdingPlanner):
+        planner = law(world, lead_spec().lead, LeadPolicy(1.0, 0.0))
+        free = planner.capped(xl[None], np.array([[world.v_max, 0.0]]))
+        u = planner.kept_apart(xl, ahead, free.copy())
+        assert free[0, 0] * world.dt > 0.6 - guard  # she would go nearer
+        assert u[0, 0] * world.dt == pytest.approx(0.6 - guard, abs=1e-8)
+        behind = ahead.copy()
+        behind[0, 0] = 3.5
+        np.testing.assert_array_equal(planner.kept_apart(xl, behind, free.copy()), free)
 
 
 def test_the_figure_and_the_animation_draw_every_follower(world):

@@ -1,5 +1,5 @@
-"""Building blocks of the beyond-the-paper studies: random start pairs, interval estimates,
-perturbed followers, and the follower left alone (no guidance).
+"""Building blocks of the beyond-the-paper studies: random start pairs and start sets of a
+group, interval estimates, perturbed followers, and the follower left alone (no guidance).
 
 Two start sets, both deterministic in their seed and drawn by bounded rejection sampling (an
 impossible request raises a ConfigError naming the key instead of looping):
@@ -128,6 +128,64 @@ def sample_paper_like_pairs(world: World, n: int, seed: int,
     th_leader = wrap_angle(bearing + offset)
     th_follower = rng.uniform(-np.pi, np.pi, n)
     return np.column_stack([leader, th_leader]), np.column_stack([follower, th_follower])
+
+
+def sample_group_starts(world: World, k: int, n: int, seed: int, radius: float = 2.5,
+                        min_apart: float = 0.5, min_goal_distance: float = 2.0,
+                        key: str = "starts", max_rounds: int = MAX_ROUNDS,
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """n random start sets of a leader and a group of k followers, (leader (n, 3), followers
+    (n, k, 3)) as [x, y, theta] (workspace units, radians in [-pi, pi)).
+
+    The leader uniform over valid positions; each follower uniform over the valid part of the
+    disc of radius ``radius`` around her, at least ``min_apart`` from her and from the
+    followers drawn before him and at least ``min_goal_distance`` from the target; all headings
+    uniform. Deterministic in ``seed`` (a stream of its own, apart from the pairs' sets);
+    each set's leader is redrawn when no group fits around her in ``max_rounds`` rounds of
+    draws, and a ConfigError naming ``<key>.radius`` says when none fits at all."""
+    rng = np.random.default_rng([seed, 47, k])
+    leaders, groups = np.empty((n, 2)), np.empty((n, k, 2))
+    for i in range(n):
+        for _ in range(max_rounds):
+            leader = rng.uniform(world.lower, world.upper, 2)
+            if not world.is_valid(leader):
+                continue
+            group = _group_around(world, rng, leader, k, radius, min_apart, min_goal_distance,
+                                  max_rounds)
+            if group is not None:
+                leaders[i], groups[i] = leader, group
+                break
+        else:
+            raise ConfigError(
+                f"{key}.radius={radius!r}: expected a disc that fits {k} followers at least "
+                f"{min_apart:g} m apart and {min_goal_distance:g} m from the destination "
+                f"(none found for start set {i} in {max_rounds} leaders)")
+    th = rng.uniform(-np.pi, np.pi, (n, k + 1))
+    return (np.column_stack([leaders, th[:, 0]]),
+            np.concatenate([groups, th[:, 1:, None]], axis=-1))
+
+
+def _group_around(world: World, rng: np.random.Generator, leader: np.ndarray, k: int,
+                  radius: float, min_apart: float, min_goal_distance: float,
+                  max_rounds: int) -> np.ndarray | None:
+    """k follower positions (k, 2) around the leader (2,) by the rules of
+    ``sample_group_starts``, drawn in rounds of 8 candidates; None when a follower finds no
+    place in ``max_rounds`` rounds."""
+    placed = [leader]
+    for _ in range(k):
+        for _ in range(max_rounds):
+            r = radius * np.sqrt(rng.uniform(0, 1, 8))
+            a = rng.uniform(-np.pi, np.pi, 8)
+            p = leader + np.column_stack([r * np.cos(a), r * np.sin(a)])
+            apart = np.linalg.norm(p[:, None] - np.asarray(placed)[None], axis=-1).min(axis=1)
+            ok = (world.is_valid(p) & (apart >= min_apart)
+                  & (world.distance_to_target(p) >= min_goal_distance))
+            if ok.any():
+                placed.append(p[np.argmax(ok)])
+                break
+        else:
+            return None
+    return np.asarray(placed[1:])
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
