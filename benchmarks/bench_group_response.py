@@ -38,7 +38,7 @@ def main() -> None:
     for b in (1, 20):
         for k in (2, 3, 5):
             xf, xl = crowd(world, b, k, rng)
-            group = per_call(lambda xf=xf, xl=xl: group_response(xf, xl, cost, world))
+            group = per_call(lambda xf=xf, xl=xl: group_response(xf, xl, xl, cost, world))
             alone = per_call(lambda xf=xf, xl=xl, k=k: [best_response(xf[:, i], xl, cost, world)
                                                         for i in range(k)])
             print(f"{b:>3} {k:>2} {1e3 * group:>9.3f} {1e3 * alone:>13.3f} "

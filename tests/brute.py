@@ -10,15 +10,18 @@ structure of the problem (separability, convexity) is used.
 import numpy as np
 
 from stackguide.sim.follower import FollowerCost
-from stackguide.sim.world import World
+from stackguide.sim.world import World, min_distance_moving
 
 
 def brute_force(world: World, cost: FollowerCost, xf: np.ndarray, xl_next: np.ndarray,
                 n_grid: int = 101, n_starts: int = 3, levels: int = 12,
-                chunk: int = 40, keep_from: np.ndarray | None = None
+                chunk: int = 40, others: np.ndarray | None = None
                 ) -> tuple[np.ndarray, np.ndarray]:
     """Best cost and control per row: (B,), (B, 2); +inf / NaN where no grid point is valid.
-    ``keep_from`` (B, M, 2): points the next position must keep ``world.separation`` from."""
+    ``others`` (B, M, 2, 2): steps [start, end] of other robots his step must keep
+    ``world.separation`` from at every instant (``World``'s ``min_distance_moving``, tested
+    against a scan of the step in tests/test_swept.py; not the interval geometry under
+    test)."""
     best_j = np.full(len(xf), np.inf)
     best_u = np.full((len(xf), 2), np.nan)
     lo, hi = np.array([0.0, -world.w_max]), np.array([world.v_max, world.w_max])
@@ -28,7 +31,7 @@ def brute_force(world: World, cost: FollowerCost, xf: np.ndarray, xl_next: np.nd
     h0 = (hi - lo) / (n_grid - 1)
     for s in range(0, len(xf), chunk):
         x, xl = xf[s:s + chunk], xl_next[s:s + chunk]
-        keep = None if keep_from is None else keep_from[s:s + chunk]
+        keep = None if others is None else others[s:s + chunk]
         j = _costs(world, cost, x, xl, np.broadcast_to(grid, (len(x), *grid.shape)), keep)
         for start in np.argsort(j, axis=1)[:, :n_starts].T:
             u = grid[start]
@@ -49,16 +52,21 @@ def brute_force(world: World, cost: FollowerCost, xf: np.ndarray, xl_next: np.nd
     return best_j, best_u
 
 
-def _costs(world, cost, x, xl, u, keep_from=None):
+def _costs(world, cost, x, xl, u, others=None):
     """Costs of controls u (B, G, 2) from x, xl (B, 4); +inf where the next state is invalid
-    or, with ``keep_from`` (B, M, 2), closer than ``world.separation`` to one of its points."""
+    or, with ``others`` (B, M, 2, 2), where the step comes closer than ``world.separation`` to
+    one of theirs at some instant (both moving linearly in time)."""
     g = u.shape[1]
     xb = np.broadcast_to(x[:, None], (len(x), g, 4))
     xlb = np.broadcast_to(xl[:, None], (len(x), g, 4))
     j = cost.evaluate(world, xb, xlb, u)
     p = world.step(xb, u)[..., :2]
     ok = world.is_valid(p)
-    if keep_from is not None:
-        gap = np.linalg.norm(p[:, :, None] - keep_from[:, None], axis=-1)  # (B, G, M)
+    if others is not None:
+        shape = (len(x), g, others.shape[1], 2)
+        gap = min_distance_moving(np.broadcast_to(xb[..., None, :2], shape),
+                                  np.broadcast_to(p[..., None, :], shape),
+                                  np.broadcast_to(others[:, None, :, 0], shape),
+                                  np.broadcast_to(others[:, None, :, 1], shape))  # (B, G, M)
         ok &= (gap >= world.separation).all(axis=-1)
     return np.where(ok, j, np.inf)

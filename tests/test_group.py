@@ -1,6 +1,6 @@
 """A group of followers: each one's best response keeps ``world.separation`` from the other
-robots, and stays the global optimum (checked against brute force); the group resolves in
-index order."""
+robots' steps at every instant, and stays the global optimum (checked against brute force);
+the group resolves in index order."""
 
 import numpy as np
 import pytest
@@ -10,28 +10,30 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from stackguide.sim.follower import FollowerCost, best_response, group_response
-from stackguide.sim.world import World, heading_state
+from stackguide.sim.world import World, heading_state, min_distance_moving
 
 
 def blocked_states(world: World, n: int, rng: np.random.Generator):
-    """Follower states (n, 4), leader next states (n, 4) and 3 points (n, 3, 2) each: the
-    leader ahead of him, and points strewn along and around his ray within his reach, so the
-    separation cuts his valid speeds into pieces (and sometimes forbids standing still)."""
+    """Follower states (n, 4), leader next states (n, 4) and the steps of 3 other robots
+    (n, 3, 2, 2) each: the leader ahead of him, the others starting along and around his ray
+    within his reach and moving up to 0.4 m (a third of them standing), so the separation cuts
+    his valid speeds into pieces (and sometimes forbids standing still)."""
     xf = random_states(world, n, rng)
     p, d = xf[:, :2], xf[:, 2:]
     reach = world.v_max * world.dt
     ahead = p + rng.uniform(0.2, 1.5, (n, 1)) * d + rng.normal(0, 0.3, (n, 2))
     xl = heading_state(ahead[:, 0], ahead[:, 1], rng.uniform(-np.pi, np.pi, n))
     along = p[:, None] + rng.uniform(0, 1.2 * reach, (n, 3, 1)) * d[:, None]
-    points = along + rng.normal(0, 0.6 * world.separation, (n, 3, 2))
-    return xf, xl, points
+    start = along + rng.normal(0, 0.6 * world.separation, (n, 3, 2))
+    move = rng.uniform(-0.28, 0.28, (n, 3, 2)) * (rng.uniform(size=(n, 3, 1)) > 1 / 3)
+    return xf, xl, np.stack([start, start + move], axis=2)
 
 
 def test_the_constrained_response_is_the_global_optimum(world):
-    xf, xl, points = blocked_states(world, 500, np.random.default_rng(3))
+    xf, xl, others = blocked_states(world, 500, np.random.default_rng(3))
     cost = FollowerCost()
-    u, feasible = best_response(xf, xl, cost, world, points)
-    brute, _ = brute_force(world, cost, xf, xl, keep_from=points)
+    u, feasible = best_response(xf, xl, cost, world, others)
+    brute, _ = brute_force(world, cost, xf, xl, others=others)
     found = np.isfinite(brute)
     assert feasible[found].all(), "a valid, separated control exists where brute force found one"
     ours = cost.evaluate(world, xf, xl, u)
@@ -40,35 +42,82 @@ def test_the_constrained_response_is_the_global_optimum(world):
     assert np.mean(np.abs(gap) < 1e-6) > 0.99  # brute force resolves the optimum: a real check
     p_next = world.step(xf, u)[feasible, :2]
     assert world.is_valid(p_next).all()
-    apart = np.linalg.norm(p_next[:, None] - points[feasible], axis=-1)
-    assert apart.min() >= world.separation
+    assert apart(xf[feasible, :2], p_next, others[feasible]).min() >= world.separation
     # the constraint matters: the paper's follower breaks it in many of these rows, and from
     # some of them standing still breaks it too
     free, _ = best_response(xf, xl, cost, world)
-    broken = np.linalg.norm(world.step(xf, free)[:, None, :2] - points, axis=-1).min(axis=1)
-    assert np.mean(broken < world.separation) > 0.3
-    still = np.linalg.norm(xf[:, None, :2] - points, axis=-1).min(axis=1) < world.separation
+    assert np.mean(apart(xf[:, :2], world.step(xf, free)[:, :2], others)
+                   < world.separation) > 0.3
+    still = apart(xf[:, :2], xf[:, :2], others) < world.separation
     assert still.sum() > 20 and feasible[still].any()
 
 
-def test_points_that_never_bind_leave_the_papers_follower(world):
+def apart(p0: np.ndarray, p1: np.ndarray, others: np.ndarray) -> np.ndarray:
+    """The least distance (B,) of the steps p0 -> p1 ((B, 2) each) from the steps of others
+    (B, M, 2, 2) at any instant, both moving linearly in time."""
+    shape = (*others.shape[:2], 2)
+    return min_distance_moving(np.broadcast_to(p0[:, None], shape),
+                               np.broadcast_to(p1[:, None], shape), others[:, :, 0],
+                               others[:, :, 1]).min(axis=1)
+
+
+def test_the_interval_of_too_close_speeds_against_a_scan(world):
+    """separation_interval's shadow geometry against a scan of 40001 speeds per row (the
+    world's own min_distance_moving): the speeds too close form one open interval, with the
+    ends found, for standing and moving others, heading at, past and away from them."""
+    from stackguide.sim.follower import separation_interval
+
+    rng = np.random.default_rng(5)
+    b = 400
+    p = rng.uniform(4, 6, (b, 2))
+    e = 0.2 * heading_state(p[:, 0], p[:, 1], rng.uniform(-np.pi, np.pi, b))[:, 2:]
+    q0 = p + rng.normal(0, 0.5, (b, 2))
+    q1 = q0 + rng.uniform(-0.4, 0.4, (b, 2)) * (rng.uniform(size=(b, 1)) > 0.3)
+    others = np.stack([q0, q1], axis=1)[:, None]
+    lo, hi = (x[:, 0] for x in separation_interval(p, e, others, world.separation))
+    v = np.linspace(-2.0, 6.0, 40001)  # speeds beyond [0, v_max] too: the geometry is global
+    h = v[1] - v[0]
+    shape = (b, len(v), 2)
+    gap = min_distance_moving(np.broadcast_to(p[:, None], shape),
+                              p[:, None] + v[None, :, None] * e[:, None],
+                              np.broadcast_to(q0[:, None], shape),
+                              np.broadcast_to(q1[:, None], shape))
+    close = gap < world.separation
+    inside = np.hypot(*(p - q0).T) < world.separation
+    for i in range(b):
+        if inside[i]:
+            assert lo[i] == -np.inf and hi[i] == np.inf
+            continue
+        hits = np.flatnonzero(close[i])
+        if hits.size < 3:  # none, or a touch below the scan's resolution
+            continue
+        assert np.all(np.diff(hits) == 1), f"row {i}: the speeds too close are not one interval"
+        # an end at the scan's edge: the interval runs on past it (the shadow is unbounded)
+        assert (lo[i] <= v[0] if hits[0] == 0 else abs(lo[i] - v[hits[0]]) <= h), i
+        assert (hi[i] >= v[-1] if hits[-1] == len(v) - 1 else abs(hi[i] - v[hits[-1]]) <= h), i
+    assert (~inside & (close.sum(axis=1) >= 3)).sum() > 60
+    assert (close.sum(axis=1) == 0).sum() > 20
+
+
+def test_others_that_never_bind_leave_the_papers_follower(world):
     rng = np.random.default_rng(4)
     xf = random_states(world, 400, rng)
     xl = heading_state(*(xf[:, :2] + rng.normal(0, 1, (400, 2))).T, rng.uniform(-3, 3, 400))
     free = best_response(xf, xl, FollowerCost(), world)
-    nowhere = np.full((400, 2, 2), np.nan)
-    far = xf[:, None, :2] + np.array([[50.0, 0.0], [0.0, -50.0]])  # beyond any step
-    for points in (nowhere, far):
-        u, ok = best_response(xf, xl, FollowerCost(), world, points)
+    nowhere = np.full((400, 2, 2, 2), np.nan)
+    far = np.repeat(xf[:, None, None, :2] + np.array([[[50.0, 0.0]], [[0.0, -50.0]]]), 2,
+                    axis=2)  # standing beyond any step
+    for others in (nowhere, far):
+        u, ok = best_response(xf, xl, FollowerCost(), world, others)
         assert np.array_equal(u, free[0]) and np.array_equal(ok, free[1])
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(2, 5), st.integers(0, 2**32 - 1))
 def test_the_group_resolves_in_index_order(world, k, seed):
-    """Follower i answers with the constrained best response against the leader's next
-    position, the lower indices' next positions and the higher indices' current ones, and
-    his next position keeps the separation from each."""
+    """Follower i answers with the constrained best response against her step, the lower
+    indices' resolved steps and the higher indices standing, and his step keeps the
+    separation from each at every instant."""
     rng = np.random.default_rng(seed)
     b = 30
     centre = random_states(world, b, rng)[:, :2]
@@ -77,28 +126,32 @@ def test_the_group_resolves_in_index_order(world, k, seed):
         p = np.clip(centre + rng.uniform(-1, 1, (b, 2)), world.lower, world.upper)
         p = np.where(world.is_valid(p)[:, None], p, centre)
         xf[:, i] = heading_state(p[:, 0], p[:, 1], rng.uniform(-np.pi, np.pi, b))
-    xl_next = heading_state(*(centre + rng.normal(0, 0.5, (b, 2))).T, rng.uniform(-3, 3, b))
+    xl = heading_state(*(centre + rng.normal(0, 0.5, (b, 2))).T, rng.uniform(-3, 3, b))
+    xl_next = xl.copy()
+    xl_next[:, :2] += rng.uniform(-0.3, 0.3, (b, 2))
     cost = FollowerCost()
-    u, feasible = group_response(xf, xl_next, cost, world)
+    u, feasible = group_response(xf, xl, xl_next, cost, world)
     assert u.shape == (b, k, 2) and feasible.shape == (b, k)
     nxt = world.step(xf, u)[..., :2]
     for i in range(k):
-        others = np.concatenate([xl_next[:, None, :2], nxt[:, :i], xf[:, i + 1:, :2]], axis=1)
+        her = np.stack([xl[:, :2], xl_next[:, :2]], axis=1)[:, None]
+        below = np.stack([xf[:, :i, :2], nxt[:, :i]], axis=2)
+        below[~feasible[:, :i]] = np.nan  # an infeasible earlier follower is ignored
+        above = np.repeat(xf[:, i + 1:, None, :2], 2, axis=2)
+        others = np.concatenate([her, below, above], axis=1)
         want = best_response(xf[:, i], xl_next, cost, world, others)
-        # the order's inputs, with an infeasible earlier follower ignored (NaN)
         np.testing.assert_array_equal(u[:, i], want[0])
         np.testing.assert_array_equal(feasible[:, i], want[1])
-        ok = feasible[:, i] & ~np.isnan(others).any(axis=(1, 2))
-        apart = np.linalg.norm(nxt[ok, i][:, None] - others[ok], axis=-1)
-        assert (apart >= world.separation).all()
+        ok = feasible[:, i] & ~np.isnan(others).any(axis=(1, 2, 3))
+        assert (apart(xf[ok, i, :2], nxt[ok, i], others[ok]) >= world.separation).all()
 
 
 def test_shapes_are_checked(world):
     x = random_states(world, 3, np.random.default_rng(0))
-    with pytest.raises(ValueError, match="keep_from"):
-        best_response(x, x, FollowerCost(), world, np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="others"):
+        best_response(x, x, FollowerCost(), world, np.zeros((3, 2, 2)))
     with pytest.raises(ValueError, match=r"\(B, k, 4\)"):
-        group_response(x, x, FollowerCost(), world)
+        group_response(x, x, x, FollowerCost(), world)
 
 
 # ---------------------------------------------------------------- a group guided
@@ -113,21 +166,19 @@ def lead_spec():
 
 
 def test_a_group_answers_in_order_and_is_home_only_all_together(world):
-    """A k = 3 run of the no-model law: every step's responses are the group's (recomputed
-    from the stored states, to the bit), and the run ends reached at the first step where
-    all three are within the radius, not before."""
+    """A k = 3 run of the exact group lead planner: every step's responses are the group's
+    (recomputed from the stored states, to the bit), and the run ends reached at the first
+    step where all three are within the radius, not before."""
     from stackguide.control.guidance import guide
-    from stackguide.control.lead import NoModelPlanner
-    from stackguide.control.problem import LeadPolicy
 
     xl0, xf0 = heading_state(*LEADER), heading_state(*np.array(GROUP).T)
-    run = guide(NoModelPlanner(world, lead_spec().lead, LeadPolicy(1.0, -0.4)), world, xl0, xf0,
-                max_steps=150, reach_radius=0.5)
+    run = guide(group_planner(world), world, xl0, xf0, max_steps=150, reach_radius=0.5)
     assert run.reason == "reached" and run.group
     k = run.steps
     assert run.xf.shape == (k + 1, 3, 4) and run.uf.shape == (k, 3, 2)
     for t in range(k):
-        u, ok = group_response(run.xf[t][None], run.xl[t + 1][None], FollowerCost(), world)
+        u, ok = group_response(run.xf[t][None], run.xl[t][None], run.xl[t + 1][None],
+                               FollowerCost(), world)
         assert ok.all() and np.array_equal(u[0], run.uf[t])
         np.testing.assert_array_equal(world.step(run.xf[t], run.uf[t]), run.xf[t + 1])
     home = np.linalg.norm(run.xf[:, :, :2] - np.asarray(world.target), axis=-1) <= 0.5
@@ -191,8 +242,7 @@ def test_herding_switches_by_stromboms_rule(world):
     """Collect (lead the straggler toward the centroid, the law's gap ahead of him) when the
     follower farthest from the centroid is beyond r_a k^(2/3), r_a = world.separation; else
     drive (lead the centroid down the field, gap + r_a sqrt(k) ahead). Each against the
-    steering of the lead point computed here (then kept apart from the group, tested
-    below)."""
+    steering of the lead point computed here."""
     from stackguide.control.herding import HerdingPlanner
     from stackguide.control.problem import LeadPolicy
 
@@ -209,7 +259,7 @@ def test_herding_switches_by_stromboms_rule(world):
     assert planner.last_mode == "drive"
     q, delta = planner.field.lead(c[None], planner.field.steps(np.array([1.0 + r_a * np.sqrt(k)])))
     want = planner.capped(xl[None], planner.steer(xl[None], q, delta[:, 0], delta[:, 1]))
-    np.testing.assert_array_equal(u, planner.kept_apart(xl, tight, want))
+    np.testing.assert_array_equal(u, want)
 
     c = spread[:, :2].mean(axis=0)
     to_group = (c - spread[2, :2]) / np.linalg.norm(c - spread[2, :2])
@@ -217,7 +267,7 @@ def test_herding_switches_by_stromboms_rule(world):
     assert planner.last_mode == "collect"
     q = spread[2, :2] + 1.0 * to_group
     want = planner.capped(xl[None], planner.steer(xl[None], q[None], to_group[:1], to_group[1:]))
-    np.testing.assert_array_equal(u, planner.kept_apart(xl, spread, want))
+    np.testing.assert_array_equal(u, want)
 
 
 def test_the_no_model_law_leads_a_groups_straggler(world):
@@ -232,28 +282,6 @@ def test_the_no_model_law_leads_a_groups_straggler(world):
     alone = planner.plan(xl, group[1]).ul
     np.testing.assert_array_equal(planner.plan(xl, group).ul, alone)
     assert not np.array_equal(planner.plan(xl, group[0]).ul, alone)
-
-
-def test_the_model_free_laws_keep_their_distance_from_a_group(world):
-    """Heading straight at a follower 0.6 m ahead, the no-model law and herding stop her where
-    her next position is GROUP_GUARD separations from him (a ray meeting a circle: 0.6 - 0.3),
-    and not short of it; a follower behind her does not slow her."""
-    from stackguide.control.herding import HerdingPlanner
-    from stackguide.control.lead import GROUP_GUARD, NoModelPlanner
-    from stackguide.control.problem import LeadPolicy
-
-    xl = heading_state(4.0, 5.0, 0.0)
-    ahead = heading_state(np.array([4.6, 3.0]), np.array([5.0, 5.0]), np.zeros(2))
-    guard = GROUP_GUARD * world.separation
-    for law in (NoModelPlanner, HerdingPlanner):
-        planner = law(world, lead_spec().lead, LeadPolicy(1.0, 0.0))
-        free = planner.capped(xl[None], np.array([[world.v_max, 0.0]]))
-        u = planner.kept_apart(xl, ahead, free.copy())
-        assert free[0, 0] * world.dt > 0.6 - guard  # she would go nearer
-        assert u[0, 0] * world.dt == pytest.approx(0.6 - guard, abs=1e-8)
-        behind = ahead.copy()
-        behind[0, 0] = 3.5
-        np.testing.assert_array_equal(planner.kept_apart(xl, behind, free.copy()), free)
 
 
 def test_the_figure_and_the_animation_draw_every_follower(world):
@@ -277,31 +305,36 @@ def test_the_figure_and_the_animation_draw_every_follower(world):
 
 # ---------------------------------------------------------------- the group's lead planner
 def test_a_separated_run_is_the_last_one_that_keeps_apart_below_the_wanted_run(world):
-    """Against a scan of 20001 runs along each ray: the largest run at or below the wanted one
-    whose end keeps the separation from every point."""
+    """Against a scan of 4001 runs along each ray: the largest run at or below the wanted one
+    whose step keeps the separation from every other robot's step at every instant."""
     from stackguide.sim.follower import separated_run
 
     rng = np.random.default_rng(11)
-    b, m = 300, 3
+    b, m = 200, 3
     p = rng.uniform(3, 7, (b, 2))
     angle = rng.uniform(-np.pi, np.pi, b)
     d = np.column_stack([np.cos(angle), np.sin(angle)])
     wanted = rng.uniform(0, 0.4, b)
-    points = p[:, None] + rng.uniform(0, 0.5, (b, m, 1)) * d[:, None] \
+    start = p[:, None] + rng.uniform(0, 0.5, (b, m, 1)) * d[:, None] \
         + rng.normal(0, 0.15, (b, m, 2))
-    ours = separated_run(p, d, wanted, points, world.separation)
-    s = np.linspace(0, 1, 20001)[None] * wanted[:, None]  # (B, S)
+    move = rng.uniform(-0.2, 0.2, (b, m, 2)) * (rng.uniform(size=(b, m, 1)) > 0.5)
+    others = np.stack([start, start + move], axis=2)
+    ours = separated_run(p, d, wanted, others, world.separation)
+    s = np.linspace(0, 1, 4001)[None] * wanted[:, None]  # (B, S)
     ends = p[:, None] + s[..., None] * d[:, None]
-    ok = (np.linalg.norm(ends[:, :, None] - points[:, None], axis=-1)
-          >= world.separation).all(axis=-1)
+    shape = (b, s.shape[1], m, 2)
+    gap = min_distance_moving(np.broadcast_to(p[:, None, None], shape),
+                              np.broadcast_to(ends[:, :, None], shape),
+                              np.broadcast_to(others[:, None, :, 0], shape),
+                              np.broadcast_to(others[:, None, :, 1], shape))
+    ok = (gap >= world.separation).all(axis=-1)
     scan = np.where(ok, s, -np.inf).max(axis=1)
     found = np.isfinite(scan)
-    assert np.all(np.abs(ours[found] - scan[found]) <= wanted[found] / 20000 + 1e-9)
+    assert np.all(np.abs(ours[found] - scan[found]) <= wanted[found] / 4000 + 1e-9)
     assert np.all(ours[~found] == 0.0)
     assert 0.2 < np.mean(ours < wanted) < 0.9  # cut and uncut rays both occur
     end = p + ours[:, None] * d
-    apart = np.linalg.norm(end[:, None] - points, axis=-1).min(axis=1)
-    assert (apart[found] >= world.separation).all()
+    assert (apart(p[found], end[found], others[found]) >= world.separation - 1e-9).all()
 
 
 def group_planner(world, model=None):

@@ -169,7 +169,7 @@ def test_it_never_calls_a_follower_model_or_his_best_response(monkeypatch):
     assert isinstance(planner, NoModelPlanner)
 
     class TrueFollower:  # the closed loop's real follower, on the saved best response
-        def respond(self, xf, xl_next):
+        def respond(self, xf, xl_next, xl=None):
             u, ok = real(xf[None], xl_next[None], FollowerCost(), W)
             return u[0], bool(ok[0])
 

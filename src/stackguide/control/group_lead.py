@@ -13,7 +13,7 @@ with the planner's model, the group scored as a whole.
   (C k rows); it knows neither the other followers nor the separation they keep. His first
   predicted step is moved onto his observed heading, along which he moves first (Euler), and
   the model restarts from there. Each predicted step is then cut where it would end closer
-  than ``world.separation`` to another robot, as the group's rule cuts the true responses
+  than ``world.separation`` to another robot's step, as the group's rule cuts the true responses
   (``keep_apart``; the planner knows the rule, the model does not). With
   ``clamp`` each predicted step is cut at the first obstacle crossing, and a cut step he may
   yet take across the gap is judged by ``LeadPolicies.jump_slack``, as in ``control.lead``.
@@ -63,15 +63,14 @@ class ExactGroupRollout:
         """``count`` copies of the group's states xf (k, 4): (count, k, 4)."""
         return np.tile(np.asarray(xf, dtype=float), (count, 1, 1))
 
-    def step(self, state: np.ndarray, xl_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Their answers to the leaders' next states xl_next (C, 4): (state, x^F (C, k, 4))."""
-        u, ok = group_response(state, xl_next, self.cost, self.world)
+    def step(self, state: np.ndarray, xl: np.ndarray,
+             xl_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Their answers to the leaders' steps xl -> xl_next ((C, 4) each): (state,
+        x^F (C, k, 4))."""
+        u, ok = group_response(state, xl, xl_next, self.cost, self.world)
         u[~ok] = 0.0  # no valid control: he stays
         nxt = self.world.step(state, u)
         return nxt, nxt
-
-    def replace(self, state: np.ndarray, rows: np.ndarray, x: np.ndarray) -> np.ndarray:
-        return x
 
 
 class LearnedGroupRollout:
@@ -216,7 +215,7 @@ class GroupLeadPlanner(LeadPolicies):
             uls[:, t] = u
             xls[:, t + 1] = nxt = world.step(xls[:, t], u)
             if isinstance(model, ExactGroupRollout):
-                state, x = model.step(state, nxt)
+                state, x = model.step(state, xls[:, t], nxt)
             else:
                 state, x = model.step(state, xls[:, t], u)
                 if t == 0:  # his first step runs along his observed heading (Euler): on it
@@ -240,7 +239,7 @@ class GroupLeadPlanner(LeadPolicies):
                                                 length[cut] + self.margins[t])
                     slack = np.minimum(slack, jump.reshape(c, k).min(axis=1))
             if not isinstance(model, ExactGroupRollout):
-                state = self.keep_apart(state, now, nxt, x)
+                state = self.keep_apart(state, xls[:, t], nxt, now, x)
             free = world.max_free_step(nxt[:, :2], nxt[:, 2:], probe)
             xfs[:, t + 1] = x
             step = self.step_slack(xls[:, t], nxt, now, x, self.margins[t], pairs)
@@ -256,13 +255,13 @@ class GroupLeadPlanner(LeadPolicies):
         slack = np.where(valid, slack, -np.inf)
         return Rollouts(np.where(slack >= 0.0, score, np.inf), slack, first_slack, uls, xls, xfs)
 
-    def keep_apart(self, state: np.ndarray, xf: np.ndarray, xl_next: np.ndarray,
-                   xf_next: np.ndarray) -> np.ndarray:
+    def keep_apart(self, state: np.ndarray, xl: np.ndarray, xl_next: np.ndarray,
+                   xf: np.ndarray, xf_next: np.ndarray) -> np.ndarray:
         """The group's rule on a learned prediction: in index order, each follower's predicted
-        step xf -> xf_next ((C, k, 4), cut in place) is cut where it would end closer than
-        ``world.separation`` to her next position (xl_next (C, 4)), to the others' cut next
-        positions below him or to the current ones above him (``separated_run``); the cut
-        followers are lifted again. Returns the model state."""
+        step xf -> xf_next ((C, k, 4), cut in place) is cut where it would come closer than
+        ``world.separation`` to her step (xl -> xl_next, (C, 4) each), to the others' cut steps
+        below him or to those above him standing (``separated_run``); the cut followers are
+        lifted again. Returns the model state."""
         c, k = xf.shape[:2]
         cut = np.zeros((c, k), dtype=bool)
         for i in range(k):
@@ -270,8 +269,10 @@ class GroupLeadPlanner(LeadPolicies):
             move = xf_next[:, i, :2] - prev
             length = np.hypot(move[:, 0], move[:, 1])
             direction = move / np.maximum(length, _EPS)[:, None]
-            others = np.concatenate([xl_next[:, None, :2], xf_next[:, :i, :2],
-                                     xf[:, i + 1:, :2]], axis=1)
+            others = np.concatenate([
+                np.stack([xl[:, :2], xl_next[:, :2]], axis=1)[:, None],
+                np.stack([xf[:, :i, :2], xf_next[:, :i, :2]], axis=2),
+                np.repeat(xf[:, i + 1:, None, :2], 2, axis=2)], axis=1)  # (C, k, 2, 2)
             run = separated_run(prev, direction, length, others, self.world.separation)
             cut[:, i] = run < length
             xf_next[cut[:, i], i, :2] = prev[cut[:, i]] + (run[:, None] * direction)[cut[:, i]]

@@ -3,8 +3,8 @@
 Each step k: the leader observes the follower (``observe``, identity by default), plans from
 (x^L_k, observed x^F_k), applies the first control; the true follower answers the leader's next
 state with his exact best response. A group of k >= 2 followers (x^F_0 of shape (k, 4)) answers
-in index order, each also keeping ``world.separation`` from the other robots
-(``sim.follower.group_response``); the planner then plans from the whole group's states. A
+in index order, each step also keeping ``world.separation`` from the other robots' at every
+instant (``sim.follower.group_response``); the planner then plans from the whole group's states. A
 run ends with one of ``REASONS``:
 
 * ``reached`` (success): the follower (every follower of a group, at the same step) is within
@@ -69,12 +69,15 @@ class TrueFollower:
     cost: FollowerCost = field(default_factory=FollowerCost)
     world: World = field(default_factory=World)
 
-    def respond(self, xf: np.ndarray, xl_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def respond(self, xf: np.ndarray, xl_next: np.ndarray,
+                xl: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """His exact best response u (2,) and whether he has one, from xf (4,) to the leader's
         next state (4,); for a group xf (k, 4), the group's responses u (k, 2) and (k,) bools
-        (``group_response``)."""
+        to her step xl -> xl_next (``group_response``: they keep apart from it)."""
         if xf.ndim == 2:
-            u, ok = group_response(xf[None], xl_next[None], self.cost, self.world)
+            if xl is None:
+                raise ValueError("a group answers the leader's step: pass her state xl too")
+            u, ok = group_response(xf[None], xl[None], xl_next[None], self.cost, self.world)
             return u[0], ok[0]
         u, ok = best_response(xf[None], xl_next[None], self.cost, self.world)
         return u[0], ok[0]
@@ -155,7 +158,7 @@ def guide(planner: Planner, world: World, xl0: np.ndarray, xf0: np.ndarray,
             last, u_l = None, np.zeros(2)
             status.append("fail_stop")
         xl_next = world.step(xl[-1], u_l)
-        u_f, feasible = follower.respond(xf[-1], xl_next)
+        u_f, feasible = follower.respond(xf[-1], xl_next, xl[-1])
         xf_next = world.step(xf[-1], u_f)  # NaN when infeasible
         ul.append(u_l)
         uf.append(u_f)

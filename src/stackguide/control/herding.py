@@ -70,5 +70,5 @@ class HerdingPlanner(NoModelPlanner):
             steps = self.field.steps(np.array([self.law.gap + self.r_a * np.sqrt(k)]))
             q, delta = self.field.lead(c[None], steps)
             hx, hy = delta[:, 0], delta[:, 1]
-        u = self.capped(xl[None], self.steer(xl[None], q, hx, hy))
-        return self.kept_apart(xl, np.reshape(xf, (-1, 4)), u)
+        xl = xl[None]
+        return self.capped(xl, self.steer(xl, q, hx, hy))

@@ -75,12 +75,11 @@ import numpy as np
 from stackguide.control.ocp import Plan
 from stackguide.control.problem import LeadPolicy, LeadSpec
 from stackguide.models.base import FollowerModel
-from stackguide.sim.follower import FollowerCost, best_response, separated_run
+from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.world import World, min_distance_moving, min_distance_moving_run
 
 _EPS = 1e-12
 UNSAFE = "unsafe"  # the status of a plan applied although no candidate was safe
-GROUP_GUARD = 1.5  # the model-free group laws keep this many separations from the followers
 # offsets (m) of the central differences of the exact clearance: p, p +- h x, p +- h y
 _PROBES = 1e-6 * np.array([[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 _MAX_REFINED_GAP = 5.0  # m: the longest gap the refinement may sample
@@ -576,20 +575,8 @@ class NoModelPlanner(LeadPolicies):
         group xf (k, 4), the law applied to its straggler, the follower farthest from the
         destination along the field D."""
         if xf.ndim == 2:
-            u = self.control(xl[None], xf[int(np.argmax(self.field.distance(xf[:, :2])))][None])
-            return self.kept_apart(xl, xf, u)
+            xf = xf[int(np.argmax(self.field.distance(xf[:, :2])))]
         return self.control(xl[None], xf[None])
-
-    def kept_apart(self, xl: np.ndarray, xf: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Her control u (1, 2) with v dt capped so that her next position keeps
-        ``GROUP_GUARD`` times ``world.separation`` from every follower's observed position
-        (xf (k, 4)): what a leader who sees a group but predicts none of it can do to keep
-        apart from it (``separated_run`` on her ray)."""
-        world = self.world
-        run = separated_run(xl[None, :2], xl[None, 2:], u[:, 0] * world.dt, xf[None, :, :2],
-                            GROUP_GUARD * world.separation)
-        u[:, 0] = run / world.dt
-        return u
 
     def plan(self, xl: np.ndarray, xf: np.ndarray) -> Plan:
         """Her control (1, 2) from the leader's xl (4,) and the observed follower's xf (4,), or

@@ -30,7 +30,7 @@ import numpy as np
 from stackguide.base.errors import require
 from stackguide.base.frozen import freeze
 from stackguide.sim.backend import CASADI, NUMPY, Backend, Sym, Value
-from stackguide.sim.world import World, pair, unicycle
+from stackguide.sim.world import World, min_distance_moving, pair, unicycle
 
 # Candidates that lie on a constraint boundary are moved this far (in v units, relative) into the
 # valid side, so the returned next position is valid in floating point; it costs < 1e-7 in J^F.
@@ -85,16 +85,17 @@ class FollowerCost:
 
 
 def best_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None = None,
-                  world: World | None = None, keep_from: np.ndarray | None = None
+                  world: World | None = None, others: np.ndarray | None = None
                   ) -> tuple[np.ndarray, np.ndarray]:
     """The follower's globally optimal control against the leader's next state.
 
     xf, xl_next: (B, 4). Returns ``(u, feasible)``: u (B, 2), NaN in rows where no control keeps
     the follower valid, and ``feasible`` (B,) bool. From a valid state v = 0 is always valid.
-    ``keep_from`` (B, M, 2): positions [m] his next position must also keep
-    ``world.separation`` from (centre to centre; NaN rows ignored), the other robots of a group
-    (``group_response``); then v = 0 is valid only where his position keeps it already. None:
-    the paper's follower, with no such constraint.
+    ``others`` (B, M, 2, 2): the steps of other robots [m], others[:, m] = [start, end] (equal
+    for one standing still; NaN rows ignored), the rest of a group (``group_response``): his
+    step must also keep ``world.separation`` from each at every instant, all moving linearly
+    in time; then v = 0 is valid only where standing keeps it. None: the paper's follower,
+    with no such constraint.
     """
     cost = FollowerCost() if cost is None else cost
     world = World() if world is None else world
@@ -103,12 +104,12 @@ def best_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None
     if xf.ndim != 2 or xf.shape[1] != 4 or xl_next.shape != xf.shape:
         raise ValueError(f"best_response expects xf and xl_next of shape (B, 4), got "
                          f"{xf.shape} and {xl_next.shape}")
-    if keep_from is not None:
-        keep_from = np.asarray(keep_from, dtype=float)
-        if keep_from.ndim != 3 or keep_from.shape[0] != len(xf) or keep_from.shape[2] != 2:
-            raise ValueError(f"best_response expects keep_from of shape ({len(xf)}, M, 2), "
-                             f"got {keep_from.shape}")
-    v, feasible = _best_speed(xf, xl_next, cost, world, keep_from)
+    if others is not None:
+        others = np.asarray(others, dtype=float)
+        if others.ndim != 4 or others.shape[0] != len(xf) or others.shape[2:] != (2, 2):
+            raise ValueError(f"best_response expects others of shape ({len(xf)}, M, 2, 2), "
+                             f"got {others.shape}")
+    v, feasible = _best_speed(xf, xl_next, cost, world, others)
     w = _best_turn(xf, xl_next, cost, world)
     u = np.stack([v, w], axis=-1)
     u[~feasible] = np.nan
@@ -116,9 +117,9 @@ def best_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None
 
 
 def _best_speed(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost, world: World,
-                keep_from: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                others: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Exact minimiser of the v-part over the valid speeds, also keeping ``world.separation``
-    from ``keep_from`` (B, M, 2) when given. -> v (B,), feasible (B,)."""
+    from the steps ``others`` (B, M, 2, 2) when given. -> v (B,), feasible (B,)."""
     p, e = xf[:, :2], world.dt * xf[:, 2:]  # p' = p + v e
     q1, q2 = np.asarray(cost.q_leader), np.asarray(cost.q_target)
     a = e**2 @ (q1 + q2) + cost.r[0]
@@ -136,51 +137,101 @@ def _best_speed(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost, world: 
     np.copyto(cand, 0.0, where=~np.isfinite(cand))
     np.clip(cand, 0.0, world.v_max, out=cand)
     # Feasibility is judged by the same numeric check used everywhere else in the study.
-    if keep_from is not None:
-        cand = np.concatenate([cand, _separation_ends(p, e, keep_from, world.separation,
-                                                      world.v_max)])
+    if others is not None:
+        lo, hi = separation_interval(p, e, others, world.separation)
+        ends = np.concatenate([lo - _BOUNDARY_BACKOFF * (1 + np.abs(lo)),
+                               hi + _BOUNDARY_BACKOFF * (1 + np.abs(hi))], axis=1).T
+        np.copyto(ends, 0.0, where=~np.isfinite(ends))
+        cand = np.concatenate([cand, np.clip(ends, 0.0, world.v_max)])
     px, py = p[:, 0] + cand * e[:, 0], p[:, 1] + cand * e[:, 1]
     valid = world.is_valid_xy(px, py)
-    if keep_from is not None:
-        gap = np.hypot(px[..., None] - keep_from[None, :, :, 0],
-                       py[..., None] - keep_from[None, :, :, 1])  # (C, B, M)
-        valid &= np.where(np.isnan(gap), True, gap >= world.separation).all(axis=-1)
+    if others is not None:
+        valid &= keeps_apart(p, np.stack([px, py], axis=-1), others, world.separation)
     j = np.where(valid, a * cand**2 + b * cand, np.inf)
     best, cols = j.argmin(axis=0), np.arange(len(p))
     return cand[best, cols], valid[best, cols]
 
 
-def _separation_ends(p: np.ndarray, e: np.ndarray, keep_from: np.ndarray, separation: float,
-                     v_max: float) -> np.ndarray:
-    """(2M, B): the ends of the speeds v at which p + v e (p, e (B, 2)) comes closer than
-    ``separation`` to keep_from[:, m] (B, M, 2), an open interval per point (the roots of
-    |p + v e - q|^2 = separation^2), each moved into its valid side and clipped to
-    [0, v_max]; 0 where the line keeps the separation or a point is NaN."""
-    r = p[:, None, :] - keep_from  # (B, M, 2)
-    ee = (e * e).sum(-1)[:, None]  # |e|^2, (B, 1)
-    er = (e[:, None, :] * r).sum(-1)  # (B, M)
-    disc = er * er - ee * ((r * r).sum(-1) - separation**2)
+def separation_interval(p: np.ndarray, e: np.ndarray, others: np.ndarray,
+                        separation: float) -> tuple[np.ndarray, np.ndarray]:
+    """The open interval (lo, hi) of speeds v, (B, M) each, at which the step p -> p + v e
+    (p, e (B, 2)) comes closer than ``separation`` to the step of others[:, m] ((B, M, 2, 2):
+    [start, end]) at some instant, both moving linearly in time; NaN where no v does (or the
+    other is NaN), (-inf, inf) where every v does (they start too close).
+
+    Their difference runs from a = p - q0 to b(v) = c + v e, c = a - (q1 - q0), in a straight
+    line, so the step is too close when b(v) lies in the shadow of the open disc of radius
+    ``separation`` seen from a: the disc's near arc and the two tangent half-lines beyond the
+    tangent points bound it, a convex set, unbounded beyond the disc. The ends are where the
+    line b(v) crosses them, or infinite where the line runs on inside the cone."""
+    a = p[:, None] - others[:, :, 0]  # (B, M, 2)
+    c = a - (others[:, :, 1] - others[:, :, 0])
+    e = np.broadcast_to(e[:, None], a.shape)
+    s2 = separation**2
+    aa = (a * a).sum(-1)
+    ee, ce, cc = (e * e).sum(-1), (c * e).sum(-1), (c * c).sum(-1)
+    crossings = []
     with np.errstate(divide="ignore", invalid="ignore"):
-        root = np.sqrt(disc)
-        lo, hi = (-er - root) / ee, (-er + root) / ee
-    lo -= _BOUNDARY_BACKOFF * (1 + np.abs(lo))
-    hi += _BOUNDARY_BACKOFF * (1 + np.abs(hi))
-    ends = np.concatenate([lo, hi], axis=1).T  # (2M, B)
-    np.copyto(ends, 0.0, where=~np.isfinite(ends))
-    return np.clip(ends, 0.0, v_max)
+        root = np.sqrt(ce * ce - ee * (cc - s2))  # the line's crossings of the circle
+        for v in ((-ce - root) / ee, (-ce + root) / ee):
+            x = c + v[..., None] * e
+            near = (x * a).sum(-1) >= s2 * (1 - 1e-12)  # on the arc facing a
+            crossings.append(np.where(near, v, np.nan))
+        perp = np.stack([-a[..., 1], a[..., 0]], axis=-1)
+        side = np.sqrt(np.maximum(aa - s2, 0.0)) * separation / aa
+        for sign in (1.0, -1.0):  # the tangent points T and the half-lines T + l (T - a)
+            t = (s2 / aa)[..., None] * a + sign * side[..., None] * perp
+            g, r = t - a, t - c
+            det = g[..., 0] * e[..., 1] - e[..., 0] * g[..., 1]
+            v = (g[..., 0] * r[..., 1] - g[..., 1] * r[..., 0]) / det
+            beyond = (e[..., 0] * r[..., 1] - e[..., 1] * r[..., 0]) / det >= 0.0
+            crossings.append(np.where(beyond & (det != 0), v, np.nan))
+    crossings = np.stack(crossings)  # (4, B, M)
+    known = np.isfinite(crossings)
+    first = np.where(known, crossings, np.inf).min(axis=0)
+    last = np.where(known, crossings, -np.inf).max(axis=0)
+    # the shadow is unbounded (the cone beyond the disc): an end of the line far along +-e
+    # stays in it when that direction is within the cone's half-angle of -a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        towards = -(a * e).sum(-1) / np.sqrt(aa * ee)  # cos of the angle between e and -a
+        half = np.sqrt(np.maximum(1.0 - s2 / aa, 0.0))  # cos of the cone's half-angle
+    plus, minus = towards > half, -towards > half
+    count = known.sum(axis=0)
+    lo = np.where(minus, -np.inf, np.where(plus & (count >= 1), first,
+                                           np.where(count >= 2, first, np.nan)))
+    hi = np.where(plus, np.inf, np.where(minus & (count >= 1), last,
+                                         np.where(count >= 2, last, np.nan)))
+    lo, hi = np.where(np.isnan(lo) | np.isnan(hi), np.nan, lo), np.where(
+        np.isnan(lo) | np.isnan(hi), np.nan, hi)
+    inside = aa < s2
+    return np.where(inside, -np.inf, lo), np.where(inside, np.inf, hi)
 
 
-def separated_run(p: np.ndarray, d: np.ndarray, run: np.ndarray, keep_from: np.ndarray,
+def keeps_apart(p: np.ndarray, ends: np.ndarray, others: np.ndarray,
+                separation: float) -> np.ndarray:
+    """Whether the steps p -> ends (p (B, 2), ends (..., B, 2)) keep ``separation`` from every
+    step of others (B, M, 2, 2) at every instant (``min_distance_moving``; NaN others
+    ignored): (..., B) bool."""
+    shape = (*ends.shape[:-1], others.shape[1], 2)
+    gap = min_distance_moving(np.broadcast_to(p[:, None], shape),
+                              np.broadcast_to(ends[..., None, :], shape),
+                              np.broadcast_to(others[:, :, 0], shape),
+                              np.broadcast_to(others[:, :, 1], shape))
+    return np.where(np.isnan(gap), True, gap >= separation).all(axis=-1)
+
+
+def separated_run(p: np.ndarray, d: np.ndarray, run: np.ndarray, others: np.ndarray,
                   separation: float) -> np.ndarray:
     """The runs s (B,) at or below ``run`` (B,) along the rays p + s d (p, d (B, 2), d unit)
-    nearest to it at which the point keeps ``separation`` from every keep_from[:, m]
-    ((B, M, 2), NaN rows ignored): ``run`` itself where it keeps it, else the lower end of
-    the stretch too close to a point that holds it (through overlapping stretches); 0 where
-    even the ray's start is too close. A group's rule (``group_response``) applied to a
-    predicted step of a given length."""
-    m = keep_from.shape[1]
-    ends = _separation_ends(p, d, keep_from, separation, np.inf)
-    lo, hi = ends[:m].T, ends[m:].T  # (B, M): the open stretches (lo, hi) too close
+    nearest to it whose steps p -> p + s d keep ``separation`` from every step of others
+    ((B, M, 2, 2), NaN rows ignored) at every instant: ``run`` itself where it keeps it, else
+    the lower end of the stretch of runs too close that holds it (through overlapping
+    stretches); 0 where even standing is too close. A group's rule (``group_response``)
+    applied to a predicted step of a given length."""
+    lo, hi = separation_interval(p, d, others, separation)
+    lo = np.maximum(lo - _BOUNDARY_BACKOFF * (1 + np.abs(lo)), 0.0)
+    lo, hi = np.nan_to_num(lo, nan=0.0), np.nan_to_num(hi, nan=0.0)
+    m = others.shape[1]
     s = np.asarray(run, dtype=float).copy()
     for _ in range(m):
         inside = (s[:, None] > lo) & (s[:, None] < hi)
@@ -190,31 +241,36 @@ def separated_run(p: np.ndarray, d: np.ndarray, run: np.ndarray, keep_from: np.n
     return s
 
 
-def group_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None = None,
-                   world: World | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The best responses of a group of k followers to the leader's next state, resolved in
-    index order: follower i keeps ``world.separation`` from the leader's next position, from
-    the next positions of followers 0..i-1 and from the current ones of followers i+1..k-1.
+def group_response(xf: np.ndarray, xl: np.ndarray, xl_next: np.ndarray,
+                   cost: FollowerCost | None = None, world: World | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """The best responses of a group of k followers to the leader's step xl -> xl_next,
+    resolved in index order: follower i's step keeps ``world.separation`` at every instant
+    from her step, from the steps of followers 0..i-1 (as resolved) and from followers
+    i+1..k-1 standing where they are.
 
-    xf: (B, k, 4), xl_next: (B, 4). Returns ``(u, feasible)``: (B, k, 2) with NaN rows where
-    no speed keeps follower i valid and apart, and (B, k) bool. A follower with no valid
+    xf: (B, k, 4), xl, xl_next: (B, 4). Returns ``(u, feasible)``: (B, k, 2) with NaN rows
+    where no speed keeps follower i valid and apart, and (B, k) bool. A follower with no valid
     control is ignored by those after him.
     """
     cost = FollowerCost() if cost is None else cost
     world = World() if world is None else world
-    xf = np.asarray(xf, dtype=float)
-    xl_next = np.asarray(xl_next, dtype=float)
-    if xf.ndim != 3 or xf.shape[2] != 4 or xl_next.shape != (len(xf), 4):
-        raise ValueError(f"group_response expects xf (B, k, 4) and xl_next (B, 4), got "
-                         f"{xf.shape} and {xl_next.shape}")
+    xf, xl, xl_next = (np.asarray(x, dtype=float) for x in (xf, xl, xl_next))
+    if xf.ndim != 3 or xf.shape[2] != 4 or xl.shape != (len(xf), 4) or xl_next.shape != xl.shape:
+        raise ValueError(f"group_response expects xf (B, k, 4), xl and xl_next (B, 4), got "
+                         f"{xf.shape}, {xl.shape} and {xl_next.shape}")
     k = xf.shape[1]
     u = np.empty((len(xf), k, 2))
     feasible = np.empty((len(xf), k), dtype=bool)
-    moved = xf[:, :, :2].copy()  # positions as resolved so far: next for 0..i-1
+    # every robot's step as resolved so far: [start, end], the followers standing until then
+    steps = np.repeat(np.concatenate([xl[:, None, :2], xf[:, :, :2]], axis=1)[:, :, None],
+                      2, axis=2)  # (B, 1 + k, 2, 2)
+    steps[:, 0, 1] = xl_next[:, :2]
     for i in range(k):
-        others = np.concatenate([xl_next[:, None, :2], moved[:, :i], moved[:, i + 1:]], axis=1)
+        others = np.delete(steps, i + 1, axis=1)
         u[:, i], feasible[:, i] = best_response(xf[:, i], xl_next, cost, world, others)
-        moved[:, i] = world.step(xf[:, i], u[:, i])[:, :2]
+        steps[:, i + 1, 1] = world.step(xf[:, i], u[:, i])[:, :2]
+        steps[~feasible[:, i], i + 1] = np.nan
     return u, feasible
 
 
