@@ -42,7 +42,16 @@ import time
 
 import numpy as np
 
-from stackguide.control.lead import _EPS, UNSAFE, LeadPolicies, Rollouts, braked
+from stackguide.control.lead import (
+    _EPS,
+    UNSAFE,
+    LeadPolicies,
+    Rollouts,
+    braked,
+    error_radii,
+    metres_to_scaled,
+    policy_grid,
+)
 from stackguide.control.ocp import Plan
 from stackguide.control.problem import GroupSpec, LeadSpec
 from stackguide.models.base import FollowerModel
@@ -55,6 +64,7 @@ class ExactGroupRollout:
     nothing is clamped."""
 
     clamp = False
+    exact = True  # its predictions need no correction by the group's rules
 
     def __init__(self, world: World, cost: FollowerCost) -> None:
         self.world, self.cost = world, cost
@@ -63,10 +73,10 @@ class ExactGroupRollout:
         """``count`` copies of the group's states xf (k, 4): (count, k, 4)."""
         return np.tile(np.asarray(xf, dtype=float), (count, 1, 1))
 
-    def step(self, state: np.ndarray, xl: np.ndarray,
+    def step(self, state: np.ndarray, xl: np.ndarray, ul: np.ndarray,
              xl_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Their answers to the leaders' steps xl -> xl_next ((C, 4) each): (state,
-        x^F (C, k, 4))."""
+        """Their answers to the leaders' steps xl -> xl_next ((C, 4) each; ``ul`` unused):
+        (state, x^F (C, k, 4))."""
         u, ok = group_response(state, xl, xl_next, self.cost, self.world)
         u[~ok] = 0.0  # no valid control: he stays
         nxt = self.world.step(state, u)
@@ -77,6 +87,8 @@ class LearnedGroupRollout:
     """A single-follower model stepped for each follower of the group, in its own state z,
     batched over candidates and followers: z (C, k, nz)."""
 
+    exact = False
+
     def __init__(self, model: FollowerModel, clamp: bool) -> None:
         self.model, self.clamp = model, clamp
 
@@ -85,10 +97,10 @@ class LearnedGroupRollout:
         z = self.model.lift(np.asarray(xf, dtype=float))
         return np.tile(z, (count, 1, 1))
 
-    def step(self, state: np.ndarray, xl: np.ndarray, ul: np.ndarray
+    def step(self, state: np.ndarray, xl: np.ndarray, ul: np.ndarray, xl_next: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray]:
         """Each follower's z_{t+1} = step(z_t, x^L_t, u^L_t): (z, x^F (C, k, 4), unit
-        heading), from her states xl (C, 4) and controls ul (C, 2)."""
+        heading), from her states xl (C, 4) and controls ul (C, 2) (``xl_next`` unused)."""
         c, k, nz = state.shape
         z = self.model.step(state.reshape(c * k, nz), np.repeat(xl, k, axis=0),
                             np.repeat(ul, k, axis=0))
@@ -114,17 +126,9 @@ class GroupLeadPlanner(LeadPolicies):
                  margins: np.ndarray | None = None) -> None:
         super().__init__(world, spec)
         self.group, self.rollout = group, rollout
-        radius = np.zeros(spec.horizon)
-        if margins is not None:
-            given = np.asarray(margins, dtype=float)[:spec.margin_steps]
-            radius[:len(given)] = given
-        self.margins = radius
-        # metres to each obstacle's scaled norm (as control.lead.LeadPlanner)
-        self._scaled = np.array([(np.sqrt(2.0) if ob.norm == "l1" else 1.0) / min(ob.scale)
-                                 for ob in world.obstacles])
-        g, o = np.meshgrid(np.asarray(spec.gaps, float), np.asarray(spec.offsets, float),
-                           indexing="ij")
-        self.policies = np.column_stack([g.ravel(), o.ravel()])  # (P, 2) = [gap m, offset rad]
+        self.margins = error_radii(spec, margins)
+        self._scaled = metres_to_scaled(world)
+        self.policies = policy_grid(spec)  # (P, 2) = [gap m, offset rad]
         self._previous = None
 
     @property
@@ -160,7 +164,7 @@ class GroupLeadPlanner(LeadPolicies):
             score[n_family] -= spec.switch_margin
         if not np.isfinite(score).any():  # no safe plan: the family with her first step braked
             turns = (np.nan, self.world.w_max, -self.world.w_max)
-            fam, fam_anchors = self.family(len(xf))
+            fam, fam_anchors = params[:n_family], anchors[:n_family]
             braked_ul = np.full((len(turns), len(fam), h, 2), np.nan)
             braked_ul[:, :, 0, 0] = 0.0
             braked_ul[:, :, 0, 1] = np.asarray(turns)[:, None]
@@ -214,14 +218,11 @@ class GroupLeadPlanner(LeadPolicies):
                                  * (1.0 / world.dt))
             uls[:, t] = u
             xls[:, t + 1] = nxt = world.step(xls[:, t], u)
-            if isinstance(model, ExactGroupRollout):
-                state, x = model.step(state, xls[:, t], nxt)
-            else:
-                state, x = model.step(state, xls[:, t], u)
-                if t == 0:  # his first step runs along his observed heading (Euler): on it
-                    run0 = np.clip(((x[..., :2] - xf[:, :2]) * xf[:, 2:]).sum(-1), 0.0, reach)
-                    x[..., :2] = xf[:, :2] + run0[..., None] * xf[:, 2:]
-                    state = model.replace(state, np.ones((c, k), dtype=bool), x)
+            state, x = model.step(state, xls[:, t], u, nxt)
+            if not model.exact and t == 0:  # his first step runs along his observed heading
+                run0 = np.clip(((x[..., :2] - xf[:, :2]) * xf[:, 2:]).sum(-1), 0.0, reach)
+                x[..., :2] = xf[:, :2] + run0[..., None] * xf[:, 2:]  # (Euler): on it
+                state = model.replace(state, np.ones((c, k), dtype=bool), x)
             if model.clamp:  # each follower's step cut at his first obstacle crossing
                 prev = now[..., :2].reshape(-1, 2)
                 move = x[..., :2].reshape(-1, 2) - prev
@@ -238,7 +239,7 @@ class GroupLeadPlanner(LeadPolicies):
                     jump[cut] = self.jump_slack(prev[cut], direction[cut], run[cut],
                                                 length[cut] + self.margins[t])
                     slack = np.minimum(slack, jump.reshape(c, k).min(axis=1))
-            if not isinstance(model, ExactGroupRollout):
+            if not model.exact:
                 state = self.keep_apart(state, xls[:, t], nxt, now, x)
             free = world.max_free_step(nxt[:, :2], nxt[:, 2:], probe)
             xfs[:, t + 1] = x

@@ -285,14 +285,12 @@ def follower_numbers(xl: np.ndarray, xf: np.ndarray, world: World) -> dict:
         "min_clearance": float(world.min_clearance(xf[finite, :2]).min()),
         "min_swept_clearance": float(world.min_swept_clearance(
             xf[:-1][steps, :2], xf[1:][steps, :2]).min(initial=np.inf)),
-        "min_separation": float(min_distance_moving(
-            xl[:-1][steps, :2], xl[1:][steps, :2], xf[:-1][steps, :2],
-            xf[1:][steps, :2]).min(initial=np.hypot(*(xl[0, :2] - xf[0, :2])))),
+        "min_separation": pair_separation(xl, xf),
     }
 
 
 def pair_separation(a: np.ndarray, b: np.ndarray) -> float:
-    """The least distance [m] of two followers' paths a, b (K+1, 4) at any instant, over the
+    """The least distance [m] of two robots' paths a, b (K+1, 4) at any instant, over the
     steps where both ends of both are known; their start distance included."""
     known = np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
     steps = known[1:] & known[:-1]

@@ -352,23 +352,13 @@ class LeadPlanner(LeadPolicies):
                  margins: np.ndarray | None = None) -> None:
         super().__init__(world, spec)
         self.rollout = rollout
-        # r_t (m) for the rollout's steps t = 1..H: the error radius up to margin_steps, then 0
-        radius = np.zeros(spec.horizon)
-        if margins is not None:
-            given = np.asarray(margins, dtype=float)[:spec.margin_steps]
-            radius[:len(given)] = given
-        self.margins = radius
-        # metres to each obstacle's scaled norm: a displacement of r m changes it by at most
-        # r / min(scale), times sqrt(2) for the l1 norm
-        self._scaled = np.array([(np.sqrt(2.0) if ob.norm == "l1" else 1.0) / min(ob.scale)
-                                 for ob in world.obstacles])
+        self.margins = error_radii(spec, margins)
+        self._scaled = metres_to_scaled(world)
         # a clamped prediction keeps the margin along its whole step (its free run is exact),
         # so its body clearance is checked only at the steps whose radius exceeds that margin
         self._check_body = (not rollout.clamp) | (
-            radius * self._scaled.max(initial=0.0) > world.margin)
-        g, o = np.meshgrid(np.asarray(spec.gaps, float), np.asarray(spec.offsets, float),
-                           indexing="ij")
-        self.family = np.column_stack([g.ravel(), o.ravel()])  # (C, 2) = [gap m, offset rad]
+            self.margins * self._scaled.max(initial=0.0) > world.margin)
+        self.family = policy_grid(spec)  # (C, 2) = [gap m, offset rad]
         self.rng = np.random.default_rng(spec.seed)
         self._previous: tuple[np.ndarray, np.ndarray] | None = None  # last best (params, ul)
 
@@ -595,6 +585,30 @@ class NoModelPlanner(LeadPolicies):
             return np.stack([xl, world.step(xl, ul[0])]), xf_pred
 
         return Plan(ul, ok, "ok" if ok else "no_valid_control", 1, seconds, predict=predict)
+
+
+def error_radii(spec: LeadSpec, margins: np.ndarray | None) -> np.ndarray:
+    """r_t [m] (H,) for the rollout's steps t = 1..H: the model's error radii ``margins`` up to
+    ``spec.margin_steps``, then 0 (0 throughout without them)."""
+    radius = np.zeros(spec.horizon)
+    if margins is not None:
+        given = np.asarray(margins, dtype=float)[:spec.margin_steps]
+        radius[:len(given)] = given
+    return radius
+
+
+def metres_to_scaled(world: World) -> np.ndarray:
+    """(M,): how much a displacement of 1 m can change each obstacle's scaled norm, at most
+    1 / min(scale), times sqrt(2) for the l1 norm."""
+    return np.array([(np.sqrt(2.0) if ob.norm == "l1" else 1.0) / min(ob.scale)
+                     for ob in world.obstacles])
+
+
+def policy_grid(spec: LeadSpec) -> np.ndarray:
+    """The family's policies (P, 2) = [gap m, offset rad], gaps x offsets."""
+    g, o = np.meshgrid(np.asarray(spec.gaps, float), np.asarray(spec.offsets, float),
+                       indexing="ij")
+    return np.column_stack([g.ravel(), o.ravel()])
 
 
 def braked(free: np.ndarray, buffer: float, reach: float) -> np.ndarray:

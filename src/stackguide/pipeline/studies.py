@@ -147,7 +147,8 @@ def run_stage(cfg: StudyConfig) -> None:
     """
     import mlflow  # heavy: see stackguide.pipeline.tracking
     jobs = make_jobs(cfg)
-    partial = PartialStudy(cfg, len(chunk_jobs(jobs)))
+    chunks = len(chunk_jobs(jobs))
+    partial = PartialStudy(cfg, chunks)
     partial.check()
     record = {"starts": cfg.starts, "spread": cfg.spread, "conditions": cfg.conditions,
               "models": cfg.models, "guidance": cfg.guidance, "seed": cfg.seed,
@@ -162,7 +163,7 @@ def run_stage(cfg: StudyConfig) -> None:
         done = partial.open()
         if done:
             log.info("%s: resuming, %d of %d chunks already run (%s)", cfg.name, len(done),
-                     len(chunk_jobs(jobs)), partial.folder)
+                     chunks, partial.folder)
         rows = run_jobs(cfg, jobs, done=done, finished=partial.save)
         seconds = time.perf_counter() - start
         summary = write_study(out, rows, study_settings(cfg), cfg.name)

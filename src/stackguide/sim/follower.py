@@ -197,12 +197,9 @@ def separation_interval(p: np.ndarray, e: np.ndarray, others: np.ndarray,
         half = np.sqrt(np.maximum(1.0 - s2 / aa, 0.0))  # cos of the cone's half-angle
     plus, minus = towards > half, -towards > half
     count = known.sum(axis=0)
-    lo = np.where(minus, -np.inf, np.where(plus & (count >= 1), first,
-                                           np.where(count >= 2, first, np.nan)))
-    hi = np.where(plus, np.inf, np.where(minus & (count >= 1), last,
-                                         np.where(count >= 2, last, np.nan)))
-    lo, hi = np.where(np.isnan(lo) | np.isnan(hi), np.nan, lo), np.where(
-        np.isnan(lo) | np.isnan(hi), np.nan, hi)
+    has = (count >= 2) | ((plus | minus) & (count >= 1))  # the line enters the shadow
+    lo = np.where(has, np.where(minus, -np.inf, first), np.nan)
+    hi = np.where(has, np.where(plus, np.inf, last), np.nan)
     inside = aa < s2
     return np.where(inside, -np.inf, lo), np.where(inside, np.inf, hi)
 
