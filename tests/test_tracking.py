@@ -163,17 +163,25 @@ def test_a_server_that_dies_during_a_run_ends_the_stage_on_one_line(tmp_path, ml
 
         watcher = mlflow.MlflowClient(url)
         deadline = time.monotonic() + 120
-        # RUNNING with its parameters logged: the stage is generating, its next call to the
-        # server comes after the data file is written
-        while not any(r.info.status == "RUNNING" and r.data.params
-                      for e in watcher.search_experiments()
-                      for r in watcher.search_runs([e.experiment_id])):
-            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
+        chunks: list[str] = []  # the stage's stderr, read as it comes
+        reader = threading.Thread(target=lambda: chunks.extend(iter(
+            lambda: proc.stderr.read(1), "")), daemon=True)
+        reader.start()
+        # RUNNING with its parameters logged, and its progress bar on stderr: the call logging
+        # them has returned (the server commits them before it answers), the stage is
+        # generating, and its next call to the server comes after the data file is written
+        while not (any(r.info.status == "RUNNING" and r.data.params
+                       for e in watcher.search_experiments()
+                       for r in watcher.search_runs([e.experiment_id]))
+                   and "generate:" in "".join(chunks)):
+            assert proc.poll() is None and time.monotonic() < deadline, "".join(chunks)
             time.sleep(0.1)
         os.killpg(server.pid, signal.SIGKILL)
         server.wait()
         assert proc.poll() is None  # the stage was still generating when its server died
-        _, stderr = proc.communicate(timeout=300)
+        proc.wait(timeout=300)
+        reader.join(timeout=60)
+        stderr = "".join(chunks)
     lines = stderr.strip().splitlines()
     assert proc.returncode == 2 and "Traceback" not in stderr, stderr
     assert lines[-1].startswith(f"error: generate: MLFLOW_TRACKING_URI='{url}': the tracking "
