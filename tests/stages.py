@@ -27,7 +27,9 @@ def stage_argv(name: str) -> list[str]:
     return [sys.executable, str(ROOT / "stages" / f"{name}.py")]
 
 
-def run_stage(name: str, *overrides: str, cwd) -> subprocess.CompletedProcess[str]:
-    """Run stage ``name`` with ``overrides`` in ``cwd``, its output captured as text."""
+def run_stage(name: str, *overrides: str, cwd,
+              timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    """Run stage ``name`` with ``overrides`` in ``cwd``, its output captured as text; a stage
+    still running after ``timeout`` seconds is killed and the test fails."""
     return subprocess.run([*stage_argv(name), *overrides], capture_output=True, text=True,
-                          cwd=cwd)
+                          cwd=cwd, timeout=timeout)

@@ -25,13 +25,17 @@ from stackguide.pipeline.tracking import GIT_COMMIT_TAG
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
+# the quick pipeline in its module fixture takes ~9 min on two loaded cores: the suite's 900 s
+# per test would count it against the first test
+pytestmark = pytest.mark.timeout(2400)
 
 
-def sh(cmd: str, cwd: Path) -> str:
+def sh(cmd: str, cwd: Path, timeout: float = 1800) -> str:
     env = {**os.environ, "PATH": f"{BIN}:{os.environ['PATH']}", "PYTHONPATH": str(cwd / "src"),
            # casadi's jit cache of this run, cold as on a fresh machine (not ~/.cache)
            "STACKGUIDE_JIT_CACHE": str(cwd.parent / "jit-cache")}
-    res = subprocess.run(cmd, cwd=cwd, shell=True, capture_output=True, text=True, env=env)
+    res = subprocess.run(cmd, cwd=cwd, shell=True, capture_output=True, text=True, env=env,
+                         timeout=timeout)
     assert res.returncode == 0, f"{cmd}\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}"
     return res.stdout + res.stderr
 
