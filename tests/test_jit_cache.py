@@ -94,9 +94,12 @@ def finished(proc: subprocess.Popen) -> tuple[int, str, str]:
     return proc.returncode, out, err
 
 
-def entry(cache: Path) -> Path:
-    (found,) = cache.glob("*.casadi")
-    return found
+def entry(cache: Path) -> dict[str, Path]:
+    """The cache's one entry: its manifest, solver and library files by role."""
+    (manifest,) = cache.glob("*.json")
+    record = json.loads(manifest.read_text())
+    return {"manifest": manifest} | {role: cache / record[role]["file"]
+                                     for role in ("solver", "library")}
 
 
 def test_cached_solver_solves_as_a_fresh_jit_build(monkeypatch):
@@ -142,19 +145,38 @@ def test_concurrent_cold_builds_leave_one_loadable_entry(tmp_path):
     assert learned().solver.cache_hit
 
 
-@pytest.mark.parametrize("damage", ["truncate", "remove_library"])
-def test_a_broken_entry_is_compiled_again(damage):
-    learned()
-    cache = jit_cache.cache_dir()
-    if damage == "truncate":
-        path = entry(cache)
-        path.write_bytes(path.read_bytes()[:1000])
-    else:
-        for library in cache.glob("*.so"):
-            library.unlink()
-    rebuilt = learned()
-    assert not rebuilt.solver.cache_hit and rebuilt.plan(*START).success
-    assert learned().solver.cache_hit
+def overwrite(path: Path) -> None:
+    """Overwrite 4 kB in the middle of a file with other bytes, its size kept."""
+    data = bytearray(path.read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 4096] = bytes(b ^ 0xA5 for b in data[middle:middle + 4096])
+    path.write_bytes(bytes(data))
+
+
+DAMAGE = {
+    # a library cut short or overwritten crashes the process that loads it (bus error, rc 135;
+    # segfault, rc 139), so the damaged entry is loaded in a process of its own
+    "truncate_library": lambda e: e["library"].write_bytes(e["library"].read_bytes()[:90_000]),
+    "overwrite_library": lambda e: overwrite(e["library"]),
+    "remove_library": lambda e: e["library"].unlink(),
+    "truncate_solver": lambda e: e["solver"].write_bytes(e["solver"].read_bytes()[:1000]),
+    "unreadable_manifest": lambda e: e["manifest"].write_text('{"format": "2", "solver": '),
+}
+
+
+@pytest.mark.parametrize("damage", [  # two compiles each: all but the first in make test only
+    d if d == "truncate_library" else pytest.param(d, marks=pytest.mark.slow)
+    for d in sorted(DAMAGE)])
+def test_a_damaged_entry_is_compiled_again_not_loaded(damage):
+    expected = learned().plan(*START).ul.tolist()  # before the damage: it maps the library
+    DAMAGE[damage](entry(jit_cache.cache_dir()))
+    code, out, err = finished(build_in_subprocess())
+    assert code == 0, (code, err)
+    assert "does not load" in err and "compiling again" in err, err
+    rebuilt = json.loads(out)
+    assert not rebuilt["hit"]
+    assert rebuilt["ul"] == expected
+    assert learned().solver.cache_hit  # the entry compiled again is whole
 
 
 def test_unwritable_cache_compiles_without_it(monkeypatch, tmp_path):

@@ -1,18 +1,25 @@
 """casadi's jit, compiled once per problem: jit-compiled NLP solvers cached on disk.
 
-An entry is two files in the cache folder (``cache_dir()``): ``jit_<key>_<token>.so``, the shared
-library casadi's jit compiled from the solver's generated C code, and ``<key>.casadi``, the
-solver serialized with ``jit_serialize="link"``, which names that library by its absolute path.
-A hit is one ``casadi.Function.load`` (casadi dlopens the library; no compiler runs). The key
-hashes everything the compiled code and the solver depend on: the NLP's expressions (the
-serialized casadi Function of x, p -> f, g), the solver plugin, its name and options (compiler
-flags included; Function-valued options serialized), the casadi version and the machine.
+An entry is three files in the cache folder (``cache_dir()``): ``jit_<key>_<token>.so``, the
+shared library casadi's jit compiled from the solver's generated C code;
+``jit_<key>_<token>.casadi``, the solver serialized with ``jit_serialize="link"``, which names
+that library by its absolute path; and the manifest ``<key>.json``, naming both with the SHA-256
+of each as written. The key hashes everything the compiled code and the solver depend on: the
+NLP's expressions (the serialized casadi Function of x, p -> f, g), the solver plugin, its name
+and options (compiler flags included; Function-valued options serialized), the casadi version
+and the machine.
 
-A miss compiles into a library of its own (random token), then writes the entry's ``.casadi``
-under a temporary name and renames it into place (``os.replace``): processes that compile the
-same key at once each leave a complete entry, the last rename wins. An entry that fails to load
-(truncated, its library gone) is compiled again and replaced. An unwritable cache folder
-compiles in a scratch folder, as without a cache. Clear the cache by deleting the folder.
+A hit reads the manifest, checks both files against their checksums and then does one
+``casadi.Function.load`` (casadi dlopens the library; no compiler runs). The check comes first
+because a damaged library does not fail to load, it crashes the process: a truncated one with a
+bus error, overwritten bytes with a segfault.
+
+A miss, or an entry that fails its check or its load (truncated, overwritten, its library gone,
+its manifest unreadable), compiles into files of their own (random token), then writes the
+manifest under a temporary name and renames it into place (``os.replace``): processes that
+compile the same key at once each leave a complete entry, the last rename wins. An unwritable
+cache folder compiles in a scratch folder, as without a cache. Clear the cache by deleting the
+folder.
 """
 
 from __future__ import annotations
@@ -33,7 +40,7 @@ import casadi as ca
 log = logging.getLogger(__name__)
 
 CACHE_ENV = "STACKGUIDE_JIT_CACHE"
-FORMAT = "1"  # bump when the entry layout changes
+FORMAT = "2"  # bump when the entry layout changes
 
 
 def cache_dir() -> Path:
@@ -70,13 +77,14 @@ def nlpsol(name: str, plugin: str, problem: dict, opts: dict,
     if cache is None:
         return _compile(name, plugin, problem, opts), False
     key = problem_key(name, plugin, problem, opts)
-    entry = cache / f"{key}.casadi"
-    if entry.exists():
+    manifest = cache / f"{key}.json"
+    if manifest.exists():
         try:
+            solver = _load(cache, manifest)
             with _scratch():  # loading writes an empty jit_tmp*.c to the working folder
-                return ca.Function.load(str(entry)), True
-        except RuntimeError as err:
-            log.warning("jit cache: %s does not load (%s); compiling again", entry,
+                return ca.Function.load(str(solver)), True
+        except (OSError, RuntimeError, ValueError) as err:
+            log.warning("jit cache: %s does not load (%s); compiling again", manifest,
                         str(err).splitlines()[0])
     try:
         cache.mkdir(parents=True, exist_ok=True)
@@ -93,16 +101,46 @@ def nlpsol(name: str, plugin: str, problem: dict, opts: dict,
         "jit_name": token, "jit_temp_suffix": False, "jit_serialize": "link",
         "jit_options": opts.get("jit_options", {}) | library})
     (cache / f"{token}.o").unlink(missing_ok=True)
-    partial = cache / f"{token}.casadi.tmp"
+    saved, partial = cache / f"{token}.casadi", cache / f"{token}.json.tmp"
     try:
-        solver.save(str(partial))
-        os.replace(partial, entry)
+        solver.save(str(saved))
+        files = {"solver": saved.name, "library": f"{token}.so"}
+        record = {"format": FORMAT} | {
+            role: {"file": file, "sha256": _sha256(cache / file)}
+            for role, file in files.items() if (cache / file).exists()}
+        partial.write_text(json.dumps(record, indent=1))
+        os.replace(partial, manifest)
     except (OSError, RuntimeError) as err:
-        log.warning("jit cache: %s not stored (%s)", entry, str(err).splitlines()[0])
+        log.warning("jit cache: %s not stored (%s)", manifest, str(err).splitlines()[0])
         partial.unlink(missing_ok=True)
         return solver, False
-    log.info("jit cache: compiled %s into %s", name, entry)
+    log.info("jit cache: compiled %s into %s", name, manifest)
     return solver, False
+
+
+def _load(cache: Path, manifest: Path) -> Path:
+    """The solver file of the entry ``manifest``, after checking it and its library against
+    their recorded SHA-256; ValueError naming what does not match (or OSError)."""
+    try:
+        record = json.loads(manifest.read_text())
+        files = {role: record[role] for role in ("solver", "library") if role in record}
+        if record.get("format") != FORMAT or "solver" not in files:
+            raise ValueError("not an entry of this format")
+        for role, item in files.items():
+            path = cache / Path(item["file"]).name  # never outside the cache folder
+            if _sha256(path) != item["sha256"]:
+                raise ValueError(f"its {role} {path.name} differs from the one it compiled")
+    except (KeyError, TypeError, json.JSONDecodeError) as err:
+        raise ValueError(f"an unreadable manifest ({type(err).__name__})") from None
+    return cache / Path(files["solver"]["file"]).name
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def _compile(name: str, plugin: str, problem: dict, opts: dict) -> ca.Function:
