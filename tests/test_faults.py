@@ -92,6 +92,44 @@ def test_atomic_write_failure_keeps_the_old_file(tmp_path, monkeypatch):
     assert [p.name for p in tmp_path.iterdir()] == ["d.npz"]  # no temporary file left
 
 
+# saves a model into argv[1] with every file write past argv[2] bytes refused by the kernel
+# (RLIMIT_FSIZE: a real write failure, EFBIG, as a full disk gives ENOSPC); prints the error
+SAVE_UNDER_A_SIZE_LIMIT = f"""
+import resource, sys
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+from planning_helpers import dmd_model
+from stackguide.sim.world import World
+model, limit = dmd_model(), int(sys.argv[2])
+resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+try:
+    model.save(sys.argv[1], world=World(), data_md5="0" * 32)
+except Exception as err:
+    print(type(err).__name__, err)
+"""
+
+
+def test_a_model_save_that_the_kernel_refuses_is_one_error_and_keeps_the_old_model(tmp_path):
+    """A real write failure, not a faked one: safetensors' own writer raised SafetensorError
+    there (a traceback); the weights are written by Python, so the failure is an OutputError
+    naming the folder, and the earlier model stays as it was."""
+    folder = tmp_path / "model"
+
+    def save(limit: int) -> str:
+        res = subprocess.run([sys.executable, "-c", SAVE_UNDER_A_SIZE_LIMIT, str(folder),
+                              str(limit)], capture_output=True, text=True, timeout=120,
+                             env=os.environ | {"PYTHONPATH": str(sio.Path(sio.__file__)
+                                                                 .parents[2])})
+        assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
+        return res.stdout.strip()
+
+    assert save(1 << 30) == ""  # no limit to speak of: saved
+    before = snapshot(folder)
+    # above the output marker (83 bytes), below the weights (392 bytes), which come first
+    assert save(256) == f"OutputError cannot write {folder}: File too large"
+    assert snapshot(folder) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model"]  # no temporary left
+
+
 def test_exception_inside_an_atomic_block_leaves_no_trace(tmp_path):
     with pytest.raises(RuntimeError), sio.atomic_path(tmp_path / "x.json") as tmp:
         tmp.write_text("half")

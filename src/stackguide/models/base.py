@@ -195,7 +195,7 @@ class FollowerModel(ABC):
         A model with a non-finite parameter or meta number is useless: ModelFileError naming
         it, and nothing is written.
         """
-        from safetensors.numpy import save_file
+        from safetensors.numpy import save
 
         folder = Path(folder)
         tensors = {k: np.ascontiguousarray(v, dtype=DTYPE) for k, v in self.tensors().items()}
@@ -212,7 +212,10 @@ class FollowerModel(ABC):
         if problem is not None:
             raise ModelFileError(f"{folder}: not saved: {problem}")
         with atomic_dir(folder, stage=STAGE) as tmp:
-            save_file(tensors, str(tmp / WEIGHTS_FILE))
+            # serialized here and written by Python: a failed write (a full disk, a file size
+            # limit) is then an OSError, which atomic_dir reports on one line; safetensors'
+            # own file writer raises SafetensorError instead
+            (tmp / WEIGHTS_FILE).write_bytes(save(tensors))
             (tmp / META_FILE).write_text(json.dumps(record, indent=2, sort_keys=True,
                                                     allow_nan=False) + "\n")
 
