@@ -11,6 +11,7 @@ test_faults.py hold the earlier cases; docs/reliability.md lists them all.
 import json
 import os
 import pickle
+import re
 import subprocess
 from pathlib import Path
 
@@ -269,6 +270,9 @@ MODEL_CASES = [
      "'koopman_paper', 'nn']"),
     ("no weights file", lambda f: (f / "model.safetensors").unlink(),
      "{f}: not a model folder (needs model.json and model.safetensors)"),
+    # 5000 levels: past what Python's JSON parser recurses into (RecursionError, a traceback)
+    ("model.json nested too deeply", lambda f: (f / "model.json").write_text(
+        "[" * 5000 + "]" * 5000), "{f}/model.json: not valid JSON (nested too deeply to parse)"),
 ]
 
 
@@ -279,6 +283,28 @@ def test_a_bad_model_file_is_one_line_naming_the_file(model_dir, name, damage, m
     with pytest.raises(ModelFileError) as err:
         models.load(model_dir)
     assert str(err.value) == message.format(f=model_dir)
+
+
+@pytest.mark.parametrize("learner, sizes", [
+    ("nn", {"hidden": [100_000, 100_000]}),
+    ("koopman", {"hidden": [100_000, 100_000]}),
+    ("edmdc", {"n_features": 1_000_000_000}),
+])
+def test_a_config_too_large_for_its_weights_is_refused_before_anything_is_allocated(
+        tmp_path, learner, sizes):
+    """A config is checked for its values, not its size: model.json asking for 80 GB of
+    weights was a MemoryError at load. Its tensors' shapes come from the config alone and are
+    checked against the file's before the model is built."""
+    folder = tmp_path / learner
+    models.create(learner, {}).save(folder, world=World(), data_md5="0" * 32)
+    models.load(folder)  # good before the edit
+    record = json.loads((folder / "model.json").read_text())
+    record["config"] |= sizes
+    (folder / "model.json").write_text(json.dumps(record))
+    with pytest.raises(ModelFileError) as err:
+        models.load(folder)
+    assert re.fullmatch(rf"{re.escape(str(folder))}/model\.safetensors: tensor \S+ has shape "
+                        r"\(\d+(, \d+)?\), expected \(\d+(, \d+)?\)", str(err.value)), err.value
 
 
 def test_a_pickle_as_model_weights_is_refused_and_never_unpickled(model_dir, tmp_path):

@@ -52,7 +52,7 @@ def test_the_prediction_error_is_at_the_largest_size_by_number(tmp_path):
     ("prediction.json", '{"koopman": {"n10": {}}}', "field koopman.n10.pos_10_mean is missing"),
     ("prediction.json", '{"koopman": {"ten": {"pos_10_mean": 1}}}', "sizes must be named n<N>"),
     ("prediction.json", '[1, 2]', "expected a JSON object, got list"),
-    ("prediction.json", '{"koopman": ', "not JSON"),
+    ("prediction.json", '{"koopman": ', "not valid JSON"),
     ("ablation.json", '{"koopman": {"err_pos_10_mean": "0.5"}}',
      "expected a finite number, got '0.5'"),
     ("summary.csv", "planner,runs\nkoopman,3\n", "successes"),

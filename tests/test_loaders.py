@@ -455,3 +455,12 @@ def test_evaluate_failing_after_its_first_file_keeps_the_old_set(tmp_path, data_
         evaluate.run(cfg)
     assert written  # the first file was written, in the staging folder
     assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("learner", sorted(models.REGISTRY))
+def test_the_shapes_a_config_names_are_the_models_own(learner):
+    """``parameter_shapes`` (from the config alone, what a loader checks a file against) is
+    what a model of that config holds, name for name and shape for shape."""
+    model = models.create(learner, {})
+    assert model.parameter_shapes(model.config) == {
+        name: t.shape for name, t in model.tensors().items()}

@@ -19,7 +19,6 @@ The detail stays in the CSVs and JSON files these are read from.
 from __future__ import annotations
 
 import io
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +26,7 @@ from pathlib import Path
 import pandas as pd
 
 from stackguide.base.errors import StageError, require
-from stackguide.base.io import check_output, read_input
+from stackguide.base.io import check_output, parse_json, read_input
 
 MAX_INPUT_BYTES = 64 << 20  # the full study's numbers.json is about 40 kB
 VERDICTS = {"reproduced": "reproduced", "partly reproduced": "partly",
@@ -54,10 +53,8 @@ class HeadlineConfig:
 
 
 def _json(path: Path) -> dict:
-    try:
-        data = json.loads(read_input(path, MAX_INPUT_BYTES, StageError, "metrics file"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise StageError(f"{path}: not JSON ({err})") from None
+    data = parse_json(read_input(path, MAX_INPUT_BYTES, StageError, "metrics file"), StageError,
+                      f"{path}: ")
     if not isinstance(data, dict):
         raise StageError(f"{path}: expected a JSON object, got {type(data).__name__}")
     return data

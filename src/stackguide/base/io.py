@@ -192,7 +192,7 @@ def read_marker(folder: str | os.PathLike) -> tuple[str, frozenset[str] | None] 
         if not marker.is_file() or marker.stat().st_size > MARKER_MAX_BYTES:
             return None
         record = json.loads(marker.read_bytes())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return None
     stage = record.get("stage") if isinstance(record, dict) else None
     if not isinstance(stage, str) or not stage:
@@ -516,6 +516,24 @@ def read_input(path: str | os.PathLike, max_bytes: int, error: type[Exception],
     if len(data) > max_bytes:
         raise error(f"{path}: more than the {max_bytes} bytes a {what} can hold")
     return data
+
+
+def parse_json(data: bytes | str, error: type[Exception], prefix: str,
+               constants: bool = True) -> Any:
+    """The JSON document ``data``, or ``error(f"{prefix}not valid JSON (<why>)")``: bad UTF-8,
+    bad syntax, NaN or Infinity unless ``constants``, or nesting deeper than the parser's
+    recursion allows (about a thousand levels of ``[`` raise RecursionError, a traceback
+    unless caught here)."""
+    try:
+        return json.loads(data, **({} if constants else {"parse_constant": _not_a_number}))
+    except RecursionError:
+        raise error(f"{prefix}not valid JSON (nested too deeply to parse)") from None
+    except ValueError as err:  # JSONDecodeError, UnicodeDecodeError, a refused constant
+        raise error(f"{prefix}not valid JSON ({err})") from None
+
+
+def _not_a_number(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON number")
 
 
 def json_floats(node: Any, prefix: str = "") -> Iterator[tuple[str, float]]:

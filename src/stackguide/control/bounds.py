@@ -6,14 +6,13 @@ a bad file stops a stage before any work."""
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from stackguide.base.errors import DataFileError
-from stackguide.base.io import read_input
+from stackguide.base.io import parse_json, read_input
 
 BOUNDS_FILE = "bounds.json"
 BOUNDS_FIELDS = ("delta", "radius_m")
@@ -37,10 +36,6 @@ def _number(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def _refuse_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not a JSON number")
-
-
 def load_bounds(path: str | Path, horizon: int | None = None) -> Bounds:
     """The bounds of ``path`` (a bounds.json, or the calibrate folder holding one), checked:
     a JSON object with exactly ``delta`` (a number in (0, 1)) and ``radius_m`` (a non-empty
@@ -50,10 +45,7 @@ def load_bounds(path: str | Path, horizon: int | None = None) -> Bounds:
     if path.is_dir():
         path = path / BOUNDS_FILE
     text = read_input(path, MAX_BOUNDS_BYTES, DataFileError, BOUNDS_FILE)
-    try:
-        record = json.loads(text, parse_constant=_refuse_constant)
-    except ValueError as err:  # JSONDecodeError, bad UTF-8, NaN / Infinity
-        raise DataFileError(f"{path}: not valid JSON ({err})") from None
+    record = parse_json(text, DataFileError, f"{path}: ", constants=False)
     if not isinstance(record, dict):
         raise DataFileError(f"{path}: a {type(record).__name__}, expected an object with "
                             f"fields {', '.join(BOUNDS_FIELDS)}")

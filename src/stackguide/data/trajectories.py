@@ -20,7 +20,7 @@ from tqdm.auto import tqdm
 
 from stackguide.base import frozen
 from stackguide.base.errors import ConfigError, DataFileError, SplitError, StageError
-from stackguide.base.io import json_floats, open_input, save_npz
+from stackguide.base.io import json_floats, open_input, parse_json, save_npz
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.leader import LeaderGenerator, sample_valid_positions
 from stackguide.sim.world import World, heading_state
@@ -167,6 +167,8 @@ def data_file_problem(path: str | Path) -> str | None:
         return "it has no meta entry"
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
         return f"it is not a readable .npz file: {err}"
+    except RecursionError:
+        return "its meta entry is nested too deeply to parse"
     version = meta.get("schema_version") if isinstance(meta, dict) else None
     if version != SCHEMA_VERSION:
         return f"its meta has schema_version {version!r}, not {SCHEMA_VERSION}"
@@ -200,10 +202,7 @@ def load(path: str | Path, world: World | None = None) -> Interactions:
     missing = [k for k in (*_ARRAYS, "meta") if k not in contents]
     if missing:
         raise DataFileError(f"{path}: missing arrays {missing}")
-    try:
-        meta = json.loads(str(contents["meta"]))
-    except json.JSONDecodeError as err:
-        raise DataFileError(f"{path}: meta is not valid JSON ({err})") from err
+    meta = parse_json(str(contents["meta"]), DataFileError, f"{path}: meta is ")
     if not isinstance(meta, dict) or meta.get("schema_version") != SCHEMA_VERSION:
         version = meta.get("schema_version") if isinstance(meta, dict) else None
         raise DataFileError(f"{path}: schema_version {version!r}, expected {SCHEMA_VERSION}")

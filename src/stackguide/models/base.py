@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from stackguide.base.errors import ConfigError, ModelFileError
-from stackguide.base.io import atomic_dir, json_floats, read_input
+from stackguide.base.io import atomic_dir, json_floats, parse_json, read_input
 from stackguide.base.paths import MODEL_FOLDERS, parse_model_folder
 from stackguide.data.trajectories import Interactions
 from stackguide.sim.world import World, fingerprint_sha256
@@ -178,9 +178,17 @@ class FollowerModel(ABC):
     def tensors(self) -> dict[str, np.ndarray]:
         """Every parameter as a named float array."""
 
-    @abstractmethod
+    @classmethod
+    def parameter_shapes(cls, config: dict[str, Any]) -> dict[str, tuple[int, ...]]:
+        """The shape each tensor must have for a model of this learner with ``config`` (as
+        model.json records it; ConfigError if it is not one), from the config alone: nothing
+        is allocated, so a loader checks a file's tensors before building the model. Every
+        learner of the registry defines it (a view of another model need not)."""
+        raise NotImplementedError(f"learner {cls.learner!r} cannot be loaded from a file")
+
     def expected_shapes(self) -> dict[str, tuple[int, ...]]:
         """The shape each tensor must have for this model's config."""
+        return self.parameter_shapes(self.config)
 
     @abstractmethod
     def load_tensors(self, tensors: dict[str, np.ndarray]) -> None:
@@ -285,10 +293,7 @@ def read_header(folder: str | Path, registry: dict[str, type[FollowerModel]]) ->
     if not folder.is_dir() or not meta_path.exists():
         raise ModelFileError(f"{folder}: not a model folder (needs {META_FILE} and {WEIGHTS_FILE})")
     text = read_input(meta_path, MAX_META_BYTES, ModelFileError, "model.json")
-    try:
-        record = json.loads(text)
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ModelFileError(f"{meta_path}: not valid JSON ({err})") from err
+    record = parse_json(text, ModelFileError, f"{meta_path}: ")
     if not isinstance(record, dict) or record.get("schema_version") != SCHEMA_VERSION:
         version = record.get("schema_version") if isinstance(record, dict) else None
         raise ModelFileError(f"{meta_path}: schema_version {version!r}, expected "
@@ -315,8 +320,9 @@ def read_model(folder: str | Path, registry: dict[str, type[FollowerModel]]) -> 
     if not weights_path.exists():
         raise ModelFileError(f"{header.folder}: not a model folder (needs {META_FILE} and "
                              f"{WEIGHTS_FILE})")
+    learner = registry[header.learner]
     try:
-        model = registry[header.learner](header.config)
+        expected = learner.parameter_shapes(header.config)
     except ConfigError as err:
         raise ModelFileError(f"{header.folder / META_FILE}: config {err}") from None
     blob = read_input(weights_path, MAX_WEIGHTS_BYTES, ModelFileError, WEIGHTS_FILE)
@@ -324,7 +330,6 @@ def read_model(folder: str | Path, registry: dict[str, type[FollowerModel]]) -> 
         tensors = load(blob)
     except (SafetensorError, OSError, ValueError) as err:
         raise ModelFileError(f"{weights_path}: not a readable safetensors file ({err})") from err
-    expected = model.expected_shapes()
     if set(tensors) != set(expected):
         raise ModelFileError(f"{weights_path}: tensors {sorted(tensors)}, expected "
                              f"{sorted(expected)} for learner {header.learner}")
@@ -337,6 +342,9 @@ def read_model(folder: str | Path, registry: dict[str, type[FollowerModel]]) -> 
                                  f"{tuple(tensors[name].shape)}, expected {tuple(shape)}")
         if not np.isfinite(tensors[name]).all():
             raise ModelFileError(f"{weights_path}: tensor {name} holds non-finite values")
+    # built only now: a config is checked for its values, not its size (hidden=[100000,
+    # 100000] would allocate 80 GB); its tensors are those of the file, which is bounded
+    model = learner(header.config)
     model.load_tensors(tensors)
     model.header, model.meta = header, header.meta
     return model

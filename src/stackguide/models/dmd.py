@@ -48,7 +48,9 @@ class DMD(LiftedLinear):
     def tensors(self) -> dict[str, np.ndarray]:
         return {"theta": self.theta}
 
-    def expected_shapes(self) -> dict[str, tuple[int, ...]]:
+    @classmethod
+    def parameter_shapes(cls, config: dict[str, Any]) -> dict[str, tuple[int, ...]]:
+        from_dict(DMDConfig, config, cls.learner)
         return {"theta": (4, 10)}
 
     def load_tensors(self, tensors: dict[str, np.ndarray]) -> None:

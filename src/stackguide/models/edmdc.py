@@ -69,8 +69,9 @@ class EDMDc(LiftedLinear):
         return {"theta": self.theta, "mean": self.mean, "scale": self.scale,
                 "centres": self.centres, "phase": self.phase}
 
-    def expected_shapes(self) -> dict[str, tuple[int, ...]]:
-        d = self.n_features
+    @classmethod
+    def parameter_shapes(cls, config: dict[str, Any]) -> dict[str, tuple[int, ...]]:
+        d = from_dict(EDMDcConfig, config, cls.learner).n_features
         return {"theta": (4 + d, 4 + d + N_INPUTS), "mean": (4,), "scale": (4,),
                 "centres": (d, 4), "phase": (d,)}
 

@@ -169,9 +169,11 @@ class Koopman(LiftedLinear):
     def tensors(self) -> dict[str, np.ndarray]:
         return {"theta": self.theta, **self.h.tensors("h")}
 
-    def expected_shapes(self) -> dict[str, tuple[int, ...]]:
-        nz = self.state_dim
-        return {"theta": (nz, nz + N_INPUTS), **MLP.shapes(self.sizes, "h")}
+    @classmethod
+    def parameter_shapes(cls, config: dict[str, Any]) -> dict[str, tuple[int, ...]]:
+        cfg = from_dict(KoopmanConfig, config, cls.learner)
+        nz = 4 + cfg.lift_dim  # the state dimension: x^F and its lift
+        return {"theta": (nz, nz + N_INPUTS), **MLP.shapes([4, *cfg.hidden, cfg.lift_dim], "h")}
 
     def load_tensors(self, tensors: dict[str, np.ndarray]) -> None:
         self.theta = tensors["theta"]

@@ -110,8 +110,10 @@ class NN(FollowerModel):
         return {"out_mean": self.out_mean, "out_scale": self.out_scale,
                 **self.net.tensors("net")}
 
-    def expected_shapes(self) -> dict[str, tuple[int, ...]]:
-        return {"out_mean": (4,), "out_scale": (4,), **MLP.shapes(self.sizes, "net")}
+    @classmethod
+    def parameter_shapes(cls, config: dict[str, Any]) -> dict[str, tuple[int, ...]]:
+        sizes = [10, *from_dict(NNConfig, config, cls.learner).hidden, 4]
+        return {"out_mean": (4,), "out_scale": (4,), **MLP.shapes(sizes, "net")}
 
     def load_tensors(self, tensors: dict[str, np.ndarray]) -> None:
         self.out_mean, self.out_scale = tensors["out_mean"], tensors["out_scale"]

@@ -132,7 +132,7 @@ class PartialStudy:
 def _read_json(path: Path) -> dict:
     try:
         found = json.loads(path.read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return {}
     return found if isinstance(found, dict) else {}
 
