@@ -190,3 +190,36 @@ def test_a_folder_not_ours_where_the_study_keeps_its_runs_stops_it(models_dir, t
     assert len(lines) == 1 and f"{partial}: a folder this study did not write" in lines[0], \
         res.stderr
     assert (partial / "notes.txt").read_text() == "mine" and not out.exists()
+
+
+@pytest.mark.slow
+def test_a_worker_that_dies_ends_the_study_on_one_line_and_a_rerun_resumes(reference,
+                                                                           models_dir, tmp_path):
+    """A worker killed mid-study (as the kernel's OOM killer or a crash in C code would end
+    it): joblib raised TerminatedWorkerError with a traceback; now one line naming the key,
+    exit 2, no study written, the finished chunks kept, and a rerun gives the uninterrupted
+    rows."""
+    out = tmp_path / "died"
+    proc = start_study(models_dir, out, 2)
+    main = psutil.Process(proc.pid)
+
+    def workers() -> list[psutil.Process]:
+        found = []
+        for p in main.children(recursive=True):
+            with contextlib.suppress(psutil.NoSuchProcess):
+                if "LokyProcess" in " ".join(p.cmdline()):
+                    found.append(p)
+        return found
+
+    wait_for(lambda: len(workers()) >= 2, 120, "two worker processes")
+    workers()[0].send_signal(signal.SIGKILL)
+    _, stderr = proc.communicate(timeout=120)
+    lines = stderr.strip().splitlines()
+    assert proc.returncode == 2 and "Traceback" not in stderr, stderr
+    assert lines[-1].startswith("error: random_starts: workers=2: a worker process died "
+                                "(exit codes {SIGKILL(-9)}); the chunks that finished are "
+                                "kept, a rerun runs the others"), stderr
+    assert not out.exists()
+    res = run_stage("random_starts", *overrides(models_dir, out), "workers=2", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert_same_study(out, reference)

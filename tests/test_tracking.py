@@ -6,6 +6,7 @@ stage, the data as the train runs' dataset input) are checked on the e2e test's 
 import contextlib
 import http.server
 import os
+import resource
 import shutil
 import signal
 import socket
@@ -26,12 +27,13 @@ from stackguide.pipeline import tracking
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def stage(name, cwd, *args, env=None, timeout=600):
+def stage(name, cwd, *args, env=None, timeout=600, preexec_fn=None):
     """Run stages/<name>.py in cwd; returns (completed process, wall seconds)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), **(env or {})}
     start = time.monotonic()
     res = subprocess.run([sys.executable, str(ROOT / "stages" / f"{name}.py"), *args], cwd=cwd,
-                         capture_output=True, text=True, env=env, timeout=timeout)
+                         capture_output=True, text=True, env=env, timeout=timeout,
+                         preexec_fn=preexec_fn)
     return res, time.monotonic() - start
 
 
@@ -343,3 +345,22 @@ def test_the_ui_opens_on_the_runs_table_by_the_readmes_url():
     assert '.get("workflowType")' in bundle  # ... read from the URL's search parameters
     assert '"mlflow.workflowType"' in bundle  # (the stored choice it is preferred to)
     assert "?workflowType=machine_learning" in (ROOT / "README.md").read_text()
+
+
+def test_a_store_that_cannot_grow_stops_the_stage_on_one_line(tmp_path, mlflow_db):
+    """A real write failure of the SQLite store (the kernel refuses every write past a file's
+    first 4 kB, as a full disk refuses them all): MLflow wraps SQLite's 'disk I/O error' twice
+    and logs it with a traceback; the stage ends with one line naming the store, exit 2, and
+    no data written."""
+    limit = 4096  # bytes: SQLite writes whole pages, every one of the store's past the first
+    res, _ = stage("generate", tmp_path, "data.n=5", "data.out=d.npz", timeout=300,
+                   preexec_fn=lambda: resource.setrlimit(
+                       resource.RLIMIT_FSIZE,
+                       (limit, resource.getrlimit(resource.RLIMIT_FSIZE)[1])))
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    assert len(lines) == 1 and lines[0].startswith(
+        f"error: generate: MLFLOW_TRACKING_URI='sqlite:///{mlflow_db}': the tracking store "
+        "refused a write "), res.stderr
+    assert "(disk I/O error)" in lines[0]
+    assert not (tmp_path / "d.npz").exists()

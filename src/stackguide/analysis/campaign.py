@@ -35,7 +35,7 @@ from stackguide.analysis.jobs import Job
 from stackguide.analysis.observation import noisy_observation
 from stackguide.analysis.study_config import NO_LEADER, StudyConfig, model_path
 from stackguide.analysis.study_rows import ERROR, error_row, one_line, result_row
-from stackguide.base.errors import StageError
+from stackguide.base.errors import StageError, worker_deaths
 from stackguide.control.config import GuidanceConfig
 from stackguide.control.guidance import TrueFollower, guide
 from stackguide.control.planners import Planner
@@ -82,18 +82,20 @@ def run_jobs(cfg: StudyConfig, jobs: list[Job], progress: bool = True,
                    desc=cfg.name, disable=not progress)
         parallel = Parallel(n_jobs=cfg.workers if cfg.backend == "local" else -1,
                             return_as="generator_unordered")
-        for i, rows in parallel(delayed(_run_chunk)(cfg, chunks[i][0], chunks[i][1], i, parent)
-                                for i in todo):
-            for k, row in zip(chunks[i][2], rows, strict=True):
-                results[k] = row
-                if row["failure"] == ERROR:
-                    log.warning("%s: run %s, model seed %s, start %d, condition %s failed: %s",
-                                cfg.name, row["planner"], row["model_seed"], row["start"],
-                                row["condition"], row["error_message"])
-            if finished is not None:
-                finished(i, rows)
-            bar.update(len(rows))
-        bar.close()
+        kept = ("the chunks that finished are kept, a rerun runs the others"
+                if finished is not None else "no study was written")
+        with contextlib.closing(bar), worker_deaths("workers", cfg.workers, kept):
+            for i, rows in parallel(delayed(_run_chunk)(cfg, chunks[i][0], chunks[i][1], i,
+                                                        parent) for i in todo):
+                for k, row in zip(chunks[i][2], rows, strict=True):
+                    results[k] = row
+                    if row["failure"] == ERROR:
+                        log.warning("%s: run %s, model seed %s, start %d, condition %s "
+                                    "failed: %s", cfg.name, row["planner"], row["model_seed"],
+                                    row["start"], row["condition"], row["error_message"])
+                if finished is not None:
+                    finished(i, rows)
+                bar.update(len(rows))
     return results
 
 

@@ -51,6 +51,7 @@ own closed loops run the lead planner without margins (no bounds exist yet: no c
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import time
@@ -63,7 +64,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from stackguide.analysis.study_config import MAX_STARTS, MAX_WORKERS, StartsConfig
-from stackguide.base.errors import ConfigError, StageError, require
+from stackguide.base.errors import ConfigError, StageError, require, worker_deaths
 from stackguide.base.io import check_output_dir
 from stackguide.control.config import GuidanceConfig, ModelConfig, PlannerConfig, check_model
 from stackguide.control.guidance import TrueFollower, guide
@@ -310,10 +311,11 @@ def run_sets(cfg: CalibrateConfig, progress: bool = True) -> dict[str, list[RunE
     parallel = Parallel(n_jobs=workers, return_as="generator_unordered")
     done: dict[tuple[str, int], RunErrors] = {}
     bar = tqdm(total=len(jobs), desc=STAGE, disable=not progress)
-    for rows in parallel(delayed(_run_chunk)(cfg, chunk) for chunk in chunks):
-        done |= {(r.set, r.index): r for r in rows}
-        bar.update(len(rows))
-    bar.close()
+    with contextlib.closing(bar), worker_deaths("workers", cfg.workers,
+                                                 "no bounds were written"):
+        for rows in parallel(delayed(_run_chunk)(cfg, chunk) for chunk in chunks):
+            done |= {(r.set, r.index): r for r in rows}
+            bar.update(len(rows))
     return {name: [done[(name, i)] for i in range(getattr(cfg, name).runs)]
             for name in ("calibration", "coverage")}
 

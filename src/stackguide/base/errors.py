@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
+import re
 from collections.abc import Iterator
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 
@@ -73,6 +76,21 @@ def first_line(err: BaseException) -> str:
 
 class StageError(RuntimeError):
     """A stage cannot run on its inputs (missing or bad file, impossible request)."""
+
+
+@contextlib.contextmanager
+def worker_deaths(key: str, value: Any, consequence: str) -> Iterator[None]:
+    """A worker process that died in the block (killed, out of memory, a crash in C code)
+    makes joblib raise TerminatedWorkerError, a BrokenProcessPool with a paragraph and a
+    traceback: StageError on one line naming the key that set the workers, the workers' exit
+    codes when given, and what stays (``consequence``)."""
+    try:
+        yield
+    except BrokenProcessPool as err:
+        codes = re.search(r"exit codes of the workers are (\{[^}]*\})", str(err))
+        how = f"exit codes {codes.group(1)}" if codes else first_line(err)
+        raise StageError(f"{key}={value!r}: a worker process died ({how}); "
+                         f"{consequence}") from None
 
 
 class DataFileError(ValueError):

@@ -44,6 +44,18 @@ log = logging.getLogger(__name__)
 # urllib3 logs each HTTP retry as a warning; a server that stops answering ends in one line
 logging.getLogger("urllib3.connectionpool").setLevel(logging.ERROR)
 
+
+class _CaughtStoreErrors(logging.Filter):
+    """MLflow's SQL store logs an OperationalError with its traceback, then raises it again as
+    an MlflowException, which the stage reports on one line (``store_refused``): the log
+    record only repeats it, as a traceback."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("SQLAlchemy database error")
+
+
+logging.getLogger("mlflow.store.db.utils").addFilter(_CaughtStoreErrors())
+
 CELL_TAG = "stackguide.cell"
 GIT_COMMIT_TAG = "mlflow.source.git.commit"  # MLflow's own: the UI links the run to it
 EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
@@ -321,11 +333,18 @@ def tracked_run(experiment: str, cell: str, run_name: str | None = None,
     """Start an MLflow run that ends FINISHED, FAILED (exception) or KILLED (signal, Ctrl-C)."""
     import mlflow
 
-    exp_id = experiment_id(experiment)
-    kill_stale_runs(exp_id, cell)
-    all_tags = {CELL_TAG: cell, **run_tags(), **{k: str(v) for k, v in (tags or {}).items()}}
-    run = mlflow.start_run(experiment_id=exp_id, run_name=run_name, tags=all_tags,
-                           parent_run_id=parent_run_id)
+    try:
+        exp_id = experiment_id(experiment)
+        kill_stale_runs(exp_id, cell)
+        all_tags = {CELL_TAG: cell, **run_tags(),
+                    **{k: str(v) for k, v in (tags or {}).items()}}
+        run = mlflow.start_run(experiment_id=exp_id, run_name=run_name, tags=all_tags,
+                               parent_run_id=parent_run_id)
+    except Exception as err:
+        if store_refused(err) is None:
+            raise
+        raise _store_refused_error(err, "before the run started", "nothing was written") \
+            from None
     try:
         if params:
             mlflow.log_params({k: _param(v) for k, v in params.items()})
@@ -338,16 +357,21 @@ def tracked_run(experiment: str, cell: str, run_name: str | None = None,
         if server_lost(err):
             raise _server_lost_error(err, "during the run", "outputs already written stay, "
                                      "the run is not complete in MLflow") from None
+        if store_refused(err) is not None:
+            raise _store_refused_error(err, "during the run", "outputs already written stay, "
+                                       "the run is not complete in MLflow") from None
         raise
     else:
         try:
             mlflow.end_run(status="FINISHED")
         except Exception as err:
-            if not server_lost(err):
-                raise
-            raise _server_lost_error(err, "as the run ended", "the outputs are written, the "
-                                     "run stays RUNNING in MLflow until the next run of this "
-                                     "cell marks it KILLED") from None
+            consequence = ("the outputs are written, the run stays RUNNING in MLflow until the "
+                           "next run of this cell marks it KILLED")
+            if server_lost(err):
+                raise _server_lost_error(err, "as the run ended", consequence) from None
+            if store_refused(err) is not None:
+                raise _store_refused_error(err, "as the run ended", consequence) from None
+            raise
 
 
 class MetricBatch:
@@ -383,6 +407,27 @@ def _server_lost_error(err: BaseException, when: str, consequence: str) -> Stage
                       f"answering {when} ({first_line(err)}); {consequence}")
 
 
+def store_refused(err: BaseException) -> sqlite3.Error | None:
+    """The SQLite error behind ``err`` when it is the local store refusing a write or a read (a
+    full disk, a file size limit, a read-only file or folder, a lock held too long): a
+    ``sqlite3.Error`` anywhere in its chain of causes, which MLflow and SQLAlchemy wrap in
+    their own exceptions. None otherwise."""
+    seen: set[int] = set()
+    node: BaseException | None = err
+    while node is not None and id(node) not in seen:
+        if isinstance(node, sqlite3.Error):
+            return node
+        seen.add(id(node))
+        node = node.__cause__ or node.__context__
+    return None
+
+
+def _store_refused_error(err: BaseException, when: str, consequence: str) -> StageError:
+    """The one line of a stage whose SQLite tracking store refused it ``when``."""
+    return StageError(f"MLFLOW_TRACKING_URI={tracking_uri()!r}: the tracking store refused a "
+                      f"write {when} ({first_line(store_refused(err))}); {consequence}")
+
+
 def server_lost(err: BaseException) -> bool:
     """Whether ``err`` is MLflow failing to reach its tracking server (connection refused or
     reset, timeouts after the retries of HTTP_BOUNDS), not a misuse of its API."""
@@ -402,7 +447,7 @@ def _end_run(status: str) -> None:
     try:
         mlflow.end_run(status=status)
     except Exception as err:
-        if not server_lost(err):
+        if not server_lost(err) and store_refused(err) is None:
             raise
         log.warning("could not mark the run %s: %s", status, first_line(err))
 
