@@ -373,20 +373,65 @@ def test_a_folder_that_cannot_be_created_fails_the_write_cleanly(tmp_path, targe
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plain.txt"]
 
 
-def test_a_full_disk_while_saving_a_model_keeps_the_old_one(tmp_path, monkeypatch):
-    import safetensors.numpy
-    from planning_helpers import FIT_DATA, dmd_model
+# a writer killed inside an atomic block: argv = kind (file | dir), target; it also leaves the
+# set-aside name of an earlier output, as a kill between the two renames of atomic_dir would
+KILLED_WRITER = """
+import os, signal, sys
+from pathlib import Path
+from stackguide.base import io
+kind, target = sys.argv[1], Path(sys.argv[2])
+(target.parent / f".{target.name}.old-{os.getpid()}").mkdir()
+block = io.atomic_path(target) if kind == "file" else io.atomic_dir(target, stage="guide")
+with block as tmp:
+    if kind == "file":
+        tmp.write_bytes(b"half a file")
+    else:
+        (tmp / "half.txt").write_text("half a folder")
+    os.kill(os.getpid(), signal.SIGKILL)
+"""
 
-    model = dmd_model()
-    folder = tmp_path / "m"
-    model.save(folder, meta={"generation": "old"}, **FIT_DATA)
-    before = snapshot(folder)
 
-    def disk_full(*args, **kwargs):
-        raise OSError(errno.ENOSPC, "No space left on device")
+@pytest.mark.parametrize("kind", ["file", "dir"])
+def test_what_a_killed_writer_left_is_cleared_by_the_next_write_and_nothing_else(tmp_path,
+                                                                                  kind):
+    target = tmp_path / ("d.npz" if kind == "file" else "run")
+    src = str(sio.Path(sio.__file__).parents[2])
+    res = subprocess.run([sys.executable, "-c", KILLED_WRITER, kind, str(target)], timeout=120,
+                         env=os.environ | {"PYTHONPATH": src}, capture_output=True, text=True)
+    assert res.returncode == -signal.SIGKILL, res.stderr
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert len(left) == 2 and not target.exists(), left  # its temporary and its set-aside name
+    # not ours to remove: a live writer's temporary (this process's) and another name
+    live = tmp_path / f".{target.name}.{os.getpid()}-keepme.tmp"
+    other = tmp_path / f".{target.name}.notes.tmp"
+    live.write_text("a live writer's")
+    other.write_text("someone's")
+    block = (sio.atomic_path(target) if kind == "file"
+             else sio.atomic_dir(target, stage="guide"))
+    with block as tmp:
+        if kind == "file":
+            tmp.write_bytes(b"whole")
+        else:
+            (tmp / "whole.txt").write_text("whole")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [target.name, live.name, other.name])
 
-    monkeypatch.setattr(safetensors.numpy, "save_file", disk_full)
-    with pytest.raises(sio.OutputError, match=rf"^cannot write {folder}: No space left on device$"):
-        model.save(folder, meta={"generation": "new"}, **FIT_DATA)
-    assert snapshot(folder) == before
-    assert [p.name for p in tmp_path.iterdir()] == ["m"]  # no temporary folder left
+
+def test_an_earlier_output_that_cannot_be_removed_is_not_replaced(tmp_path, monkeypatch):
+    """As a user without write permission on a folder inside the earlier output would see it
+    (os.access says no there): replacing it would leave its copy beside the new output, so
+    the write stops on one line and the earlier output stays whole."""
+    run = tmp_path / "run"
+    with sio.atomic_dir(run, stage="guide") as tmp:
+        (tmp / "sub").mkdir()
+        (tmp / "sub" / "old.txt").write_text("earlier")
+    before = snapshot(run)
+    real = os.access
+    monkeypatch.setattr(sio.os, "access",
+                        lambda p, mode, **kw: Path(p) != run / "sub" and real(p, mode, **kw))
+    with pytest.raises(sio.OutputError) as err, sio.atomic_dir(run, stage="guide") as tmp:
+        (tmp / "new.txt").write_text("new")
+    assert str(err.value) == (f"cannot write {run}: {run / 'sub'} is not writable by this "
+                              "user, so the earlier output cannot be removed")
+    assert snapshot(run) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]

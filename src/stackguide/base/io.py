@@ -16,12 +16,15 @@ is written inside a folder output (``inside_output``): a stage never writes into
 from __future__ import annotations
 
 import contextlib
+import errno
 import functools
 import hashlib
 import io
 import json
+import logging
 import math
 import os
+import re
 import shutil
 import stat
 import tempfile
@@ -34,12 +37,72 @@ import numpy as np
 
 from stackguide.base.errors import require
 
+log = logging.getLogger(__name__)
+
 # zip entries carry a timestamp; a fixed one makes identical arrays give identical bytes
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
 class OutputError(RuntimeError):
     """An output could not be written (bad path, full disk, ...); nothing was left behind."""
+
+
+def _temporary_prefix(path: Path) -> str:
+    """The name start of this process's temporaries for ``path``: ``.<name>.<pid>-``."""
+    return f".{path.name}.{os.getpid()}-"
+
+
+_STALE = re.compile(r"\.(?P<name>.+)\.(?:(?P<pid>\d+)-[A-Za-z0-9_]+\.tmp|old-(?P<old>\d+))")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
+
+
+def _check_removable(folder: Path) -> None:
+    """OSError unless every folder in ``folder`` lets this user remove what it holds (an
+    earlier output replaced must be removed whole, or its copy would stay beside the new)."""
+    for top, dirs, _ in os.walk(folder):
+        if not os.access(top, os.W_OK | os.X_OK):
+            raise OSError(errno.EACCES, f"{top} is not writable by this user, so the earlier "
+                          "output cannot be removed")
+        dirs[:] = [d for d in dirs if not os.path.islink(os.path.join(top, d))]
+
+
+def clear_stale_temporaries(path: Path) -> list[Path]:
+    """Remove what killed writers of ``path`` left beside it: our temporaries
+    ``.<name>.<pid>-<random>.tmp`` and set-aside old outputs ``.<name>.old-<pid>`` whose
+    process is gone (a live pid, or a name of any other form, is left alone). Returns what
+    was removed; one that cannot be removed raises OutputError naming it."""
+    removed = []
+    try:
+        entries = list(path.parent.iterdir()) if path.parent.is_dir() else []
+    except OSError:
+        return removed
+    for entry in entries:
+        m = _STALE.fullmatch(entry.name)
+        if m is None or m["name"] != path.name or _alive(int(m["pid"] or m["old"])):
+            continue
+        try:
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry)
+            else:
+                entry.unlink()
+        except FileNotFoundError:  # another run cleared it first
+            continue
+        except OSError as err:
+            raise OutputError(f"cannot remove {entry}, left by a killed run of this stage: "
+                              f"{err.strerror or err}") from err
+        removed.append(entry)
+    if removed:
+        log.warning("removed %s, left by a killed run", ", ".join(p.name for p in removed))
+    return removed
 
 
 @contextlib.contextmanager
@@ -51,9 +114,11 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     path = Path(path)
     _refuse_special(path)
     _refuse_writes_in(path.parent, path)
+    clear_stale_temporaries(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(path), suffix=".tmp",
+                                   dir=path.parent)
         os.close(fd)
     except OSError as err:
         raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
@@ -85,9 +150,11 @@ def atomic_dir(path: str | os.PathLike, *, stage: str) -> Iterator[Path]:
     """
     path = Path(path)
     _refuse_dir(path, stage)
+    clear_stale_temporaries(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        tmp = Path(tempfile.mkdtemp(prefix=_temporary_prefix(path), suffix=".tmp",
+                                    dir=path.parent))
     except OSError as err:
         raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
     try:
@@ -99,11 +166,16 @@ def atomic_dir(path: str | os.PathLike, *, stage: str) -> Iterator[Path]:
             shutil.copy2(path / DVC_GITIGNORE, tmp / DVC_GITIGNORE)  # DVC's file: kept
         old = None
         if path.exists():
+            _check_removable(path)
             old = path.with_name(f".{path.name}.old-{os.getpid()}")
             os.replace(path, old)
         os.replace(tmp, path)
         if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+            try:
+                shutil.rmtree(old)
+            except OSError as err:  # changed while we ran: the new output stands
+                raise OutputError(f"wrote {path}, but cannot remove the earlier output, set "
+                                  f"aside as {old}: {err.strerror or err}") from err
     except OSError as err:
         shutil.rmtree(tmp, ignore_errors=True)
         raise OutputError(f"cannot write {path}: {err.strerror or err}") from err
