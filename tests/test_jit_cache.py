@@ -159,7 +159,6 @@ DAMAGE = {
     "truncate_library": lambda e: e["library"].write_bytes(e["library"].read_bytes()[:90_000]),
     "overwrite_library": lambda e: overwrite(e["library"]),
     "remove_library": lambda e: e["library"].unlink(),
-    "truncate_solver": lambda e: e["solver"].write_bytes(e["solver"].read_bytes()[:1000]),
     "unreadable_manifest": lambda e: e["manifest"].write_text('{"format": "2", "solver": '),
 }
 

@@ -193,12 +193,11 @@ def test_a_folder_not_ours_where_the_study_keeps_its_runs_stops_it(models_dir, t
 
 
 @pytest.mark.slow
-def test_a_worker_that_dies_ends_the_study_on_one_line_and_a_rerun_resumes(reference,
-                                                                           models_dir, tmp_path):
+def test_a_worker_that_dies_ends_the_study_on_one_line(models_dir, tmp_path):
     """A worker killed mid-study (as the kernel's OOM killer or a crash in C code would end
     it): joblib raised TerminatedWorkerError with a traceback; now one line naming the key,
-    exit 2, no study written, the finished chunks kept, and a rerun gives the uninterrupted
-    rows."""
+    exit 2, no study written (a rerun resumes from the chunks that finished, as
+    test_a_killed_study_resumes_where_it_stopped_on_two_workers checks)."""
     out = tmp_path / "died"
     proc = start_study(models_dir, out, 2)
     main = psutil.Process(proc.pid)
@@ -220,6 +219,3 @@ def test_a_worker_that_dies_ends_the_study_on_one_line_and_a_rerun_resumes(refer
                                 "(exit codes {SIGKILL(-9)}); the chunks that finished are "
                                 "kept, a rerun runs the others"), stderr
     assert not out.exists()
-    res = run_stage("random_starts", *overrides(models_dir, out), "workers=2", cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
-    assert_same_study(out, reference)
