@@ -56,6 +56,7 @@ _STALE = re.compile(r"\.(?P<name>.+)\.(?:(?P<pid>\d+)-[A-Za-z0-9_]+\.tmp|old-(?P
 
 
 def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this machine (any user's)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
