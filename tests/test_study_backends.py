@@ -122,6 +122,16 @@ def start_study(models_dir, out, workers) -> subprocess.Popen:
                             stderr=subprocess.PIPE, text=True)
 
 
+def loky_workers(proc: subprocess.Popen) -> list[psutil.Process]:
+    """The joblib (loky) worker processes under the study process ``proc``."""
+    found = []
+    for p in psutil.Process(proc.pid).children(recursive=True):
+        with contextlib.suppress(psutil.NoSuchProcess):  # one may end while listed
+            if "LokyProcess" in " ".join(p.cmdline()):
+                found.append(p)
+    return found
+
+
 def wait_for(condition, seconds: float, what: str) -> None:
     end = time.monotonic() + seconds
     while not condition():
@@ -153,18 +163,8 @@ def test_a_killed_study_resumes_where_it_stopped_on_two_workers(reference, model
 def test_local_workers_die_with_the_study(models_dir, tmp_path):
     out = tmp_path / "orphans"
     proc = start_study(models_dir, out, 2)
-    main = psutil.Process(proc.pid)
-
-    def workers() -> list[psutil.Process]:
-        found = []
-        for p in main.children(recursive=True):
-            with contextlib.suppress(psutil.NoSuchProcess):  # one may end while listed
-                if "LokyProcess" in " ".join(p.cmdline()):
-                    found.append(p)
-        return found
-
-    wait_for(lambda: len(workers()) >= 2, 120, "two worker processes")
-    pids = [p.pid for p in workers()]
+    wait_for(lambda: len(loky_workers(proc)) >= 2, 120, "two worker processes")
+    pids = [p.pid for p in loky_workers(proc)]
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(30)
 
@@ -200,18 +200,8 @@ def test_a_worker_that_dies_ends_the_study_on_one_line(models_dir, tmp_path):
     test_a_killed_study_resumes_where_it_stopped_on_two_workers checks)."""
     out = tmp_path / "died"
     proc = start_study(models_dir, out, 2)
-    main = psutil.Process(proc.pid)
-
-    def workers() -> list[psutil.Process]:
-        found = []
-        for p in main.children(recursive=True):
-            with contextlib.suppress(psutil.NoSuchProcess):
-                if "LokyProcess" in " ".join(p.cmdline()):
-                    found.append(p)
-        return found
-
-    wait_for(lambda: len(workers()) >= 2, 120, "two worker processes")
-    workers()[0].send_signal(signal.SIGKILL)
+    wait_for(lambda: len(loky_workers(proc)) >= 2, 120, "two worker processes")
+    loky_workers(proc)[0].send_signal(signal.SIGKILL)
     _, stderr = proc.communicate(timeout=120)
     lines = stderr.strip().splitlines()
     assert proc.returncode == 2 and "Traceback" not in stderr, stderr

@@ -126,21 +126,19 @@ def _load(cache: Path, manifest: Path) -> Path:
         files = {role: record[role] for role in ("solver", "library") if role in record}
         if record.get("format") != FORMAT or "solver" not in files:
             raise ValueError("not an entry of this format")
-        for role, item in files.items():
-            path = cache / Path(item["file"]).name  # never outside the cache folder
-            if _sha256(path) != item["sha256"]:
+        paths = {role: cache / Path(item["file"]).name  # never outside the cache folder
+                 for role, item in files.items()}
+        for role, path in paths.items():
+            if _sha256(path) != files[role]["sha256"]:
                 raise ValueError(f"its {role} {path.name} differs from the one it compiled")
     except (KeyError, TypeError, json.JSONDecodeError) as err:
         raise ValueError(f"an unreadable manifest ({type(err).__name__})") from None
-    return cache / Path(files["solver"]["file"]).name
+    return paths["solver"]
 
 
 def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
     with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+        return hashlib.file_digest(f, "sha256").hexdigest()
 
 
 def _compile(name: str, plugin: str, problem: dict, opts: dict) -> ca.Function:

@@ -341,10 +341,10 @@ def tracked_run(experiment: str, cell: str, run_name: str | None = None,
         run = mlflow.start_run(experiment_id=exp_id, run_name=run_name, tags=all_tags,
                                parent_run_id=parent_run_id)
     except Exception as err:
-        if store_refused(err) is None:
+        failure = _tracking_failure(err, "before the run started", "nothing was written")
+        if failure is None:
             raise
-        raise _store_refused_error(err, "before the run started", "nothing was written") \
-            from None
+        raise failure from None
     try:
         if params:
             mlflow.log_params({k: _param(v) for k, v in params.items()})
@@ -354,24 +354,21 @@ def tracked_run(experiment: str, cell: str, run_name: str | None = None,
         raise
     except BaseException as err:
         _end_run("FAILED")
-        if server_lost(err):
-            raise _server_lost_error(err, "during the run", "outputs already written stay, "
-                                     "the run is not complete in MLflow") from None
-        if store_refused(err) is not None:
-            raise _store_refused_error(err, "during the run", "outputs already written stay, "
-                                       "the run is not complete in MLflow") from None
-        raise
+        failure = _tracking_failure(err, "during the run", "outputs already written stay, the "
+                                    "run is not complete in MLflow")
+        if failure is None:
+            raise
+        raise failure from None
     else:
         try:
             mlflow.end_run(status="FINISHED")
         except Exception as err:
-            consequence = ("the outputs are written, the run stays RUNNING in MLflow until the "
-                           "next run of this cell marks it KILLED")
-            if server_lost(err):
-                raise _server_lost_error(err, "as the run ended", consequence) from None
-            if store_refused(err) is not None:
-                raise _store_refused_error(err, "as the run ended", consequence) from None
-            raise
+            failure = _tracking_failure(err, "as the run ended", "the outputs are written, the "
+                                        "run stays RUNNING in MLflow until the next run of "
+                                        "this cell marks it KILLED")
+            if failure is None:
+                raise
+            raise failure from None
 
 
 class MetricBatch:
@@ -401,10 +398,19 @@ class MetricBatch:
         self.buffer = []
 
 
-def _server_lost_error(err: BaseException, when: str, consequence: str) -> StageError:
-    """The one line of a stage whose tracking server stopped answering ``when``."""
-    return StageError(f"MLFLOW_TRACKING_URI={tracking_uri()!r}: the tracking server stopped "
-                      f"answering {when} ({first_line(err)}); {consequence}")
+def _tracking_failure(err: BaseException, when: str, consequence: str) -> StageError | None:
+    """The one line of a stage whose tracking server stopped answering, or whose SQLite store
+    refused it, ``when`` (``err`` is one of those), with what stays; None for any other
+    error."""
+    where = f"MLFLOW_TRACKING_URI={tracking_uri()!r}"
+    if server_lost(err):
+        return StageError(f"{where}: the tracking server stopped answering {when} "
+                          f"({first_line(err)}); {consequence}")
+    refused = store_refused(err)
+    if refused is not None:
+        return StageError(f"{where}: the tracking store refused a write {when} "
+                          f"({first_line(refused)}); {consequence}")
+    return None
 
 
 def store_refused(err: BaseException) -> sqlite3.Error | None:
@@ -420,12 +426,6 @@ def store_refused(err: BaseException) -> sqlite3.Error | None:
         seen.add(id(node))
         node = node.__cause__ or node.__context__
     return None
-
-
-def _store_refused_error(err: BaseException, when: str, consequence: str) -> StageError:
-    """The one line of a stage whose SQLite tracking store refused it ``when``."""
-    return StageError(f"MLFLOW_TRACKING_URI={tracking_uri()!r}: the tracking store refused a "
-                      f"write {when} ({first_line(store_refused(err))}); {consequence}")
 
 
 def server_lost(err: BaseException) -> bool:
