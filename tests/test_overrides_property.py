@@ -190,6 +190,25 @@ def test_the_command_exits_2_with_one_line(tmp_path, stage, args, message):
     assert list(tmp_path.iterdir()) == []  # no output, no tracking store, no Hydra folder
 
 
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("stage, args, key", [
+    ("generate", ["data.n=5", "data.out=d.npz"], "data.leader.field_clearance"),
+    ("guide", ["planner=model_based", "start=C", "out=run"], "follower.q_align"),
+])
+def test_omegaconfs_full_backtrace_still_ends_on_one_line(tmp_path, monkeypatch, stage, args,
+                                                          key):
+    """OC_CAUSE=1 (OmegaConf's switch for full backtraces, also on under a debugger) makes a
+    nested key's error its own cause: the chain of causes loops. Walking it looped forever,
+    the stage's memory growing."""
+    monkeypatch.setenv("OC_CAUSE", "1")
+    res = bad.stage(stage, *args, f"{key}=${{oc.env:HOME}}", cwd=tmp_path)
+    assert res.returncode == 2, res.stderr
+    assert res.stderr.strip() == (
+        f"error: {stage}: {key}: While dereferencing interpolation '${{oc.env:HOME}}': Value "
+        f"'{os.environ['HOME']}' of type 'str' could not be converted to Float")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_valid_glob_sweep_is_checked_for_every_option(interactions_file):
     """``learner=glob(*)`` sweeps every learner: each is composed and validated (before, the
     pre-flight check raised Hydra's 'ConfigLoader is not set')."""

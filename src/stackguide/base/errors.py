@@ -74,6 +74,19 @@ def first_line(err: BaseException) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
+def causes(err: BaseException) -> list[BaseException]:
+    """``err``, then what it was raised from or while handling (``__cause__``, else
+    ``__context__``), and so on, each exception once. A chain can loop back on itself:
+    OmegaConf makes a nested key's error its own cause when OC_CAUSE=1 or a tracer (such as a
+    debugger) is on."""
+    chain: list[BaseException] = []
+    node: BaseException | None = err
+    while node is not None and all(node is not seen for seen in chain):
+        chain.append(node)
+        node = node.__cause__ or node.__context__
+    return chain
+
+
 class StageError(RuntimeError):
     """A stage cannot run on its inputs (missing or bad file, impossible request)."""
 

@@ -32,6 +32,7 @@ from stackguide.base.errors import (
     ModelFileError,
     SplitError,
     StageError,
+    causes,
     first_line,
     require_finite,
 )
@@ -333,11 +334,7 @@ def describe_composition_error(err: BaseException,
         OmegaConfBaseException,
         )
 
-    chain = []
-    e: BaseException | None = err
-    while e is not None:
-        chain.append(e)
-        e = e.__cause__ or e.__context__
+    chain = causes(err)
     if any(isinstance(e, yaml.YAMLError) for e in chain):
         return broken_conf_file(search.folders()) or first_line(err)
     for e in chain:

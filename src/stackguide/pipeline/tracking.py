@@ -35,7 +35,7 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from stackguide.base.errors import ConfigError, StageError, first_line
+from stackguide.base.errors import ConfigError, StageError, causes, first_line
 from stackguide.base.interrupts import Terminated
 from stackguide.base.io import name_few
 from stackguide.base.paths import CONF_DIR
@@ -418,14 +418,7 @@ def store_refused(err: BaseException) -> sqlite3.Error | None:
     full disk, a file size limit, a read-only file or folder, a lock held too long): a
     ``sqlite3.Error`` anywhere in its chain of causes, which MLflow and SQLAlchemy wrap in
     their own exceptions. None otherwise."""
-    seen: set[int] = set()
-    node: BaseException | None = err
-    while node is not None and id(node) not in seen:
-        if isinstance(node, sqlite3.Error):
-            return node
-        seen.add(id(node))
-        node = node.__cause__ or node.__context__
-    return None
+    return next((node for node in causes(err) if isinstance(node, sqlite3.Error)), None)
 
 
 def server_lost(err: BaseException) -> bool:
