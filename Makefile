@@ -31,8 +31,10 @@ quick: install  ## the same pipeline at toy scale, outputs under quick/ (the ful
 	dvc repro quick/dvc.yaml
 
 # Two workers (this machine's two cores), a module whole on one worker (its module fixtures
-# built once), the longest modules first (tests/conftest.py orders them).
-XDIST := -n 2 --dist loadfile --no-loadscope-reorder
+# built once), the longest modules first (tests/conftest.py orders them). A worker that dies is
+# not replaced: its test is named as the one it crashed on, the other worker finishes, and the
+# run fails, instead of rerunning the crashing test on each replacement.
+XDIST := -n 2 --dist loadfile --no-loadscope-reorder --max-worker-restart=0
 
 test: install  ## the test suite (slow end-to-end tests included)
 	$(PY) -m pytest $(XDIST)

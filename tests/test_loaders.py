@@ -10,7 +10,6 @@ import importlib.util
 import json
 import logging
 import os
-import signal
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +28,9 @@ from stackguide.pipeline import cli, training
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World
 
+# A loader that blocks (on a FIFO) fails its test after 20 s instead of hanging it
+pytestmark = pytest.mark.timeout(20)
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -42,19 +44,6 @@ def data_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("data") / "interactions.npz"
     datamod.save(path, d)
     return path
-
-
-@pytest.fixture(autouse=True)
-def no_hang():
-    """A loader that blocks (on a FIFO) fails the test after 20 s instead of hanging it."""
-    def stuck(*_):
-        raise TimeoutError("the loader blocked")
-
-    old = signal.signal(signal.SIGALRM, stuck)
-    signal.alarm(20)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, old)
 
 
 def arrays_of(path):
