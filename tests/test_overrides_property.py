@@ -209,6 +209,35 @@ def test_omegaconfs_full_backtrace_still_ends_on_one_line(tmp_path, monkeypatch,
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("stage, override, message", [
+    ("no_guidance", "conditions=${oc.env:HOME}",
+     "conditions: Invalid value assigned: str is not a ListConfig, list or tuple."),
+    ("no_guidance", "conditions=${oc.decode:'[1,2]'}",
+     "conditions[0]: Invalid type assigned: int is not a subclass of ConditionConfig. value: 1"),
+    ("no_guidance", "planners=${oc.env:HOME}",
+     "planners: Cannot assign str to Dict[str, PlannerConfig]"),
+    ("no_guidance", "spread.seeds=${oc.decode:'[1,x]'}",
+     "spread.seeds[1]: Value 'x' of type 'str' could not be converted to Integer"),
+    ("generate", "world.obstacles=${oc.env:HOME}",
+     "world.obstacles: Invalid value assigned: str is not a ListConfig, list or tuple."),
+    ("guide", "start.leader=${oc.env:HOME}",
+     "start.leader: Invalid value assigned: str is not a ListConfig, list or tuple."),
+])
+def test_an_interpolated_value_is_checked_against_its_fields_type(stage, override, message):
+    """OmegaConf.to_object let an interpolation stand in for a list or a mapping unchecked:
+    the study got a string for its conditions (AttributeError) or its seeds (TypeError)."""
+    with pytest.raises(ConfigError) as err:
+        cli.preflight(stage, SCHEMAS[stage], [*BASES[stage], override])
+    assert str(err.value) == message
+
+
+def test_an_interpolated_list_of_the_right_type_is_resolved():
+    [cfg] = cli.preflight("no_guidance", StudyConfig,
+                          [*BASES["no_guidance"], "spread.seeds=${oc.decode:'[1,2]'}",
+                           "spread.starts=1"])
+    assert cfg.spread.seeds == [1, 2]
+
+
 def test_a_valid_glob_sweep_is_checked_for_every_option(interactions_file):
     """``learner=glob(*)`` sweeps every learner: each is composed and validated (before, the
     pre-flight check raised Hydra's 'ConfigLoader is not set')."""

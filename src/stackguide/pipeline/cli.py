@@ -9,6 +9,7 @@ command with ``error: ...`` on one line, exit status 2, before any output is tou
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import logging
 import os
@@ -132,8 +133,9 @@ def fail(stage: str, err: BaseException) -> None:
 def to_validated(cfg: DictConfig, schema: type[_Schema]) -> _Schema:
     """DictConfig -> validated schema instance (raises ConfigError).
 
-    Interpolations are resolved here (``${oc.env:UNSET}`` or ``out=${out}`` fail with the key),
-    and a non-finite number in any field is refused before the schema's own checks run.
+    Interpolations are resolved here, on a copy, and each value is checked against its field's
+    type (:func:`resolve_checked`; ``${oc.env:UNSET}`` or ``out=${out}`` fail with the key).
+    A non-finite number in any field is refused before the schema's own checks run.
     """
     from omegaconf.errors import OmegaConfBaseException
 
@@ -141,7 +143,9 @@ def to_validated(cfg: DictConfig, schema: type[_Schema]) -> _Schema:
     if extra is not None:
         raise ConfigError(f"unknown config key '{extra}'")
     try:
-        obj = frozen.from_view(OmegaConf.to_object(cfg))
+        resolved = copy.deepcopy(cfg)
+        resolve_checked(resolved)
+        obj = frozen.from_view(OmegaConf.to_object(resolved))
     except OmegaConfBaseException as err:
         raise ConfigError(describe_composition_error(err)) from None
     if not isinstance(obj, schema):
@@ -149,6 +153,23 @@ def to_validated(cfg: DictConfig, schema: type[_Schema]) -> _Schema:
     require_finite(obj)
     obj.validate()
     return obj
+
+
+def resolve_checked(node: DictConfig | ListConfig) -> None:
+    """Resolve every interpolation under ``node`` in place, putting each value back through
+    OmegaConf's assignment, which checks it against the field's type and names the key.
+    ``OmegaConf.to_object`` alone lets an interpolated value stand in for a list or a mapping
+    unchecked (``conditions=${oc.env:HOME}`` gave the study a string for its conditions), and
+    ``OmegaConf.resolve``'s own error names no key."""
+    keys = list(node.keys()) if isinstance(node, DictConfig) else range(len(node))
+    for key in keys:
+        child = node._get_node(key)
+        if child._is_interpolation():
+            node[key] = node[key]
+            child = node._get_node(key)
+        if isinstance(child, DictConfig | ListConfig) and not (child._is_none()
+                                                                or child._is_missing()):
+            resolve_checked(child)
 
 
 def unknown_keys(node: Any, prefix: str = "") -> Iterator[str]:
