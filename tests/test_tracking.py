@@ -128,23 +128,26 @@ class _HealthOnly(http.server.BaseHTTPRequestHandler):
 
 @pytest.mark.slow
 def test_a_server_that_stalls_after_its_health_check_is_bounded_by_the_http_limits(tmp_path):
+    """MLflow's own limits (120 s x 8 tries) would hold the stage over 16 minutes; the stage
+    runs under the limits of its environment (ours by default, 10 s x 3 tries: checked by
+    test_http_limits_are_defaults_an_exported_value_wins), here exported smaller (3 s x 2)
+    to keep the wait short."""
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _HealthOnly)
     server.daemon_threads = True
     threading.Thread(target=server.serve_forever, daemon=True).start()
     uri = f"http://127.0.0.1:{server.server_port}"
+    limits = {"MLFLOW_HTTP_REQUEST_TIMEOUT": "3", "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "1"}
     try:
         res, seconds = stage("generate", tmp_path, "data.n=5", "data.out=d.npz",
-                             env={"MLFLOW_TRACKING_URI": uri}, timeout=300)
+                             env={"MLFLOW_TRACKING_URI": uri, **limits}, timeout=300)
     finally:
         _HealthOnly.stop.set()
         server.shutdown()
         server.server_close()
     one_line_error(res, f"MLFLOW_TRACKING_URI='{uri}'", "cannot open the tracking store")
-    # MLflow's own defaults (120 s x 8 tries) would take over 16 minutes; ours are
-    # 10 s x 3 tries plus a few seconds of backoff, and process start
-    timeout = float(tracking.HTTP_BOUNDS["MLFLOW_HTTP_REQUEST_TIMEOUT"])
-    tries = 1 + int(tracking.HTTP_BOUNDS["MLFLOW_HTTP_REQUEST_MAX_RETRIES"])
-    assert seconds < timeout * tries + 25, seconds
+    tries = 1 + int(limits["MLFLOW_HTTP_REQUEST_MAX_RETRIES"])
+    # the waits, a second of backoff, and the process's start
+    assert 3 * tries <= seconds < 3 * tries + 20, seconds
     assert not (tmp_path / "d.npz").exists()
 
 
@@ -157,7 +160,8 @@ def test_a_server_that_dies_during_a_run_ends_the_stage_on_one_line(tmp_path, ml
     port = free_port()
     shutil.copyfile(mlflow_template, tmp_path / "server.db")
     with serving(mlflow_server_command(port, tmp_path), port) as (url, server):
-        env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MLFLOW_TRACKING_URI": url}
+        env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "MLFLOW_TRACKING_URI": url,
+               "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "1"}  # one retry of the dead server
         proc = subprocess.Popen([sys.executable, str(ROOT / "stages" / "generate.py"),
                                  "data.n=20000", "data.out=d.npz"], cwd=tmp_path, env=env,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
