@@ -151,6 +151,59 @@ def test_a_server_that_stalls_after_its_health_check_is_bounded_by_the_http_limi
     assert not (tmp_path / "d.npz").exists()
 
 
+class _Trickle(http.server.BaseHTTPRequestHandler):
+    """Answers /health at once and every other request a byte a second: each read comes well
+    inside the read timeout, the whole answer takes a minute."""
+
+    stop = threading.Event()
+    protocol_version = "HTTP/1.1"
+
+    def do_GET(self):
+        if self.path == "/health":
+            self.send_response(200)
+            self.send_header("Content-Length", "2")
+            self.end_headers()
+            self.wfile.write(b"OK")
+            return
+        body = b'{"experiments": []}'.ljust(60)
+        self.send_response(200)
+        self.send_header("Content-Type", "application/json")
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        for byte in body:
+            if self.stop.wait(1.0):
+                return
+            self.wfile.write(bytes([byte]))
+            self.wfile.flush()
+
+    do_POST = do_GET
+
+    def log_message(self, *args):
+        pass
+
+
+@pytest.mark.slow
+def test_a_server_that_trickles_its_answers_is_bounded_per_whole_request(tmp_path):
+    """The read timeout (2 s) never trips on a byte a second; the deadline for the whole call
+    (2 s x 1 try + 5 s) ends the stage on one line."""
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Trickle)
+    server.daemon_threads = True
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    uri = f"http://127.0.0.1:{server.server_port}"
+    limits = {"MLFLOW_HTTP_REQUEST_TIMEOUT": "2", "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "0"}
+    try:
+        res, seconds = stage("generate", tmp_path, "data.n=5", "data.out=d.npz",
+                             env={"MLFLOW_TRACKING_URI": uri, **limits}, timeout=300)
+    finally:
+        _Trickle.stop.set()
+        server.shutdown()
+        server.server_close()
+    one_line_error(res, f"MLFLOW_TRACKING_URI='{uri}'", "cannot open the tracking store")
+    assert "no whole answer within 7 s" in res.stderr, res.stderr
+    assert seconds < 7 + 20, seconds  # the deadline and the process's start; the answer: 60 s
+    assert not (tmp_path / "d.npz").exists()
+
+
 @pytest.mark.slow
 def test_a_server_that_dies_during_a_run_ends_the_stage_on_one_line(tmp_path, mlflow_template):
     """The server is killed while the stage's run is RUNNING: the stage's next call to it

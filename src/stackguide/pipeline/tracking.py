@@ -35,6 +35,7 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from stackguide.base.deadline import deadline
 from stackguide.base.errors import ConfigError, StageError, causes, first_line
 from stackguide.base.interrupts import Terminated
 from stackguide.base.io import name_few
@@ -210,6 +211,8 @@ def _open_store(uri: str) -> None:
     import mlflow
 
     db = _sqlite_path(uri) if uri.startswith("sqlite:") else None
+    if not _is_local_store(uri):
+        _bound_whole_requests()
     try:
         with _locked(db.with_name(db.name + ".lock")) if db else contextlib.nullcontext():
             mlflow.MlflowClient(uri).search_experiments(max_results=1)
@@ -218,6 +221,46 @@ def _open_store(uri: str) -> None:
     except Exception as err:  # whatever the store's driver raises: the store is unusable
         raise ConfigError(f"MLFLOW_TRACKING_URI={uri!r}: cannot open the tracking store "
                           f"({first_line(err)})") from None
+
+
+def request_seconds() -> float:
+    """How long one whole HTTP call of MLflow's may take [s]: each of its tries at the read
+    timeout, the backoff and jitter between them, and 5 s more; from MLflow's variables (or
+    :data:`HTTP_BOUNDS`, for a value unset or not a number)."""
+    def number(key: str, default: str) -> float:
+        try:
+            return max(float(os.environ.get(key, default)), 0.0)
+        except ValueError:
+            return float(default)
+
+    bounds = {key: number(key, value) for key, value in HTTP_BOUNDS.items()}
+    retries = int(bounds["MLFLOW_HTTP_REQUEST_MAX_RETRIES"])
+    jitter = number("MLFLOW_HTTP_REQUEST_BACKOFF_JITTER", "1")
+    backoff = sum(bounds["MLFLOW_HTTP_REQUEST_BACKOFF_FACTOR"] * 2**i + jitter
+                  for i in range(retries))
+    return bounds["MLFLOW_HTTP_REQUEST_TIMEOUT"] * (retries + 1) + backoff + 5.0
+
+
+def _bound_whole_requests() -> None:
+    """Give every HTTP call of this process's main thread (MLflow's, through requests) a
+    deadline for the whole call, :func:`request_seconds`: MLflow's timeout bounds each read
+    only, so a server that sent its answer a byte every 4 s held a stage past 130 s. Once per
+    process; requests has no setting for it, so its ``Session.request`` is wrapped."""
+    import requests
+
+    unbounded = requests.Session.request
+    if getattr(unbounded, "whole_request_deadline", False):
+        return
+
+    @functools.wraps(unbounded)
+    def request(self: requests.Session, *args: Any, **kwargs: Any) -> requests.Response:
+        seconds = request_seconds()
+        with deadline(seconds, lambda: requests.exceptions.ReadTimeout(
+                f"no whole answer within {seconds:g} s")):
+            return unbounded(self, *args, **kwargs)
+
+    request.whole_request_deadline = True  # type: ignore[attr-defined]
+    requests.Session.request = request  # type: ignore[method-assign]
 
 
 @contextlib.contextmanager
