@@ -107,6 +107,24 @@ def test_the_probe_gives_up_after_its_timeout(monkeypatch):
         assert time.monotonic() - start < tracking.PROBE_SECONDS + 2
 
 
+def generate_against(handler: type, cwd: Path, limits: dict[str, str]):
+    """Run ``generate data.n=5`` tracking to an in-thread server of ``handler`` (a class with a
+    ``stop`` Event, set to release its waiting requests) under the HTTP ``limits``; returns the
+    stage's result, its seconds and the server's URI."""
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    server.daemon_threads = True
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    uri = f"http://127.0.0.1:{server.server_port}"
+    try:
+        res, seconds = stage("generate", cwd, "data.n=5", "data.out=d.npz",
+                             env={"MLFLOW_TRACKING_URI": uri, **limits}, timeout=300)
+    finally:
+        handler.stop.set()
+        server.shutdown()
+        server.server_close()
+    return res, seconds, uri
+
+
 class _HealthOnly(http.server.BaseHTTPRequestHandler):
     """Answers /health; every other request waits until the server stops."""
 
@@ -132,22 +150,13 @@ def test_a_server_that_stalls_after_its_health_check_is_bounded_by_the_http_limi
     runs under the limits of its environment (ours by default, 10 s x 3 tries: checked by
     test_http_limits_are_defaults_an_exported_value_wins), here exported smaller (3 s x 2)
     to keep the wait short."""
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _HealthOnly)
-    server.daemon_threads = True
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    uri = f"http://127.0.0.1:{server.server_port}"
     limits = {"MLFLOW_HTTP_REQUEST_TIMEOUT": "3", "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "1"}
-    try:
-        res, seconds = stage("generate", tmp_path, "data.n=5", "data.out=d.npz",
-                             env={"MLFLOW_TRACKING_URI": uri, **limits}, timeout=300)
-    finally:
-        _HealthOnly.stop.set()
-        server.shutdown()
-        server.server_close()
+    res, seconds, uri = generate_against(_HealthOnly, tmp_path, limits)
     one_line_error(res, f"MLFLOW_TRACKING_URI='{uri}'", "cannot open the tracking store")
+    wait = float(limits["MLFLOW_HTTP_REQUEST_TIMEOUT"])
     tries = 1 + int(limits["MLFLOW_HTTP_REQUEST_MAX_RETRIES"])
     # the waits, a second of backoff, and the process's start
-    assert 3 * tries <= seconds < 3 * tries + 20, seconds
+    assert wait * tries <= seconds < wait * tries + 20, seconds
     assert not (tmp_path / "d.npz").exists()
 
 
@@ -186,18 +195,8 @@ class _Trickle(http.server.BaseHTTPRequestHandler):
 def test_a_server_that_trickles_its_answers_is_bounded_per_whole_request(tmp_path):
     """The read timeout (2 s) never trips on a byte a second; the deadline for the whole call
     (2 s x 1 try + 5 s) ends the stage on one line."""
-    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _Trickle)
-    server.daemon_threads = True
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    uri = f"http://127.0.0.1:{server.server_port}"
     limits = {"MLFLOW_HTTP_REQUEST_TIMEOUT": "2", "MLFLOW_HTTP_REQUEST_MAX_RETRIES": "0"}
-    try:
-        res, seconds = stage("generate", tmp_path, "data.n=5", "data.out=d.npz",
-                             env={"MLFLOW_TRACKING_URI": uri, **limits}, timeout=300)
-    finally:
-        _Trickle.stop.set()
-        server.shutdown()
-        server.server_close()
+    res, seconds, uri = generate_against(_Trickle, tmp_path, limits)
     one_line_error(res, f"MLFLOW_TRACKING_URI='{uri}'", "cannot open the tracking store")
     assert "no whole answer within 7 s" in res.stderr, res.stderr
     assert seconds < 7 + 20, seconds  # the deadline and the process's start; the answer: 60 s

@@ -23,12 +23,13 @@ def deadline(seconds: float, error: Callable[[], BaseException]) -> Iterator[Non
         return
     start = time.monotonic()
     outer_delay, outer_interval = signal.getitimer(signal.ITIMER_REAL)
-    outer = {"due": start + outer_delay if outer_delay else None}
+    outer_due = start + outer_delay if outer_delay else None  # None once it has rung
 
     def ring(signum: int, frame: object) -> None:
+        nonlocal outer_due
         now = time.monotonic()
-        if outer["due"] is not None and now >= outer["due"] - 1e-3:  # the outer timer's turn
-            outer["due"] = None
+        if outer_due is not None and now >= outer_due - 1e-3:  # the outer timer's turn
+            outer_due = None
             if callable(outer_handler):
                 outer_handler(signum, frame)
             if now < start + seconds:
@@ -43,6 +44,6 @@ def deadline(seconds: float, error: Callable[[], BaseException]) -> Iterator[Non
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, outer_handler)
-        if outer["due"] is not None:
-            signal.setitimer(signal.ITIMER_REAL, max(outer["due"] - time.monotonic(), 1e-3),
+        if outer_due is not None:
+            signal.setitimer(signal.ITIMER_REAL, max(outer_due - time.monotonic(), 1e-3),
                              outer_interval)
