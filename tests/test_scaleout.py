@@ -99,6 +99,28 @@ def test_the_slurm_code_path_runs_through_submitit_local(tmp_path, interactions_
     assert len(logs) == 2, list((tmp_path / "stackguide-submitit").rglob("*"))
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("launcher", ["basic", "joblib", "slurm_local"])
+def test_a_failed_job_does_not_stop_the_sweep_and_the_sweep_names_it(tmp_path, interactions_file,
+                                                                     launcher):
+    # job #1 diverges at run time (the pre-flight check cannot know it), jobs #0 and #2 do not
+    res = train(tmp_path, "-m", f"hydra/launcher={launcher}", "learner=koopman_paper",
+                "learner.optim.lr=0.0001,10,0.0002", "learner.optim.epochs=2", "train.n=100",
+                "train.threads=1", "out=m/lr${learner.optim.lr}", f"data.path={interactions_file}")
+    assert res.returncode == 2, res.stderr
+    last = res.stderr.strip().splitlines()[-1]
+    assert re.fullmatch(r"error: train: 1 of 3 jobs failed: #1 \(.*learner\.optim\.lr=10 .*\)",
+                        last), last
+    assert "Traceback" not in res.stderr
+    assert sorted(p.name for p in (tmp_path / "m").iterdir()) == ["lr0.0001", "lr0.0002"]
+    (parent,), children = train_runs()
+    assert parent.info.status == "FAILED"
+    assert sorted(r.info.status for r in children) == ["FAILED", "FINISHED", "FINISHED"]
+    for r in children:
+        if r.info.status == "FINISHED":
+            assert_run_matches_its_model(r, tmp_path / r.data.tags["out"])
+
+
 class Server(NamedTuple):
     url: str
     port: int

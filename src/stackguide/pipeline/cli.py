@@ -40,6 +40,7 @@ from stackguide.base.errors import (
 from stackguide.base.interrupts import Terminated, install_signal_handlers
 from stackguide.base.io import OutputError
 from stackguide.base.paths import CONF_DIR
+from stackguide.pipeline import sweeps
 from stackguide.pipeline.tracking import check_tracking, ensure_store
 
 log = logging.getLogger("stackguide")
@@ -82,11 +83,19 @@ def stage_main(name: str, schema: type[_Schema], task: Callable[[_Schema], Any],
     def _hydra_entry(cfg: DictConfig) -> Any:
         install_signal_handlers()  # again: a launcher's worker process runs only this
         try:
-            return task(to_validated(cfg, schema))
+            result = task(to_validated(cfg, schema))
         except Exception as err:
             if isinstance(err, USER_ERRORS):  # e.g. a damaged model file, in any stage
-                fail(HydraConfig.get().job.config_name, err)
+                stage, job = HydraConfig.get().job.config_name, sweeps.current_job()
+                if job is None or not sweeps.collecting():
+                    fail(stage, err)
+                # one job of a sweep: said and recorded; the sweep's other jobs still run
+                print(f"error: {stage}: job {sweeps.label(*job)}: {err}", file=sys.stderr)
+                sweeps.record(str(err))
+                return None
             raise
+        sweeps.record(None)
+        return result
 
     def entry() -> Any:
         args = sys.argv[1:]
@@ -107,7 +116,15 @@ def stage_main(name: str, schema: type[_Schema], task: Callable[[_Schema], Any],
                     ensure_store()  # before parallel jobs (joblib, submitit) race to create it
             except ConfigError as err:
                 fail(config, err)
-            return _hydra_entry()
+            if line is None or not line.multirun:
+                return _hydra_entry()
+            jobs = sweep_job_overrides(line.overrides, line.search)
+            with sweeps.outcome_folder() as folder:
+                _hydra_entry()
+                unfinished = sweeps.summary(folder, jobs)
+            if unfinished:
+                fail(config, unfinished)
+            return None
         except KeyboardInterrupt:
             print(f"error: {config}: interrupted; outputs not written", file=sys.stderr)
             sys.exit(EXIT_INTERRUPTED)
@@ -343,6 +360,19 @@ def preflight(name: str, schema: type, args: list[str], multirun: bool = True,
                                  *base[i + 1:]])
         return [to_validated(_compose(name, overrides, search), schema)
                 for overrides in variants]
+
+
+def sweep_job_overrides(args: list[str],
+                        search: ConfigSearch = ConfigSearch()) -> list[list[str]]:
+    """The task overrides of each job Hydra's basic sweeper makes of this command line, by job
+    number (``hydra.*`` and ``hydra/...`` overrides are the sweep's, not a job's)."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    with _hydra_context(search) as loader:
+        parsed = OverridesParser.create(config_loader=loader).parse_overrides(args)
+        task = [o for o in parsed if not o.is_hydra_override()]
+        return [job for batch in BasicSweeper.split_arguments(task, None) for job in batch]
 
 
 def describe_composition_error(err: BaseException,

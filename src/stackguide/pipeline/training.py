@@ -282,9 +282,10 @@ def threads_per_job(total: int) -> int:
 
 class ParentRunCallback(Callback):
     """A parent MLflow run per multirun: FINISHED when every job succeeded, FAILED when one
-    failed, KILLED on Ctrl-C / SIGTERM. Creating it also creates the SQLite store before any
-    parallel job starts. When the sweep stops early, its children still RUNNING are marked
-    KILLED: their jobs went down with the sweep (joblib's workers are stopped at exit)."""
+    failed (the others still run: ``pipeline.sweeps``), KILLED on Ctrl-C / SIGTERM. Creating it
+    also creates the SQLite store before any parallel job starts. When the sweep stops early,
+    its children still RUNNING are marked KILLED: their jobs went down with the sweep (joblib's
+    workers are stopped at exit)."""
 
     def __init__(self) -> None:
         self.run_id: str | None = None
@@ -309,7 +310,9 @@ class ParentRunCallback(Callback):
         atexit.register(self._end)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        self.status = "FINISHED"
+        from stackguide.pipeline.sweeps import failed_jobs
+
+        self.status = "FAILED" if failed_jobs() else "FINISHED"
         self._end()
 
     def _end(self) -> None:
