@@ -12,8 +12,6 @@ solver_ms, status, reason). One MLflow run (experiment ``bench``) with the media
 
 import logging
 
-import pandas as pd
-
 from stackguide.base.io import atomic_files, write_json
 from stackguide.bench.timing import NS_DIGITS, STAGE, BenchConfig, run_bench, summarize
 from stackguide.pipeline.cli import stage_main
@@ -24,6 +22,7 @@ log = logging.getLogger("stackguide.bench")
 
 def run(cfg: BenchConfig) -> None:
     import mlflow  # heavy: see stackguide.pipeline.tracking
+    import pandas as pd  # after the package's import (its CPU kernel pins)
 
     pairs = cfg.pairs()
     with tracked_run(STAGE, cell=f"{STAGE}:{cfg.out}", run_name=STAGE,

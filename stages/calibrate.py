@@ -22,8 +22,6 @@ as artifacts.
 import logging
 from pathlib import Path
 
-import pandas as pd
-
 from stackguide import models
 from stackguide.analysis.conformal import (
     STAGE,
@@ -46,6 +44,7 @@ log = logging.getLogger("stackguide.calibrate")
 
 def run(cfg: CalibrateConfig) -> None:
     import mlflow  # heavy: see stackguide.pipeline.tracking
+    import pandas as pd  # after the package's import (its CPU kernel pins)
 
     model = models.load(cfg.model.path)
     record = settings(cfg)

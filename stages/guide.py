@@ -14,11 +14,13 @@ iterations (K,); status (K,) strings; fallback (K,) bools), ``<out>/summary.json
 planning time and cumulative control cost, and the plot.
 """
 
+from __future__ import annotations
+
 import logging
 import time
+from typing import TYPE_CHECKING
 
-import numpy as np
-
+# the package first: importing it pins the CPU kernels numpy loads (stackguide.base.kernels)
 from stackguide import models
 from stackguide.base.io import atomic_dir, json_text, md5, save_npz
 from stackguide.base.settings import SETTINGS_FILE, guide_settings, settings_text
@@ -28,6 +30,9 @@ from stackguide.control.planners import make_planner
 from stackguide.pipeline.cli import stage_main
 from stackguide.pipeline.tracking import MetricBatch, flatten, tracked_run
 from stackguide.plots.figures import guidance_figure
+
+if TYPE_CHECKING:
+    import numpy as np
 
 log = logging.getLogger("stackguide.guide")
 
@@ -72,7 +77,7 @@ def run(cfg: GuideConfig) -> None:
             (tmp / SETTINGS_FILE).write_text(settings_text(record))
             figure.savefig(tmp / "trajectory.png", dpi=120)
         log_run(active.info.run_id, summary, result.solve_time,
-                np.cumsum(leader.control_cost(result.ul)))
+                leader.control_cost(result.ul).cumsum())
         mlflow.log_artifact(f"{cfg.out}/trajectory.png")
         log.info("%s from %s: %s after %d steps, final distance %.3f, planning median %.2f ms "
                  "(p95 %.2f), %d failed solves -> %s", cfg.planner.name, cfg.start.name,
