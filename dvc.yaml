@@ -14,6 +14,7 @@ stages:
       - src/stackguide/data
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/tracking.py
       - conf/generate.yaml
       - conf/world
@@ -54,6 +55,7 @@ stages:
         - src/stackguide/models
         - src/stackguide/pipeline/__init__.py
         - src/stackguide/pipeline/cli.py
+        - src/stackguide/pipeline/sweeps.py
         - src/stackguide/pipeline/tracking.py
         - src/stackguide/pipeline/training.py
         - conf/train.yaml
@@ -77,6 +79,7 @@ stages:
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/tracking.py
       - conf/table1.yaml
       - ${profile.out}/models
@@ -115,6 +118,7 @@ stages:
       - src/stackguide/plots
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/tracking.py
       - conf/guide.yaml
       - conf/common.yaml
@@ -150,6 +154,7 @@ stages:
       - src/stackguide/plots
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/tracking.py
       - conf/guide.yaml
       - conf/common.yaml
@@ -192,6 +197,7 @@ stages:
         - src/stackguide/analysis
         - src/stackguide/pipeline/__init__.py
         - src/stackguide/pipeline/cli.py
+        - src/stackguide/pipeline/sweeps.py
         - src/stackguide/pipeline/tracking.py
         - conf/calibrate.yaml
         - conf/common.yaml
@@ -231,6 +237,7 @@ stages:
       - src/stackguide/bench
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/tracking.py
       - conf/bench.yaml
       - conf/common.yaml
@@ -273,6 +280,7 @@ stages:
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/tracking.py
       - conf/evaluate.yaml
       - ${profile.out}/data/interactions.npz
@@ -310,6 +318,7 @@ stages:
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/tracking.py
       - conf/ablation.yaml
       - ${profile.out}/models/koopman/n${train.ablation_n}
@@ -346,6 +355,7 @@ stages:
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/studies.py
       - src/stackguide/pipeline/tracking.py
       - conf/random_starts.yaml
@@ -393,6 +403,7 @@ stages:
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/studies.py
       - src/stackguide/pipeline/tracking.py
       - conf/random_starts_geodesic.yaml
@@ -441,6 +452,7 @@ stages:
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/studies.py
       - src/stackguide/pipeline/tracking.py
       - conf/random_starts.yaml
@@ -518,6 +530,7 @@ stages:
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/studies.py
       - src/stackguide/pipeline/tracking.py
       - conf/no_guidance.yaml
@@ -557,6 +570,7 @@ stages:
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/studies.py
       - src/stackguide/pipeline/tracking.py
       - conf/robustness.yaml
@@ -603,6 +617,7 @@ stages:
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/studies.py
       - src/stackguide/pipeline/tracking.py
       - conf/robustness.yaml
@@ -650,6 +665,7 @@ stages:
       - src/stackguide/data
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/tracking.py
       - conf/generate.yaml
       - conf/world
@@ -684,6 +700,7 @@ stages:
         - src/stackguide/models
         - src/stackguide/pipeline/__init__.py
         - src/stackguide/pipeline/cli.py
+        - src/stackguide/pipeline/sweeps.py
         - src/stackguide/pipeline/tracking.py
         - src/stackguide/pipeline/training.py
         - conf/train.yaml
@@ -718,6 +735,7 @@ stages:
         - src/stackguide/analysis
         - src/stackguide/pipeline/__init__.py
         - src/stackguide/pipeline/cli.py
+        - src/stackguide/pipeline/sweeps.py
         - src/stackguide/pipeline/tracking.py
         - conf/calibrate.yaml
         - conf/common.yaml
@@ -760,6 +778,7 @@ stages:
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/studies.py
       - src/stackguide/pipeline/tracking.py
       - conf/random_starts.yaml
@@ -840,6 +859,7 @@ stages:
       - src/stackguide/report
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/tracking.py
       - conf/report.yaml
       - ${profile.out}/reports/tables/table1.csv
@@ -907,6 +927,7 @@ stages:
       - src/stackguide/analysis
       - src/stackguide/pipeline/__init__.py
       - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
       - src/stackguide/pipeline/tracking.py
       - conf/headline.yaml
       - ${profile.out}/metrics/prediction.json

@@ -35,10 +35,15 @@ def mlflow_template(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def jit_cache_dir(tmp_path_factory) -> Path:
-    """One casadi jit cache per session (per xdist worker), never ~/.cache: a jitted problem is
-    compiled once for every test that plans with it, as the pipeline's stages share one cache.
-    The cache's own tests (test_jit_cache) start each from an empty one."""
-    return tmp_path_factory.mktemp("jit-cache")
+    """One casadi jit cache per session, shared by the xdist workers (the folder above each
+    worker's own), never ~/.cache: a jitted problem is compiled once for every test that plans
+    with it, as the pipeline's stages share one cache (two processes compiling one key at once
+    each leave a whole entry: control.jit_cache). The cache's own tests (test_jit_cache) and
+    the e2e test's pipeline start from empty ones."""
+    base = tmp_path_factory.getbasetemp()
+    folder = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "jit-cache"
+    folder.mkdir(exist_ok=True)
+    return folder
 
 
 @pytest.fixture(autouse=True)

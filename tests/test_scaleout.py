@@ -100,7 +100,9 @@ def test_the_slurm_code_path_runs_through_submitit_local(tmp_path, interactions_
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("launcher", ["basic", "joblib", "slurm_local"])
+# the jobs in the sweep's own process, and in worker processes (submitit's local jobs take
+# the same path as joblib's workers: the environment; checked by hand, docs/reliability.md)
+@pytest.mark.parametrize("launcher", ["basic", "joblib"])
 def test_a_failed_job_does_not_stop_the_sweep_and_the_sweep_names_it(tmp_path, interactions_file,
                                                                      launcher):
     # job #1 diverges at run time (the pre-flight check cannot know it), jobs #0 and #2 do not
