@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import forkserver
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -31,5 +33,5 @@ def run_stage(name: str, *overrides: str, cwd,
               timeout: float = 600) -> subprocess.CompletedProcess[str]:
     """Run stage ``name`` with ``overrides`` in ``cwd``, its output captured as text; a stage
     still running after ``timeout`` seconds is killed and the test fails."""
-    return subprocess.run([*stage_argv(name), *overrides], capture_output=True, text=True,
+    return forkserver.run([*stage_argv(name), *overrides], capture_output=True, text=True,
                           cwd=cwd, timeout=timeout)

@@ -12,9 +12,9 @@ import json
 import os
 import pickle
 import re
-import subprocess
 from pathlib import Path
 
+import forkserver
 import numpy as np
 import pytest
 from planning_helpers import FIT_DATA, dmd_model
@@ -318,7 +318,7 @@ def test_a_pickle_as_model_weights_is_refused_and_never_unpickled(model_dir, tmp
 # ---------------------------------------------------------------- through the stages
 def stage(name, *overrides, cwd):
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    return subprocess.run([*stage_argv(name), *overrides],
+    return forkserver.run([*stage_argv(name), *overrides],
                           cwd=cwd, capture_output=True, text=True, env=env, timeout=300)
 
 

@@ -10,9 +10,9 @@ and one through the real command (exit 2, one line on stderr, nothing written).
 """
 
 import math
-import subprocess
 from pathlib import Path
 
+import forkserver
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -122,7 +122,7 @@ def test_no_study_run_starts_reached(out_dir, gap):
 
 
 def test_a_reach_radius_beyond_the_start_ends_the_guide_command_with_one_line(tmp_path):
-    res = subprocess.run([*stage_argv("guide"), "planner=model_based",
+    res = forkserver.run([*stage_argv("guide"), "planner=model_based",
                           "guidance.reach_radius=1e9"], cwd=tmp_path, capture_output=True,
                          text=True, timeout=300)
     assert res.returncode == 2, res.stderr

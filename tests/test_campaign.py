@@ -8,10 +8,10 @@ import hashlib
 import json
 import math
 import os
-import subprocess
 import time
 from pathlib import Path
 
+import forkserver
 import numpy as np
 import pandas as pd
 import pytest
@@ -197,7 +197,7 @@ def test_the_stage_stops_an_impossible_draw_on_one_line(tmp_path, store_untouche
     stage: exit status 2, one line, nothing written, no tracked run."""
     out = tmp_path / "runs" / "no_guidance"
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    res = subprocess.run([*stage_argv("no_guidance"), "starts.min_goal_distance=12.55",
+    res = forkserver.run([*stage_argv("no_guidance"), "starts.min_goal_distance=12.55",
                           "starts.count=10", f"out={out}"],
                          cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 2, res.stderr

@@ -1,10 +1,10 @@
 """The data stage: determinism, schema, the loader's checks, and bad input."""
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
+import forkserver
 import numpy as np
 import pytest
 from planning_helpers import SMALL, generate
@@ -112,7 +112,7 @@ def test_data_config_defaults_are_the_paper_scale():
 
 
 def run_generate(*overrides, cwd=ROOT):
-    return subprocess.run([sys.executable, str(ROOT / "stages" / "generate.py"), *overrides],
+    return forkserver.run([sys.executable, str(ROOT / "stages" / "generate.py"), *overrides],
                           capture_output=True, text=True, cwd=cwd)
 
 

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import forkserver
 import numpy as np
 import pandas as pd
 import pytest
@@ -59,7 +60,7 @@ def test_evaluate_stage_summarizes_every_model(interactions_file, interactions, 
             m.save(tmp_path / "models" / "dmd" / f"n{n}" / f"s{seed}", world=FIT_DATA["world"],
                    data_md5=md5(path))
     out = tmp_path / "metrics"
-    res = subprocess.run([sys.executable, str(ROOT / "stages" / "evaluate.py"), f"data.path={path}",
+    res = forkserver.run([sys.executable, str(ROOT / "stages" / "evaluate.py"), f"data.path={path}",
                           f"models={tmp_path / 'models'}", "learners=[dmd]", f"out={out}"],
                          capture_output=True, text=True, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
@@ -92,7 +93,7 @@ def test_evaluate_refuses_data_its_models_were_not_fit_on_unless_asked(interacti
     args = [sys.executable, str(ROOT / "stages" / "evaluate.py"), f"data.path={interactions_file}",
             f"models={tmp_path / 'models'}", "learners=[dmd]", f"out={out}", "horizon=10",
             "paper_horizon=10"]
-    res = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path)
+    res = forkserver.run(args, capture_output=True, text=True, cwd=tmp_path)
     assert res.returncode == 2, res.stderr
     assert res.stderr.strip().splitlines()[-1] == (
         f"error: evaluate: {folder / 'model.json'}: fit on the data file of md5 "
@@ -107,7 +108,7 @@ def test_evaluate_refuses_data_its_models_were_not_fit_on_unless_asked(interacti
 
 
 def test_evaluate_rejects_unknown_learners_before_any_work(tmp_path):
-    res = subprocess.run([sys.executable, str(ROOT / "stages" / "evaluate.py"),
+    res = forkserver.run([sys.executable, str(ROOT / "stages" / "evaluate.py"),
                           "learners=[dmd,magic]", f"out={tmp_path / 'm'}"],
                          capture_output=True, text=True, cwd=tmp_path)
     assert res.returncode == 2

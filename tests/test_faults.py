@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import casadi as ca
+import forkserver
 import mlflow
 import numpy as np
 import pytest
@@ -152,7 +153,7 @@ def test_exception_inside_an_atomic_block_leaves_no_trace(tmp_path):
 def test_generate_fails_cleanly_on_unwritable_outputs(tmp_path, out, message, store_untouched):
     (tmp_path / "plain.txt").write_text("a regular file, not a folder")
     out = out.format(tmp=tmp_path)
-    res = subprocess.run([sys.executable, str(ROOT / "stages" / "generate.py"), "data.n=20",
+    res = forkserver.run([sys.executable, str(ROOT / "stages" / "generate.py"), "data.n=20",
                           "data.length=2", f"data.out={out}"], cwd=tmp_path,
                          capture_output=True, text=True)
     assert res.returncode == 2, res.stderr

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import forkserver
 import numpy as np
 import pandas as pd
 import pytest
@@ -94,7 +95,7 @@ def test_the_stage_writes_the_numbers_of_its_sources_or_nothing(tmp_path):
     out = tmp_path / "headline"
     argv = [*stage_argv("headline"), f"metrics={q / 'metrics'}", f"runs={q / 'runs'}",
             f"numbers={q / 'reports' / 'numbers.json'}", f"out={out}"]
-    subprocess.run(argv, check=True, capture_output=True, cwd=tmp_path)
+    forkserver.run(argv, check=True, capture_output=True, text=True, cwd=tmp_path)
     files = {p.name: json.loads(p.read_text()) for p in out.glob("*.json")}
     cfg = headline.HeadlineConfig()
     assert set(files) == {"prediction_pos_err_10.json", "ablation_pos_err_10.json",

@@ -5,10 +5,10 @@ runs it and refuses it with a leader problem other than lead, and the lead studi
 
 import json
 import math
-import subprocess
 import sys
 from pathlib import Path
 
+import forkserver
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
@@ -228,7 +228,7 @@ def test_the_lead_studies_compose_it_with_the_shipped_law():
 
 
 def run_guide(*overrides, cwd):
-    return subprocess.run([sys.executable, str(ROOT / "stages" / "guide.py"), *overrides],
+    return forkserver.run([sys.executable, str(ROOT / "stages" / "guide.py"), *overrides],
                           capture_output=True, text=True, cwd=cwd)
 
 

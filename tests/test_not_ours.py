@@ -18,6 +18,7 @@ import threading
 import time
 from pathlib import Path
 
+import forkserver
 import numpy as np
 import pytest
 import test_bad_input as bad
@@ -392,7 +393,7 @@ def test_a_stage_pointed_at_someone_elses_database_exits_2_and_keeps_it(tmp_path
     before = state(tmp_path)
     env = {**os.environ, "PYTHONPATH": str(bad.ROOT / "src"),
            "MLFLOW_TRACKING_URI": f"sqlite:///{db}"}
-    res = subprocess.run([*bad.stage_argv("generate"), "data.n=5", "data.out=d.npz"],
+    res = forkserver.run([*bad.stage_argv("generate"), "data.n=5", "data.out=d.npz"],
                          cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300)
     bad.assert_one_line(res, "generate", store_refused(
         db, "holds tables MLflow did not create (customers), so it is not an MLflow store; "

@@ -6,10 +6,10 @@ ways."""
 import json
 import os
 import re
-import subprocess
 import sys
 from pathlib import Path
 
+import forkserver
 import numpy as np
 import pandas as pd
 import pytest
@@ -37,7 +37,7 @@ def study(tmp_path_factory):
     configs = ri.write_all(root)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [str(ROOT / "src"), *filter(None, [os.environ.get("PYTHONPATH")])]))
-    res = subprocess.run(
+    res = forkserver.run(
         [sys.executable, str(ROOT / "stages" / "report.py"), "profile=synthetic",
          f"tables={root / 'reports' / 'tables'}", f"metrics={root / 'metrics'}",
          f"runs={root / 'runs'}", f"out={root / 'reports'}"],

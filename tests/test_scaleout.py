@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 from typing import NamedTuple
 
+import forkserver
 import pytest
 from servers import free_port, serving
 
@@ -25,7 +26,7 @@ DB_ERRORS = ("database is locked", "OperationalError", "Traceback")
 
 def train(cwd, *args, timeout=300):
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
-    return subprocess.run([sys.executable, str(ROOT / "stages" / "train.py"), *args], cwd=cwd,
+    return forkserver.run([sys.executable, str(ROOT / "stages" / "train.py"), *args], cwd=cwd,
                           capture_output=True, text=True, env=env, timeout=timeout)
 
 
@@ -175,7 +176,7 @@ def test_make_mlflow_server_serves_the_store_on_127_0_0_1_only(mlflow_server):
 def test_a_stage_tracks_to_an_mlflow_server(tmp_path, mlflow_server, monkeypatch, store_untouched):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server.url)
     out = tmp_path / "d.npz"
-    res = subprocess.run([sys.executable, str(ROOT / "stages" / "generate.py"), "data.n=30",
+    res = forkserver.run([sys.executable, str(ROOT / "stages" / "generate.py"), "data.n=30",
                           "data.length=4", f"data.out={out}"], cwd=tmp_path,
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr

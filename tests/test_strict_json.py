@@ -4,10 +4,10 @@ the guide stage in worlds where the old files held Infinity or crashed."""
 
 import json
 import math
-import subprocess
 import sys
 from pathlib import Path
 
+import forkserver
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -53,7 +53,7 @@ def test_numpy_scalars_are_the_numbers_they_are():
 
 def _guide(tmp_path, *overrides):
     out = tmp_path / "run"
-    res = subprocess.run([sys.executable, str(ROOT / "stages" / "guide.py"), "planner=model_based",
+    res = forkserver.run([sys.executable, str(ROOT / "stages" / "guide.py"), "planner=model_based",
                           "leader=lead", "guidance.max_steps=3", f"out={out}", *overrides],
                          capture_output=True, text=True, cwd=tmp_path)
     assert res.returncode == 0, res.stderr

@@ -4,10 +4,10 @@ parallel sweep is in test_scaleout)."""
 import json
 import math
 import os
-import subprocess
 import sys
 from pathlib import Path
 
+import forkserver
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -19,7 +19,7 @@ def train(tmp_path, *overrides, data=None):
     """Run stages/train.py in tmp_path (own MLflow store from the autouse fixture)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     args = [*overrides] + ([f"data.path={data}"] if data else [])
-    return subprocess.run([sys.executable, str(ROOT / "stages" / "train.py"), *args],
+    return forkserver.run([sys.executable, str(ROOT / "stages" / "train.py"), *args],
                           cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600)
 
 

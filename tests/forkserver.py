@@ -1,0 +1,181 @@
+"""Stage processes forked from a warm interpreter, for the tests.
+
+A stage process spends 3-5 s importing MLflow (2.1 s, with pandas), SQLAlchemy and MLflow's
+store code (1.3 s), torch, casadi and Hydra before its work, and the tests start over a hundred
+of them. ``run`` (a drop-in for ``subprocess.run`` of ``[sys.executable, <script>, *args]``
+with its output captured) hands the command to a server process that imported those libraries
+once, and forks it: the child is a process of its own (its own pid, exit status, signal
+handlers, atexit handlers, stdout and stderr), which runs the script as ``__main__`` with the
+test's arguments, working folder and environment, as ``python <script> ...`` would. The server
+itself runs no stage code, and holds no thread of its own when it forks (it refuses to start if
+an import left one).
+
+What a fork cannot give: a variable that a library read when the server imported it (numpy's
+and torch's kernel choice, ``stackguide.base.kernels``; OpenBLAS' thread count). The server
+takes the environment of the test process that starts it, and ``run`` refuses a command whose
+environment differs from it in one of :data:`READ_AT_IMPORT`: such a test must start a real
+process (``subprocess.run``), as the tests that signal a stage or check its start-up do.
+
+One server per test process (per xdist worker), started on first use, stopped at exit.
+"""
+
+from __future__ import annotations
+
+import atexit
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
+
+# read by a library when it loads, so a forked child keeps the server's value
+READ_AT_IMPORT = ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES", "MKL_CBWR",
+                  "ATEN_CPU_CAPABILITY", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                  "MKL_NUM_THREADS", "PYTHONHASHSEED")
+WARM = ("mlflow", "mlflow.store.db.utils", "mlflow.store.tracking.sqlalchemy_store", "torch",
+        "casadi", "hydra", "omegaconf", "pandas", "scipy.sparse.csgraph", "matplotlib",
+        "safetensors.torch", "joblib", "tqdm")
+
+
+# ------------------------------------------------------------------------------- the server
+def _serve() -> None:
+    """Read one JSON request per line on stdin; fork a child for each; answer its pid, then
+    its return code (negative: the signal that ended it), one JSON line each on stdout."""
+    import importlib
+
+    for name in WARM:
+        importlib.import_module(name)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    extra = threading.enumerate()[1:]
+    if extra:
+        raise SystemExit(f"forkserver: imports left threads running: {extra}")
+    import gc
+
+    gc.collect()
+    gc.freeze()  # what the imports made stays out of every child's collections (and its pages)
+    requests, answers = sys.stdin, sys.stdout
+    for line in requests:
+        request = json.loads(line)
+        answers.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:
+            _child(request)  # ends the process as the script would
+        answers.write(json.dumps({"pid": pid}) + "\n")
+        answers.flush()
+        _, status = os.waitpid(pid, 0)
+        answers.write(json.dumps({"returncode": os.waitstatus_to_exitcode(status)}) + "\n")
+        answers.flush()
+
+
+def _child(request: dict) -> None:
+    """In the forked child: the request's stdio, folder, environment and argv, then the
+    script as ``__main__``; its SystemExit (or exception) ends the process as it would end
+    ``python <script>``."""
+    import runpy
+
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    for fd, path, flags in ((0, os.devnull, os.O_RDONLY),
+                            (1, request["stdout"], os.O_WRONLY | os.O_TRUNC),
+                            (2, request["stderr"], os.O_WRONLY | os.O_TRUNC)):
+        target = os.open(path, flags)
+        os.dup2(target, fd)
+        os.close(target)
+    sys.stdin = open(0, closefd=False)
+    os.chdir(request["cwd"])
+    os.environ.clear()
+    os.environ.update(request["env"])
+    script = request["argv"][0]
+    sys.argv = list(request["argv"])
+    # as `python <script>` builds it: the script's folder, then PYTHONPATH, then the rest
+    rest = [p for p in sys.path[1:] if p not in request["server_pythonpath"]]
+    given = [p for p in request["env"].get("PYTHONPATH", "").split(os.pathsep) if p]
+    sys.path[:] = [str(Path(script).resolve().parent), *given, *rest]
+    runpy.run_path(script, run_name="__main__")
+    sys.exit(0)
+
+
+# ------------------------------------------------------------------------------- the client
+_server: subprocess.Popen | None = None
+_server_env: dict[str, str] = {}  # the environment the server started with
+
+
+def _start() -> subprocess.Popen:
+    global _server, _server_env
+    if _server is None or _server.poll() is not None:
+        _server_env = dict(os.environ)
+        _server = subprocess.Popen([sys.executable, __file__], stdin=subprocess.PIPE,
+                                   stdout=subprocess.PIPE, text=True, bufsize=1,
+                                   env=_server_env)
+        atexit.register(_stop, _server)
+    return _server
+
+
+def _stop(server: subprocess.Popen) -> None:
+    if server.poll() is None:
+        server.stdin.close()
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+
+
+def _answer(server: subprocess.Popen, timeout: float | None) -> dict | None:
+    """The server's next JSON line, or None if none comes within ``timeout`` seconds."""
+    ready, _, _ = select.select([server.stdout], [], [], timeout)
+    if not ready:
+        return None
+    line = server.stdout.readline()
+    if not line:
+        raise RuntimeError("forkserver: the server died")
+    return json.loads(line)
+
+
+def run(cmd: list[str], *, cwd: str | Path | None = None, env: dict[str, str] | None = None,
+        timeout: float | None = None, capture_output: bool = True, text: bool = True,
+        check: bool = False) -> subprocess.CompletedProcess[str]:
+    """``subprocess.run(cmd, cwd=cwd, env=env, timeout=timeout, capture_output=True,
+    text=True, check=check)`` for ``cmd = [sys.executable, <script>, *args]``, the script run
+    in a child forked from the warm server. As there, a command still running after
+    ``timeout`` seconds is killed and raises ``subprocess.TimeoutExpired``."""
+    if not (capture_output and text and len(cmd) >= 2 and cmd[0] == sys.executable
+            and cmd[1].endswith(".py")):
+        raise ValueError(f"forkserver.run runs `python <script> ...` with its output captured "
+                         f"as text, not {cmd}")
+    env = dict(os.environ if env is None else env)
+    server = _start()
+    differs = [k for k in READ_AT_IMPORT if env.get(k) != _server_env.get(k)]
+    if differs:
+        raise ValueError(f"forkserver.run: {differs} differ from the server's; a library "
+                         "read them at import, so start a real process (subprocess.run)")
+    with tempfile.TemporaryDirectory(prefix="forkserver-") as tmp:
+        out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
+        out.touch()
+        err.touch()
+        server_pythonpath = _server_env.get("PYTHONPATH", "").split(os.pathsep)
+        server.stdin.write(json.dumps({"argv": [str(c) for c in cmd[1:]], "env": env,
+                                       "server_pythonpath": server_pythonpath,
+                                       "cwd": str(Path(cwd or os.getcwd()).resolve()),
+                                       "stdout": str(out), "stderr": str(err)}) + "\n")
+        server.stdin.flush()
+        pid = _answer(server, None)["pid"]
+        done = _answer(server, timeout)
+        if done is None:
+            os.kill(pid, signal.SIGKILL)
+            _answer(server, None)
+            raise subprocess.TimeoutExpired(cmd, timeout, out.read_text(), err.read_text())
+        result = subprocess.CompletedProcess(cmd, done["returncode"], out.read_text(),
+                                             err.read_text())
+    if check:
+        result.check_returncode()
+    return result
+
+
+if __name__ == "__main__":
+    _serve()

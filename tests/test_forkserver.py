@@ -1,0 +1,62 @@
+"""The tests' fork server (tests/forkserver.py) runs a script as `python <script>` would: the
+same exit status, output, folder, environment, argv and atexit handlers, in a process of its
+own; a timeout kills it; an environment it cannot honour is refused."""
+
+import os
+import subprocess
+import sys
+
+import forkserver
+import pytest
+
+SCRIPT = '''
+import atexit, os, sys
+atexit.register(lambda: print("atexit ran", flush=True))
+print("argv", sys.argv[1:], "cwd", os.getcwd(), "pid", os.getpid())
+print("var", os.environ.get("FORKSERVER_TEST_VAR"), file=sys.stderr)
+print("path0", sys.path[0])
+if sys.argv[1:] == ["boom"]:
+    raise RuntimeError("boom")
+if sys.argv[1:] == ["sleep"]:
+    import time
+    time.sleep(60)
+sys.exit(int(sys.argv[1]) if sys.argv[1:] else 0)
+'''
+
+
+@pytest.fixture
+def script(tmp_path):
+    path = tmp_path / "bin" / "probe.py"
+    path.parent.mkdir()
+    path.write_text(SCRIPT)
+    return path
+
+
+@pytest.mark.parametrize("args", [[], ["3"], ["boom"]])
+def test_a_script_ends_as_it_ends_in_a_process_of_its_own(tmp_path, script, args):
+    env = {**os.environ, "FORKSERVER_TEST_VAR": "seen"}
+    cmd = [sys.executable, str(script), *args]
+    real = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True)
+    forked = forkserver.run(cmd, cwd=tmp_path, env=env)
+    assert forked.returncode == real.returncode
+    assert forked.stdout.split("pid")[0] == real.stdout.split("pid")[0]  # argv, cwd
+    assert forked.stdout.splitlines()[1:] == real.stdout.splitlines()[1:]  # sys.path[0], atexit
+    assert f"pid {os.getpid()}" not in forked.stdout  # a process of its own
+    if args == ["boom"]:
+        assert forked.stderr.splitlines()[-1] == real.stderr.splitlines()[-1] == \
+            "RuntimeError: boom"
+    else:
+        assert forked.stderr == real.stderr == "var seen\n"
+
+
+def test_a_script_past_its_timeout_is_killed(tmp_path, script):
+    with pytest.raises(subprocess.TimeoutExpired):
+        forkserver.run([sys.executable, str(script), "sleep"], cwd=tmp_path, timeout=2)
+    # the server answers the next command
+    assert forkserver.run([sys.executable, str(script), "5"], cwd=tmp_path).returncode == 5
+
+
+def test_an_environment_read_at_import_is_refused(tmp_path, script):
+    env = {**os.environ, "OPENBLAS_CORETYPE": "Prescott"}
+    with pytest.raises(ValueError, match="OPENBLAS_CORETYPE"):
+        forkserver.run([sys.executable, str(script)], cwd=tmp_path, env=env)
