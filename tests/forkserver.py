@@ -10,11 +10,11 @@ test's arguments, working folder and environment, as ``python <script> ...`` wou
 itself runs no stage code, and holds no thread of its own when it forks (it refuses to start if
 an import left one).
 
-What a fork cannot give: a variable that a library read when the server imported it (numpy's
-and torch's kernel choice, ``stackguide.base.kernels``; OpenBLAS' thread count). The server
-takes the environment of the test process that starts it, and ``run`` refuses a command whose
-environment differs from it in one of :data:`READ_AT_IMPORT`: such a test must start a real
-process (``subprocess.run``), as the tests that signal a stage or check its start-up do.
+What a fork cannot change: a variable that a library read when the server imported it
+(numpy's and torch's kernel choice, ``stackguide.base.kernels``; the BLAS thread counts a Dask
+cluster sets in the test process). So a command whose environment differs from the server's in
+one of :data:`READ_AT_IMPORT` gets a new server, started with that environment. The tests that
+signal a stage, limit its resources or check how a process starts use real processes.
 
 One server per test process (per xdist worker), started on first use, stopped at exit.
 """
@@ -106,10 +106,14 @@ _server: subprocess.Popen | None = None
 _server_env: dict[str, str] = {}  # the environment the server started with
 
 
-def _start() -> subprocess.Popen:
+def _start(env: dict[str, str]) -> subprocess.Popen:
+    """The server for a command with environment ``env``: the running one, or a new one if
+    none runs or ``env`` differs from its own in a variable of :data:`READ_AT_IMPORT`."""
     global _server, _server_env
+    if _server is not None and any(env.get(k) != _server_env.get(k) for k in READ_AT_IMPORT):
+        _stop(_server)
     if _server is None or _server.poll() is not None:
-        _server_env = dict(os.environ)
+        _server_env = dict(env)
         _server = subprocess.Popen([sys.executable, __file__], stdin=subprocess.PIPE,
                                    stdout=subprocess.PIPE, text=True, bufsize=1,
                                    env=_server_env)
@@ -149,11 +153,7 @@ def run(cmd: list[str], *, cwd: str | Path | None = None, env: dict[str, str] | 
         raise ValueError(f"forkserver.run runs `python <script> ...` with its output captured "
                          f"as text, not {cmd}")
     env = dict(os.environ if env is None else env)
-    server = _start()
-    differs = [k for k in READ_AT_IMPORT if env.get(k) != _server_env.get(k)]
-    if differs:
-        raise ValueError(f"forkserver.run: {differs} differ from the server's; a library "
-                         "read them at import, so start a real process (subprocess.run)")
+    server = _start(env)
     with tempfile.TemporaryDirectory(prefix="forkserver-") as tmp:
         out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
         out.touch()

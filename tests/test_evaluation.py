@@ -2,7 +2,6 @@
 and the evaluate stage end to end on real (small) models."""
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -101,7 +100,7 @@ def test_evaluate_refuses_data_its_models_were_not_fit_on_unless_asked(interacti
         f"{md5(interactions_file)}; evaluate it on its own data, or set allow_other_data=true "
         "(recorded in the outputs)")
     assert not out.exists()
-    res = subprocess.run([*args, "allow_other_data=true"], capture_output=True, text=True,
+    res = forkserver.run([*args, "allow_other_data=true"], capture_output=True, text=True,
                          cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert not pd.read_csv(out / "prediction_models.csv").own_data.any()

@@ -1,6 +1,6 @@
 """The tests' fork server (tests/forkserver.py) runs a script as `python <script>` would: the
 same exit status, output, folder, environment, argv and atexit handlers, in a process of its
-own; a timeout kills it; an environment it cannot honour is refused."""
+own; a timeout kills it; a variable a library read at import gets a server of its own."""
 
 import os
 import subprocess
@@ -56,7 +56,20 @@ def test_a_script_past_its_timeout_is_killed(tmp_path, script):
     assert forkserver.run([sys.executable, str(script), "5"], cwd=tmp_path).returncode == 5
 
 
-def test_an_environment_read_at_import_is_refused(tmp_path, script):
-    env = {**os.environ, "OPENBLAS_CORETYPE": "Prescott"}
-    with pytest.raises(ValueError, match="OPENBLAS_CORETYPE"):
-        forkserver.run([sys.executable, str(script)], cwd=tmp_path, env=env)
+def test_a_variable_read_at_import_gets_a_server_started_with_it(tmp_path):
+    """numpy's OpenBLAS is loaded in the server: a command asking for other BLAS kernels runs in
+    a server started with that environment, and the next command in one with its own."""
+    probe = tmp_path / "core.py"
+    probe.write_text("import numpy, threadpoolctl\n"
+                     "print(*[i['architecture'] for i in threadpoolctl.threadpool_info()\n"
+                     "        if i['internal_api'] == 'openblas'])\n")
+    cmd = [sys.executable, str(probe)]
+
+    def cores(res: subprocess.CompletedProcess) -> set[str]:  # of each OpenBLAS loaded
+        return set(res.stdout.split())
+
+    asked = forkserver.run(cmd, cwd=tmp_path,
+                           env={**os.environ, "OPENBLAS_CORETYPE": "Sandybridge"})
+    real = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True)
+    assert cores(asked) == {"Sandybridge"} != cores(real)
+    assert cores(forkserver.run(cmd, cwd=tmp_path)) == cores(real)

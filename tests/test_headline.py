@@ -122,7 +122,7 @@ def test_the_stage_writes_the_numbers_of_its_sources_or_nothing(tmp_path):
         (damaged / study / "summary.csv").write_bytes((q / "runs" / study /
                                                        "summary.csv").read_bytes())
     (damaged / cfg.studies[-1] / "summary.csv").write_text("planner,runs\nkoopman,3\n")
-    res = subprocess.run([*argv[:-3], f"runs={damaged}", *argv[-2:]], capture_output=True,
+    res = forkserver.run([*argv[:-3], f"runs={damaged}", *argv[-2:]], capture_output=True,
                          text=True, cwd=tmp_path)
     assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
     assert "summary.csv" in res.stderr and "successes" in res.stderr

@@ -10,6 +10,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import forkserver
 import numpy as np
 import pandas as pd
 import psutil
@@ -105,7 +106,7 @@ def test_a_dask_cluster_finds_what_local_workers_find(reference, models_dir, tmp
 
 def test_a_scheduler_nobody_runs_stops_the_study_on_one_line(models_dir, tmp_path):
     out = tmp_path / "none"
-    res = subprocess.run([*stage_argv("random_starts"), *overrides(models_dir, out),
+    res = forkserver.run([*stage_argv("random_starts"), *overrides(models_dir, out),
                           "backend=dask", "scheduler=tcp://127.0.0.1:9"], capture_output=True,
                          text=True, cwd=tmp_path, timeout=120,
                          env=os.environ | {"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "2s"})

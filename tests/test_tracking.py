@@ -17,6 +17,7 @@ import time
 import urllib.parse
 from pathlib import Path
 
+import forkserver
 import pytest
 from servers import free_port, mlflow_server_command, serving
 
@@ -31,9 +32,12 @@ def stage(name, cwd, *args, env=None, timeout=600, preexec_fn=None):
     """Run stages/<name>.py in cwd; returns (completed process, wall seconds)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), **(env or {})}
     start = time.monotonic()
-    res = subprocess.run([sys.executable, str(ROOT / "stages" / f"{name}.py"), *args], cwd=cwd,
-                         capture_output=True, text=True, env=env, timeout=timeout,
-                         preexec_fn=preexec_fn)
+    cmd = [sys.executable, str(ROOT / "stages" / f"{name}.py"), *args]
+    if preexec_fn is None:
+        res = forkserver.run(cmd, cwd=cwd, env=env, timeout=timeout)
+    else:  # a limit set in the child before exec: a real process
+        res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=env,
+                             timeout=timeout, preexec_fn=preexec_fn)
     return res, time.monotonic() - start
 
 
