@@ -93,10 +93,10 @@ def _child(request: dict) -> None:
     os.environ.update(request["env"])
     script = request["argv"][0]
     sys.argv = list(request["argv"])
-    # as `python <script>` builds it: the script's folder, then PYTHONPATH, then the rest
-    rest = [p for p in sys.path[1:] if p not in request["server_pythonpath"]]
+    # as `python <script>` builds it: the script's folder, the command's PYTHONPATH, then the
+    # interpreter's own (the server runs without PYTHONPATH)
     given = [p for p in request["env"].get("PYTHONPATH", "").split(os.pathsep) if p]
-    sys.path[:] = [str(Path(script).resolve().parent), *given, *rest]
+    sys.path[:] = [str(Path(script).resolve().parent), *given, *sys.path[1:]]
     runpy.run_path(script, run_name="__main__")
     sys.exit(0)
 
@@ -111,23 +111,27 @@ def _start(env: dict[str, str]) -> subprocess.Popen:
     none runs or ``env`` differs from its own in a variable of :data:`READ_AT_IMPORT`."""
     global _server, _server_env
     if _server is not None and any(env.get(k) != _server_env.get(k) for k in READ_AT_IMPORT):
-        _stop(_server)
+        stop()
     if _server is None or _server.poll() is not None:
         _server_env = dict(env)
         _server = subprocess.Popen([sys.executable, __file__], stdin=subprocess.PIPE,
                                    stdout=subprocess.PIPE, text=True, bufsize=1,
-                                   env=_server_env)
-        atexit.register(_stop, _server)
+                                   env={k: v for k, v in env.items() if k != "PYTHONPATH"})
     return _server
 
 
-def _stop(server: subprocess.Popen) -> None:
-    if server.poll() is None:
+@atexit.register
+def stop() -> None:
+    """Stop the server, if one runs (the next ``run`` starts another)."""
+    global _server
+    server, _server = _server, None
+    if server is not None and server.poll() is None:
         server.stdin.close()
         try:
             server.wait(timeout=10)
         except subprocess.TimeoutExpired:
             server.kill()
+            server.wait()
 
 
 def _answer(server: subprocess.Popen, timeout: float | None) -> dict | None:
@@ -158,9 +162,7 @@ def run(cmd: list[str], *, cwd: str | Path | None = None, env: dict[str, str] | 
         out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
         out.touch()
         err.touch()
-        server_pythonpath = _server_env.get("PYTHONPATH", "").split(os.pathsep)
         server.stdin.write(json.dumps({"argv": [str(c) for c in cmd[1:]], "env": env,
-                                       "server_pythonpath": server_pythonpath,
                                        "cwd": str(Path(cwd or os.getcwd()).resolve()),
                                        "stdout": str(out), "stderr": str(err)}) + "\n")
         server.stdin.flush()

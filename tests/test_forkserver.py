@@ -5,9 +5,12 @@ own; a timeout kills it; a variable a library read at import gets a server of it
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import forkserver
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SCRIPT = '''
 import atexit, os, sys
@@ -73,3 +76,25 @@ def test_a_variable_read_at_import_gets_a_server_started_with_it(tmp_path):
     real = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True)
     assert cores(asked) == {"Sandybridge"} != cores(real)
     assert cores(forkserver.run(cmd, cwd=tmp_path)) == cores(real)
+
+
+def test_imports_resolve_as_in_a_process_of_its_own_whatever_the_server_started_with(tmp_path):
+    """The package is installed (editable) and is on PYTHONPATH in most tests' commands: after
+    a server started for a command with PYTHONPATH, a command without it still imports it,
+    and a module only PYTHONPATH holds is found exactly when the command gives it."""
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "only_here.py").write_text("")
+    probe = tmp_path / "imports.py"
+    probe.write_text("import importlib.util, stackguide\n"
+                     "print(importlib.util.find_spec('only_here') is not None)\n")
+    cmd = [sys.executable, str(probe)]
+    given = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"),
+                                                          str(tmp_path / "lib")])}
+    bare = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    for first, second in ((given, bare), (bare, given)):
+        forkserver.stop()
+        for env in (first, second):
+            real = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True)
+            forked = forkserver.run(cmd, cwd=tmp_path, env=env)
+            assert (forked.returncode, forked.stdout) == (real.returncode, real.stdout), \
+                forked.stderr
