@@ -652,6 +652,64 @@ stages:
   # lead studies, on the paper world's settings otherwise, every stage with world=cluttered.
   # The models go to models_cluttered/, not under models/, which table1 and evaluate read whole
   # (a cluttered model there would rerun both, and evaluate refuses a model of other data).
+  # Several followers: one leader guides a group of k home (conf/multi_follower.yaml), every
+  # planner of the lead problem with the herding baseline, the same start sets for every
+  # planner of a k (evaluation seed), each k its own; the models of seed guide.seed.
+  multi_follower:
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/study.py --config-name multi_follower workers=${study.workers}
+      starts.seed=${study.evaluation_seed} starts.count=${multi_follower.starts}
+      'conditions=${multi_follower.conditions}' models.dir=${profile.out}/models
+      models.n=${guide.n} models.seed=${guide.seed} models.bounds=${profile.out}/runs/calibrate
+      out=${profile.out}/runs/multi_follower
+    deps:
+      - stages/study.py
+      - conf/study_base.yaml
+      - conf/multi_follower.yaml
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
+      - src/stackguide/pipeline/studies.py
+      - src/stackguide/pipeline/tracking.py
+      - conf/world
+      - conf/follower
+      - conf/leader
+      - conf/planner
+      - conf/planner_base
+      - ${profile.out}/models/koopman/n${guide.n}/s${guide.seed}
+      - ${profile.out}/models/nn/n${guide.n}/s${guide.seed}
+      - ${profile.out}/models/dmd/n${guide.n}/s${guide.seed}
+      - ${profile.out}/models/edmdc/n${guide.n}/s${guide.seed}
+      - ${profile.out}/runs/calibrate/koopman
+      - ${profile.out}/runs/calibrate/nn
+      - ${profile.out}/runs/calibrate/dmd
+      - ${profile.out}/runs/calibrate/edmdc
+    params:
+      - ${profile.params}:
+          - multi_follower
+          - study.workers
+          - study.evaluation_seed
+          - guide.n
+          - guide.seed
+    outs:
+      - ${profile.out}/runs/multi_follower/summary.json:
+          cache: false
+      - ${profile.out}/runs/multi_follower/results.csv:
+          cache: false
+      - ${profile.out}/runs/multi_follower/summary.csv:
+          cache: false
+      - ${profile.out}/runs/multi_follower/config.json:
+          cache: false
+      - ${profile.out}/runs/multi_follower/trajectories.npz
+
   generate_cluttered:
     wdir: ${profile.wdir}
     cmd: >-
@@ -903,6 +961,11 @@ stages:
       # world's bounds and lead studies
       - ${profile.out}/runs/calibrate
       - ${profile.out}/runs/cluttered
+      # several followers: the group study's cells, runs, settings and trajectories (its GIF)
+      - ${profile.out}/runs/multi_follower/summary.csv
+      - ${profile.out}/runs/multi_follower/results.csv
+      - ${profile.out}/runs/multi_follower/config.json
+      - ${profile.out}/runs/multi_follower/trajectories.npz
     outs:
       - ${profile.out}/reports/numbers.json:
           cache: false
@@ -939,6 +1002,7 @@ stages:
       - ${profile.out}/runs/no_guidance/summary.csv
       - ${profile.out}/runs/robustness/summary.csv
       - ${profile.out}/runs/robustness_lead/summary.csv
+      - ${profile.out}/runs/multi_follower/summary.csv
       - ${profile.out}/reports/numbers.json
     metrics:
       - ${profile.out}/metrics/headline/prediction_pos_err_10.json:
@@ -958,6 +1022,8 @@ stages:
       - ${profile.out}/metrics/headline/robustness_success.json:
           cache: false
       - ${profile.out}/metrics/headline/robustness_lead_success.json:
+          cache: false
+      - ${profile.out}/metrics/headline/multi_follower_k3_success.json:
           cache: false
       - ${profile.out}/metrics/headline/claims.json:
           cache: false

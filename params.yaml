@@ -56,3 +56,6 @@ cluttered:                  # our cluttered world (conf/world/cluttered.yaml) th
   seeds: 0,1,2              # model seeds per learner, a Hydra sweep in each learner's cell
   seed: 0                   # the model seed calibrate and the lead studies plan with ...
   spread_seeds: 1,2         # ... and the lead study's model-seed spread (on study.spread_starts)
+multi_follower:             # stage multi_follower (conf/multi_follower.yaml): start sets per k,
+  starts: 100               # from study.evaluation_seed, and one condition per group size k
+  conditions: "[{name:k1,followers:1},{name:k2,followers:2},{name:k3,followers:3},{name:k5,followers:5}]"

@@ -47,3 +47,6 @@ cluttered:                  # the cluttered world's stages, at the quick data si
   seeds: 0,1
   seed: 0
   spread_seeds: 1           # as study.spread_seeds: one other model seed
+multi_follower:             # stage multi_follower (conf/multi_follower.yaml): start sets per k,
+  starts: 2                 # from study.evaluation_seed, and one condition per group size k
+  conditions: "[{name:k3,followers:3}]"

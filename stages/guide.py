@@ -59,7 +59,8 @@ def run(cfg: GuideConfig) -> None:
         build_seconds = time.perf_counter() - start
         xl0, xf0 = cfg.start.states()
         result = guide(planner, world, xl0, xf0, TrueFollower(follower, world),
-                       max_steps=cfg.guidance.max_steps, reach_radius=cfg.guidance.reach_radius,
+                       max_steps=cfg.guidance.steps_for(len(cfg.start.follower_starts)),
+                       reach_radius=cfg.guidance.reach_radius,
                        progress=True)
         summary = summarize(result, world, leader) | {
             "planner": cfg.planner.name, "start": cfg.start.name, "leader": cfg.leader.name,

@@ -367,6 +367,67 @@ def write_bench_outputs(metrics: Path, rng: np.random.Generator) -> None:
     write_json(metrics / "bench.json", summarize(cfg, rows, machine))
 
 
+# ---------------------------------------------------------------------------- several followers
+GROUP_SIZES = {"k1": 1, "k2": 2, "k4": 4}  # not the shipped 1, 2, 3, 5
+GROUP_KINDS = ("reached", "straggler_lost", "max_steps", "collision")
+GROUP_ODDS = {1: (0.7, 0.0, 0.2, 0.1), 2: (0.5, 0.2, 0.2, 0.1), 4: (0.3, 0.4, 0.2, 0.1)}
+GROUP_GUIDANCE = GuidanceConfig(max_steps=MAX_STEPS, reach_radius=REACH, steps_per_follower=11)
+
+
+def multi_follower_config(root: Path) -> StudyConfig:
+    """The group study, shaped like conf/multi_follower.yaml with non-default settings."""
+    return StudyConfig(
+        name="multi_follower", world=W, leader=LEAD_LEADER,
+        planners=planner_configs((*PLANNERS, NO_MODEL)) | {
+            "herding": PlannerConfig("herding", "herding", "")},
+        starts=StartsConfig(kind="group", count=ROBUST_COUNT, seed=5, leader_radius=2.4,
+                            min_apart=0.6, min_goal_distance=2.5),
+        conditions=[ConditionConfig(name, followers=k) for name, k in GROUP_SIZES.items()],
+        models=ModelsConfig(dir=str(root / "models"), n=N_MODELS, seed=SEED),
+        guidance=GROUP_GUIDANCE, out=str(root / "runs" / "multi_follower"))
+
+
+def synthetic_group_run(kind: str, leader0, followers0, k: int, max_steps: int,
+                        rng: np.random.Generator) -> GuidanceRun:
+    """A run of k followers (one follower's states (K+1, 4) when k = 1) whose trajectory
+    ``classify_group_run`` calls ``kind`` (``GROUP_KINDS``): every follower walks home, all but
+    the last walk home while he stays, or all stay out."""
+    target = np.asarray(W.target)
+    starts = np.asarray(followers0, dtype=float).reshape(k, 3)
+    steps = int(rng.integers(20, max_steps)) if kind in ("reached", "collision") else max_steps
+    xf = np.empty((steps + 1, k, 4))
+    for i, (x, y, th) in enumerate(starts):
+        p0 = np.array([x, y])
+        away = (p0 - target) / np.linalg.norm(p0 - target)
+        home = kind == "reached" or (kind == "straggler_lost" and i < k - 1)
+        end = target + 0.3 * away if home else p0 - 0.2 * away
+        xf[:, i] = _states(_line(p0, end, steps), float(th))
+    xl = xf[:, 0].copy()
+    xl[:, :2] += np.asarray(leader0[:2]) - starts[0, :2]
+    ul = np.stack([rng.uniform(0.8, 1.6, steps), rng.uniform(-0.5, 0.5, steps)], axis=1)
+    reason = {"reached": "reached", "collision": "collision_follower"}.get(kind, "max_steps")
+    hit = f"follower {k - 1}: obstacle 2 between samples" if kind == "collision" else ""
+    return GuidanceRun(xl, xf if k > 1 else xf[:, 0], ul, np.zeros((steps, *xf.shape[1:-1], 2)),
+                       1e-3 * (1.0 + k) * rng.lognormal(0.0, 0.3, steps),
+                       np.ones(steps, dtype=int), np.full(steps, "ok"),
+                       np.zeros(steps, dtype=bool), reason, hit)
+
+
+def write_multi_follower_outputs(cfg: StudyConfig) -> None:
+    """runs/multi_follower/, as ``pipeline.studies`` writes it, from synthetic group runs."""
+    rows = []
+    names = sorted(cfg.planners)
+    for job in make_jobs(cfg):
+        rng = np.random.default_rng([11, names.index(job.planner), job.start, job.followers])
+        kind = GROUP_KINDS[rng.choice(len(GROUP_KINDS), p=GROUP_ODDS[job.followers])]
+        if job.followers == 1 and kind == "straggler_lost":
+            kind = "max_steps"
+        run = synthetic_group_run(kind, job.leader0, job.follower0, job.followers,
+                                  job.max_steps, rng)
+        rows.append(result_row(job, run, cfg.world, cfg.leader, 0.1))
+    write_study(cfg.out, rows, study_settings(cfg), cfg.name)
+
+
 def write_all(root: Path) -> dict[str, StudyConfig]:
     """Every input of the report under ``root``; returns the studies' configs."""
     write_tables_and_metrics(root, np.random.default_rng(0))
@@ -377,4 +438,5 @@ def write_all(root: Path) -> dict[str, StudyConfig]:
     configs = study_configs(root)
     for i, cfg in enumerate([*configs.values(), *cluttered_configs(root).values()]):
         write_study_outputs(cfg, i)
+    write_multi_follower_outputs(multi_follower_config(root))
     return configs

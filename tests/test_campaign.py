@@ -161,7 +161,7 @@ def test_paper_like_set_from_the_config_spreads_over_its_ranges():
 @pytest.mark.parametrize(("starts", "message"), [
     (StartsConfig(min_goal_distance=100.0), "starts.min_goal_distance=100.0: expected a "
      "distance in [0, 12.6) (the farthest point of the box from the destination)"),
-    (StartsConfig(kind="easy"), "starts.kind='easy': expected one of hard, paper_like"),
+    (StartsConfig(kind="easy"), "starts.kind='easy': expected one of hard, paper_like, group"),
     (StartsConfig(leader_distance=[1.1, 0.6]),
      "starts.leader_distance=[1.1, 0.6]: expected [lo, hi] with 0 < lo <= hi"),
     (StartsConfig(heading_offset_deg=-5.0),
@@ -341,7 +341,7 @@ def test_a_failing_run_and_an_unbuildable_planner_become_error_rows(tmp_path, mo
     cfg.validate()
     bad = make_jobs(cfg)[1].follower0  # start 1
 
-    def fake_make_planner(pcfg, world, leader, follower, model, margins=None):
+    def fake_make_planner(pcfg, world, leader, follower, model, margins=None, group=None):
         if pcfg.name == "broken":
             raise RuntimeError("no solver\nfound")
         return Flaky(world, bad)

@@ -205,6 +205,41 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
                            & (results.model_seed == row.model_seed)]
             assert row.runs == len(rows) and row.successes == int(rows.success.sum())
 
+    # several followers: each group size its own sets, every planner from each; each run's
+    # step limit, home count and outcome recounted from its trajectory, each cell and the
+    # headline file from the runs
+    folder = q / "runs" / "multi_follower"
+    results = pd.read_csv(folder / "results.csv", keep_default_na=False, na_values=[""])
+    settings = json.loads((folder / "config.json").read_text())
+    group_sizes = {c["name"]: c["followers"] for c in settings["conditions"]}
+    count = yaml.safe_load((q / "params.yaml").read_text())["multi_follower"]["starts"]
+    assert len(results) == count * len(group_sizes) * len(settings["planners"])
+    assert set(results.reason) <= {*REASONS, "error"}
+    traj = np.load(folder / "trajectories.npz")
+    guidance = settings["guidance"]
+    from stackguide.base import frozen
+    from stackguide.sim.world import World
+    world = frozen.compose(World, settings["world"])
+    for i, row in results.iterrows():
+        k = group_sizes[row.condition]
+        assert row.followers == k == traj["followers"][i]
+        xf = traj["xf"][i, :int(row.steps) + 1, :k]
+        home = world.distance_to_target(xf[-1, :, :2]) <= guidance["reach_radius"]
+        assert row.home == int(home.sum())
+        assert (row.reason == "reached") == bool(home.all()), (i, row.reason)
+        if row.reason == "max_steps":
+            assert row.steps == guidance["max_steps"] + guidance["steps_per_follower"] * (k - 1)
+    headline_k3 = json.loads((q / "metrics" / "headline" /
+                              "multi_follower_k3_success.json").read_text())
+    for condition, cells in numbers["multi_follower"].items():
+        for planner, cell in cells.items():
+            rows = results[(results.condition == condition) & (results.planner == planner)]
+            wins = int((rows.reason == "reached").sum())
+            assert (cell["runs"], cell["successes"]) == (len(rows), wins)
+            if condition == "k3":
+                assert headline_k3[planner] == pytest.approx(wins / len(rows), rel=1e-12)
+    assert "## Several followers: one leader guides a group home" in report
+
     # every claim's row in the report prints the verdict numbers.json records
     rows = report.splitlines()
     for claim, verdict in numbers["claims"].items():
@@ -236,7 +271,7 @@ def test_every_stage_run_is_tracked_with_its_data_commit_and_outputs(quick):
     cluttered_seeds = sweep_size(params["cluttered"]["seeds"])  # its 4 train cells' sweeps
     assert {name: len(every) for name, every in runs.items()} == {
         "generate": 2, "train": 5 + 4 * seeds + ablation_seeds + 4 + 4 * cluttered_seeds,
-        "table1": 1, "guide": guide_runs, "evaluate": 1, "ablation": 1, "study": 7 + 2,
+        "table1": 1, "guide": guide_runs, "evaluate": 1, "ablation": 1, "study": 7 + 2 + 1,
         "report": 1, "headline": 1, "calibrate": len(guide["learned"]) + 4, "bench": 1}
     for name in runs:
         kind = client.get_experiment_by_name(name).tags["mlflow.experimentKind"]

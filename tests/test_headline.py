@@ -93,13 +93,18 @@ def test_the_stage_writes_the_numbers_of_its_sources_or_nothing(tmp_path):
     the detail files; then one source damaged, and the old output stays as it was."""
     q = ROOT
     out = tmp_path / "headline"
+    cfg = headline.HeadlineConfig()
+    # the group studies the committed full study holds (docs/results.md says which it lacks)
+    groups = {s: c for s, c in cfg.group_studies.items()
+              if (q / "runs" / s / "summary.csv").exists()}
     argv = [*stage_argv("headline"), f"metrics={q / 'metrics'}", f"runs={q / 'runs'}",
+            f"group_studies={{{','.join(f'{s}:{c}' for s, c in groups.items())}}}",
             f"numbers={q / 'reports' / 'numbers.json'}", f"out={out}"]
     forkserver.run(argv, check=True, capture_output=True, text=True, cwd=tmp_path)
     files = {p.name: json.loads(p.read_text()) for p in out.glob("*.json")}
-    cfg = headline.HeadlineConfig()
     assert set(files) == {"prediction_pos_err_10.json", "ablation_pos_err_10.json",
-                          "claims.json"} | {f"{s}_success.json" for s in cfg.studies}
+                          "claims.json"} | {f"{s}_success.json" for s in cfg.studies} | {
+                              f"{s}_{c}_success.json" for s, c in groups.items()}
     models = pd.read_csv(q / "metrics" / "prediction_models.csv")
     largest = models[models.n == models.n.max()]
     for learner, err in files["prediction_pos_err_10.json"].items():
@@ -111,18 +116,26 @@ def test_the_stage_writes_the_numbers_of_its_sources_or_nothing(tmp_path):
         for planner, rate in rates.items():
             rows = results[results.planner.fillna("none") == planner]
             assert rate == pytest.approx((rows.reason == "reached").mean(), rel=1e-12)
+    for study, condition in groups.items():  # one group size, recounted from the runs
+        results = pd.read_csv(q / "runs" / study / "results.csv")
+        rows = results[results.condition == condition]
+        rates = files[f"{study}_{condition}_success.json"]
+        assert set(rates) == set(rows.planner)
+        for planner, rate in rates.items():
+            mine = rows[rows.planner == planner]
+            assert rate == pytest.approx((mine.reason == "reached").mean(), rel=1e-12)
     verdicts = json.loads((q / "reports" / "numbers.json").read_text())["claims"].values()
     assert sum(files["claims.json"].values()) == len(verdicts)
     assert all(math.isfinite(v) for f in files.values() for v in f.values())
 
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     damaged = tmp_path / "runs"
-    for study in cfg.studies:
+    for study in (*cfg.studies, *groups):
         (damaged / study).mkdir(parents=True)
         (damaged / study / "summary.csv").write_bytes((q / "runs" / study /
                                                        "summary.csv").read_bytes())
     (damaged / cfg.studies[-1] / "summary.csv").write_text("planner,runs\nkoopman,3\n")
-    res = forkserver.run([*argv[:-3], f"runs={damaged}", *argv[-2:]], capture_output=True,
+    res = forkserver.run([*argv[:-4], f"runs={damaged}", *argv[-3:]], capture_output=True,
                          text=True, cwd=tmp_path)
     assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
     assert "summary.csv" in res.stderr and "successes" in res.stderr

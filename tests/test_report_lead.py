@@ -391,3 +391,31 @@ def test_what_the_model_buys_is_recounted_from_the_runs_start_by_start(study):
     assert "What the follower model buys" in intro
     for label, rows in paired.items():
         assert f"{label}: " in intro and all(r["planner"] in intro for r in rows)
+
+
+def test_the_group_study_table_is_recounted_from_its_runs(study):
+    """Several followers: each (k, planner) row's reached count, Wilson interval and failure
+    kinds recounted from the synthetic results.csv; the settings read from its config.json
+    (the synthetic group sizes, radius and step limits are not the shipped ones); the
+    animation is of the largest group when none has three followers."""
+    res = pd.read_csv(study["root"] / "runs" / "multi_follower" / "results.csv",
+                      keep_default_na=False, na_values=[""])
+    cfg = ri.multi_follower_config(study["root"])
+    md = study["md"]
+    for condition in cfg.conditions:
+        k = condition.followers
+        for planner in cfg.planners:
+            rows = res[(res.condition == condition.name) & (res.planner == planner)]
+            wins = int((rows.reason == "reached").sum())
+            lo, hi = wilson(wins, len(rows))
+            (line,) = [r for r in md.splitlines()
+                       if r.startswith(f"| {k} | {planner} | {wins}/{len(rows)} | "
+                                       f"[{100 * lo:.0f}%, {100 * hi:.0f}%] |")]
+            for kind, n in rows.failure.dropna().value_counts().items():
+                assert f"{n} {kind}" in line, (line, kind, n)
+            cell = study["numbers"]["multi_follower"][condition.name][planner]
+            assert (cell["runs"], cell["successes"]) == (len(rows), wins)
+    steps = [ri.MAX_STEPS + 11 * (c.followers - 1) for c in cfg.conditions]
+    assert f"at most {steps[0]} for k = 1, {steps[1]} for k = 2 and {steps[2]} for k = 4" in md
+    assert "within 2.4 m of her, at least 0.6 m from her" in md
+    assert (study["root"] / "reports" / "figures" / "multi_follower_koopman_k4.gif").exists()

@@ -30,16 +30,17 @@ STARTS = CHUNK_RUNS + 3  # two chunks per planner: one full, one of 3 runs
 
 @settings(max_examples=40, deadline=None)
 @given(planners=st.lists(st.sampled_from(["a", "b", "c"]), min_size=1, max_size=90),
-       seeds=st.lists(st.sampled_from([None, 0, 1]), min_size=90, max_size=90))
-def test_the_chunks_cover_every_job_once_in_order_one_planner_each(planners, seeds):
-    jobs = [Job(p, s, k, (0.0, 0.0, 0.0), (1.0, 1.0, 0.0), "nominal", FollowerCost(), 0.0, 0)
-            for k, (p, s) in enumerate(zip(planners, seeds, strict=False))]
+       seeds=st.lists(st.sampled_from([None, 0, 1]), min_size=90, max_size=90),
+       sizes=st.lists(st.sampled_from([1, 3]), min_size=90, max_size=90))
+def test_the_chunks_cover_every_job_once_in_order_one_planner_each(planners, seeds, sizes):
+    jobs = [Job(p, s, k, (0.0, 0.0, 0.0), (1.0, 1.0, 0.0), "nominal", FollowerCost(), 0.0, 0,
+                150, n) for k, (p, s, n) in enumerate(zip(planners, seeds, sizes, strict=False))]
     chunks = chunk_jobs(jobs)
     seen = np.concatenate([idx for _, _, idx in chunks])
     assert sorted(seen) == list(range(len(jobs)))
     for key, chunk, idx in chunks:
         assert 1 <= len(chunk) <= CHUNK_RUNS and list(np.diff(idx) > 0) == [True] * (len(idx) - 1)
-        assert all((j.planner, j.model_seed) == key for j in chunk)
+        assert all((j.planner, j.model_seed, j.followers) == key for j in chunk)
         assert [jobs[k] for k in idx] == chunk
     # every chunk but a group's last is full: how they are cut depends on the jobs alone
     by_key: dict = {}

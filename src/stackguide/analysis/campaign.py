@@ -31,12 +31,11 @@ from collections.abc import Callable, Iterator
 import numpy as np
 from tqdm.auto import tqdm
 
-from stackguide.analysis.jobs import Job
+from stackguide.analysis.jobs import Job, follower_states
 from stackguide.analysis.observation import noisy_observation
 from stackguide.analysis.study_config import NO_LEADER, StudyConfig, model_path
 from stackguide.analysis.study_rows import ERROR, error_row, one_line, result_row
 from stackguide.base.errors import StageError, worker_deaths
-from stackguide.control.config import GuidanceConfig
 from stackguide.control.guidance import TrueFollower, guide
 from stackguide.control.planners import Planner
 from stackguide.control.problem import LeaderSpec
@@ -50,11 +49,12 @@ PARENT_POLL_S = 0.5  # how often a local worker checks that the study's process 
 
 
 def chunk_jobs(jobs: list[Job]) -> list[tuple[tuple, list[Job], np.ndarray]]:
-    """The chunks of a study: per (planner, model seed), in order of first appearance, runs
-    of at most ``CHUNK_RUNS`` consecutive jobs; each (key, jobs, their indices (n,))."""
+    """The chunks of a study: per (planner, model seed, group size), in order of first
+    appearance, runs of at most ``CHUNK_RUNS`` consecutive jobs; each (key, jobs, their
+    indices (n,))."""
     groups: dict[tuple, list[int]] = defaultdict(list)
     for k, job in enumerate(jobs):
-        groups[(job.planner, job.model_seed)].append(k)
+        groups[(job.planner, job.model_seed, job.followers)].append(k)
     return [(key, [jobs[k] for k in idx[s:s + CHUNK_RUNS]], np.asarray(idx[s:s + CHUNK_RUNS]))
             for key, idx in groups.items() for s in range(0, len(idx), CHUNK_RUNS)]
 
@@ -151,10 +151,10 @@ def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job], index: int,
     if parent is not None:
         _watch_parent(parent)
     world, leader = cfg.world, cfg.leader
-    name, seed = key
+    name, seed, followers = key
     start = time.perf_counter()
     try:
-        planner, problem = _build_planner(cfg, name, seed, world, leader), None
+        planner, problem = _build_planner(cfg, name, seed, followers, world, leader), None
     except Exception as err:  # not KeyboardInterrupt, SystemExit or Terminated
         planner, problem = None, f"building planner {name}: {one_line(err)}"
     build = time.perf_counter() - start
@@ -164,15 +164,17 @@ def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job], index: int,
             row = error_row(job, problem, build)
         else:
             try:
-                row = _run_job(job, planner, world, leader, cfg.guidance, build)
+                row = _run_job(job, planner, world, leader, cfg.guidance.reach_radius, build)
             except Exception as err:
                 row = error_row(job, one_line(err), build)
         rows.append(row)
     return index, rows
 
 
-def _build_planner(cfg: StudyConfig, name: str, seed: int | None, world: World,
-                   leader: LeaderSpec) -> Planner:
+def _build_planner(cfg: StudyConfig, name: str, seed: int | None, followers: int,
+                   world: World, leader: LeaderSpec) -> Planner:
+    """The planner of a chunk: ``name`` with the model of ``seed``, for a group when
+    ``followers`` >= 2."""
     from stackguide import models
     from stackguide.control.planners import FixedControls, make_planner
 
@@ -181,11 +183,12 @@ def _build_planner(cfg: StudyConfig, name: str, seed: int | None, world: World,
     pcfg = cfg.planners[name]
     model = models.load(model_path(cfg, pcfg, seed)) if pcfg.kind == "learned" else None
     return make_planner(pcfg, world, leader, cfg.follower, model,
-                        cfg.models.margins(pcfg, leader))
+                        cfg.models.margins(pcfg, leader),
+                        group=cfg.group if followers > 1 else None)
 
 
 def _run_job(job: Job, planner: Planner, world: World, leader: LeaderSpec,
-             guidance: GuidanceConfig, build: float) -> dict:
+             reach_radius: float, build: float) -> dict:
     """One closed-loop run: its numbers, labels, failure kind and trajectories. A follower
     alone (``NO_LEADER``) has no leader to keep ``world.separation`` from: she stands aside."""
     if job.planner == NO_LEADER:
@@ -194,7 +197,7 @@ def _run_job(job: Job, planner: Planner, world: World, leader: LeaderSpec,
     if job.noise > 0:
         observe = functools.partial(noisy_observation, world=world, std=job.noise,
                                     rng=np.random.default_rng(job.noise_seed))
-    run = guide(planner, world, heading_state(*job.leader0), heading_state(*job.follower0),
+    run = guide(planner, world, heading_state(*job.leader0), follower_states(job),
                 TrueFollower(job.cost, world), observe=observe,
-                max_steps=guidance.max_steps, reach_radius=guidance.reach_radius)
+                max_steps=job.max_steps, reach_radius=reach_radius)
     return result_row(job, run, world, leader, build)

@@ -9,7 +9,8 @@ short keys (learner or planner names) and its file name says what the number is:
   (from ``ablation.json``);
 - ``<study>_success.json``: per planner (``none``: no guidance), the fraction of the study's
   closed-loop runs that reached the destination, pooled over its conditions and model seeds
-  (from ``runs/<study>/summary.csv``);
+  (from ``runs/<study>/summary.csv``); ``<study>_<condition>_success.json``: the same over
+  one condition of a study of groups (``multi_follower_k3_success.json``: three followers);
 - ``claims.json``: how many of the report's claims are reproduced, partly reproduced and not
   reproduced (from ``numbers.json``).
 
@@ -40,15 +41,22 @@ class HeadlineConfig:
     studies: list[str] = field(default_factory=lambda: [
         "random_starts", "random_starts_geodesic", "random_starts_lead",
         "random_starts_lead_paper_like", "no_guidance", "robustness", "robustness_lead"])
+    # study of groups -> the condition (group size) whose success is a headline file
+    group_studies: dict[str, str] = field(default_factory=lambda: {"multi_follower": "k3"})
     numbers: str = "reports/numbers.json"
     out: str = "metrics/headline"
 
     def validate(self) -> None:
         require(Path(self.metrics).is_dir(), "metrics", self.metrics, "a folder of metrics")
         require(Path(self.runs).is_dir(), "runs", self.runs, "a folder of study outputs")
-        require(len(set(self.studies)) == len(self.studies) and all(
-            s and Path(s).name == s and s not in (".", "..") for s in self.studies),
-            "studies", list(self.studies), "distinct study folder names")
+        for key, names in (("studies", list(self.studies)),
+                           ("group_studies", list(self.group_studies))):
+            require(len(set(names)) == len(names) and all(
+                s and Path(s).name == s and s not in (".", "..") for s in names),
+                key, names, "distinct study folder names")
+        for study, condition in self.group_studies.items():
+            require(bool(condition) and Path(condition).name == condition,
+                    f"group_studies.{study}", condition, "a condition name, e.g. k3")
         check_output(str(Path(self.out) / "claims.json"), "out")
 
 
@@ -103,10 +111,28 @@ def success_rates(path: Path) -> dict[str, float]:
     summary.csv. Every cell read must hold a value: an empty, non-numeric or fractional count
     is a StageError naming the file, the row (1 = the first under the header) and the column,
     never a count of 0."""
+    return _rates(_counts(path, ["planner"]), "planner")
+
+
+def condition_success_rates(path: Path, condition: str) -> dict[str, float]:
+    """planner -> successes / runs (over its model seeds) of one ``condition`` of a study's
+    summary.csv, read as ``success_rates`` reads it (a study of groups: one condition per
+    group size); StageError naming the file when it has no such condition."""
+    table = _counts(path, ["condition", "planner"])
+    rows = table[table.condition == condition]
+    if rows.empty:
+        raise StageError(f"{path}: no rows of condition {condition!r} (it has "
+                         f"{', '.join(sorted(set(table.condition)))})")
+    return _rates(rows, "planner")
+
+
+def _counts(path: Path, labels: list[str]) -> pd.DataFrame:
+    """The ``labels`` columns (text, none empty) and the integer counts runs and successes of
+    a study's summary.csv; StageError naming the file, row and column of a bad cell."""
     try:
         table = pd.read_csv(io.BytesIO(read_input(path, MAX_INPUT_BYTES, StageError,
                                                   "summary file")),
-                            usecols=["planner", "runs", "successes"], dtype=str,
+                            usecols=[*labels, "runs", "successes"], dtype=str,
                             keep_default_na=False)
     except ValueError as err:  # a missing column, not CSV, not text
         raise StageError(f"{path}: {str(err).splitlines()[0]}") from None
@@ -115,13 +141,18 @@ def success_rates(path: Path) -> dict[str, float]:
     for column in ("runs", "successes"):
         table[column] = [_count(path, row, column, text)
                          for row, text in enumerate(table[column], start=1)]
-    for row, planner in enumerate(table.planner, start=1):
-        if not planner.strip():
-            raise StageError(f"{path}: row {row}, column planner: empty, expected a planner")
-    totals = table.groupby("planner", sort=True)[["runs", "successes"]].sum()
-    if (totals.runs <= 0).any() or (totals.successes < 0).any() or (
-            totals.successes > totals.runs).any():
+    for column in labels:
+        for row, label in enumerate(table[column], start=1):
+            if not label.strip():
+                raise StageError(f"{path}: row {row}, column {column}: empty, expected a "
+                                 f"{column}")
+    if ((table.successes > table.runs) | (table.runs <= 0)).any():
         raise StageError(f"{path}: runs and successes must satisfy 0 <= successes <= runs")
+    return table
+
+
+def _rates(table: pd.DataFrame, by: str) -> dict[str, float]:
+    totals = table.groupby(by, sort=True)[["runs", "successes"]].sum()
     return {str(p): float(row.successes / row.runs) for p, row in totals.iterrows()}
 
 
@@ -156,5 +187,8 @@ def headline(cfg: HeadlineConfig) -> dict[str, dict]:
         "ablation_pos_err_10.json": ablation_errors(metrics / "ablation.json")}
     for study in cfg.studies:
         files[f"{study}_success.json"] = success_rates(runs / study / "summary.csv")
+    for study, condition in cfg.group_studies.items():
+        files[f"{study}_{condition}_success.json"] = condition_success_rates(
+            runs / study / "summary.csv", condition)
     files["claims.json"] = claim_counts(Path(cfg.numbers))
     return files

@@ -18,13 +18,16 @@ import numpy as np
 from stackguide.analysis.sampling import perturbed_cost, without_leader
 from stackguide.analysis.study_config import NO_LEADER, StudyConfig
 from stackguide.sim.follower import FollowerCost
+from stackguide.sim.world import heading_state
 
 
 @dataclass(frozen=True)
 class Job:
     """One closed-loop run: planner (a key of the study's planners, or NO_LEADER), the model
-    seed of a learned planner, the start pair ([x, y, theta] each), the condition and the
-    follower cost and observation noise it implies, and the seed of that noise."""
+    seed of a learned planner, the start pair ([x, y, theta] each; for a group of k =
+    ``followers`` >= 2, k followers' [x, y, theta]), the condition and the follower cost and
+    observation noise it implies, the seed of that noise, the run's step limit, and whether
+    it is judged as a group's run (a study of groups, whatever its k)."""
 
     planner: str
     model_seed: int | None
@@ -35,6 +38,15 @@ class Job:
     cost: FollowerCost
     noise: float
     noise_seed: int
+    max_steps: int
+    followers: int = 1
+    group: bool = False  # judged by a group's rules (a study of groups, k >= 1)
+
+
+def follower_states(job: Job) -> np.ndarray:
+    """The run's follower start as a state (4,), or its group's (k, 4) [x, y, cos, sin]."""
+    xf = np.asarray(job.follower0, dtype=float)
+    return heading_state(*xf.T) if job.followers > 1 else heading_state(*xf)
 
 
 def condition_rng(seed: int, condition: str, start: int) -> np.random.Generator:
@@ -50,13 +62,17 @@ def make_jobs(cfg: StudyConfig) -> list[Job]:
     """Every run of the study, in a fixed order (so results do not depend on the workers).
 
     Paired: every job of one (condition, start), whatever its planner or model seed, has the
-    same start pair, follower cost and noise seed (``condition_rng``).
+    same start pair, follower cost and noise seed (``condition_rng``); the conditions of one
+    group size share its start sets.
     """
     world = cfg.world
     nominal = cfg.follower
-    leaders, followers = cfg.starts.sample(world)
+    sets = {k: cfg.starts.sample(world, followers=k)
+            for k in dict.fromkeys(c.followers for c in cfg.conditions)}
     jobs = []
     for c in cfg.conditions:
+        leaders, followers = sets[c.followers]
+        max_steps = cfg.guidance.steps_for(c.followers)
         base = without_leader(nominal) if c.alone else nominal
         draws = []
         for i in range(cfg.starts.count):
@@ -72,6 +88,9 @@ def make_jobs(cfg: StudyConfig) -> list[Job]:
                 runs += [(name, s, i) for s in cfg.spread.seeds for i in range(cfg.spread.starts)]
         for name, seed, i in runs:
             cost, noise_seed = draws[i]
-            jobs.append(Job(name, seed, i, tuple(leaders[i]), tuple(followers[i]), c.name, cost,
-                            float(c.noise), noise_seed))
+            start = (tuple(map(tuple, followers[i])) if c.followers > 1
+                     else tuple(followers[i]))
+            jobs.append(Job(name, seed, i, tuple(leaders[i]), start, c.name, cost,
+                            float(c.noise), noise_seed, max_steps, c.followers,
+                            cfg.starts.kind == "group"))
     return jobs

@@ -12,12 +12,16 @@ from pathlib import Path
 import numpy as np
 
 from stackguide.analysis.observation import NOISE_MIN_ACCEPTANCE, noise_acceptance
-from stackguide.analysis.sampling import sample_paper_like_pairs, sample_start_pairs
+from stackguide.analysis.sampling import (
+    sample_group_starts,
+    sample_paper_like_pairs,
+    sample_start_pairs,
+)
 from stackguide.base.errors import ConfigError, require, require_memory, require_name
 from stackguide.base.io import check_output_dir
 from stackguide.base.paths import model_folder
 from stackguide.control.config import BoundsConfig, GuidanceConfig, PlannerConfig, check_model
-from stackguide.control.problem import LeaderSpec
+from stackguide.control.problem import GroupSpec, LeaderSpec
 from stackguide.data.config import box_diagonal, check_seed, check_world_length
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World
@@ -27,7 +31,8 @@ MAX_STARTS = 10000  # start pairs of a study (the full study has 100)
 MAX_MODEL_N = 10**9
 MAX_WORKERS = max(32, 4 * (os.cpu_count() or 1))  # processes of a study
 WEIGHT_FACTORS = (1e-3, 1e3)  # the range a condition may scale the follower's weights in
-START_KINDS = ("hard", "paper_like")
+START_KINDS = ("hard", "paper_like", "group")
+MAX_FOLLOWERS = 10  # followers of a group in a study's condition
 BACKENDS = ("local", "dask")  # where a study's closed loops run: local processes, a Dask cluster
 
 
@@ -40,7 +45,11 @@ class StartsConfig:
     (``sample_paper_like_pairs``): the leader at a distance ~ U[``leader_distance``] from him,
     her heading the bearing to the destination within +-``heading_offset_deg`` degrees, his
     uniform. Both: the follower uniform over valid positions at least ``min_goal_distance``
-    from the destination (workspace units).
+    from the destination (workspace units). ``kind: group`` (``sample_group_starts``, for a
+    condition of k followers): the leader uniform over valid positions, each follower uniform
+    over the valid part of the disc of radius ``leader_radius`` around her, at least
+    ``min_apart`` from her and from the others and ``min_goal_distance`` from the destination,
+    headings uniform; each k its own sets.
     """
 
     kind: str = "hard"
@@ -50,6 +59,7 @@ class StartsConfig:
     min_goal_distance: float = 2.0
     leader_distance: list[float] = field(default_factory=lambda: [0.6, 1.1])
     heading_offset_deg: float = 65.0
+    min_apart: float = 0.5
 
     def validate(self, world: World, key: str = "starts") -> None:
         require(self.kind in START_KINDS, f"{key}.kind", self.kind,
@@ -86,10 +96,23 @@ class StartsConfig:
                 f"{world.separation:g} m (the robots' least distance)")
         require(0 <= self.heading_offset_deg <= 180, f"{key}.heading_offset_deg",
                 self.heading_offset_deg, "an angle in [0, 180] degrees")
+        if self.kind == "group":
+            require(world.separation <= self.min_apart <= self.leader_radius,
+                    f"{key}.min_apart", self.min_apart,
+                    f"a distance in [world.separation={world.separation:g}, "
+                    f"{key}.leader_radius={self.leader_radius:g}] m (the robots' least start "
+                    "distance)")
 
-    def sample(self, world: World, key: str = "starts") -> tuple[np.ndarray, np.ndarray]:
-        """The start pairs: (leader (count, 3), follower (count, 3)) as [x, y, theta]; a
-        ConfigError naming the key when the request cannot be met (bounded sampling)."""
+    def sample(self, world: World, key: str = "starts", followers: int = 1
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """The start sets: (leader (count, 3), follower (count, 3), or (count, k, 3) for a
+        group of k = ``followers`` >= 2) as [x, y, theta]; a ConfigError naming the key when
+        the request cannot be met (bounded sampling)."""
+        if self.kind == "group":
+            leaders, group = sample_group_starts(world, followers, self.count, self.seed,
+                                                 self.leader_radius, self.min_apart,
+                                                 self.min_goal_distance, key=key)
+            return leaders, (group if followers > 1 else group[:, 0])
         if self.kind == "paper_like":
             return sample_paper_like_pairs(world, self.count, self.seed,
                                            tuple(self.leader_distance), self.heading_offset_deg,
@@ -135,14 +158,18 @@ class ConditionConfig:
     times, until valid; a run that finds none ends as an error row, and a noise so large that
     fewer than 5% of draws around the destination are valid is refused before the study runs),
     from a seed per start shared by every planner; ``alone``: the
-    follower without the leader's terms in his cost and a leader standing still (no guidance).
-    ``name`` must be unique in the study (it keys the draws and the summary cells).
+    follower without the leader's terms in his cost and a leader standing still (no guidance);
+    ``followers``: the runs guide a group of this many followers (``starts.kind: group``, the
+    lead problem), each run at most ``guidance.max_steps`` + ``guidance.steps_per_follower``
+    (k - 1) steps. ``name`` must be unique in the study (it keys the draws and the summary
+    cells).
     """
 
     name: str = "nominal"
     weight_range: list[float] = field(default_factory=list)
     noise: float = 0.0
     alone: bool = False
+    followers: int = 1
 
 
 @dataclass
@@ -181,6 +208,7 @@ class StudyConfig:
     conditions: list[ConditionConfig] = field(default_factory=lambda: [ConditionConfig()])
     models: ModelsConfig = field(default_factory=ModelsConfig)
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    group: GroupSpec = field(default_factory=GroupSpec)  # a group's lead planner (k >= 2)
     seed: int = 0  # of the weight perturbations and observation noise per (condition, start)
     workers: int = 2  # local processes (backend local); a cluster runs on all of its workers
     backend: str = "local"  # local | dask: where the closed loops run (analysis.campaign)
@@ -226,8 +254,21 @@ class StudyConfig:
                         raise ConfigError(f"models.dir={self.models.dir!r}: no model at {path} "
                                           f"for planner {name}; train it first")
                     check_model(path, planner, world)
+        self.group.check()
         for i, c in enumerate(self.conditions):
             key = f"conditions[{i}]"
+            require(1 <= c.followers <= MAX_FOLLOWERS, f"{key}.followers", c.followers,
+                    f"an integer in 1..{MAX_FOLLOWERS} (the followers of a group)")
+            if c.followers > 1 or self.starts.kind == "group":
+                require(self.starts.kind == "group", "starts.kind", self.starts.kind,
+                        f"group for {key}.followers={c.followers} (start sets of a group)")
+                require(not c.alone and not c.weight_range and c.noise == 0, key, c.name,
+                        "a nominal condition, guided and noise-free, for a group (its "
+                        "followers, the only knob a group's condition has)")
+                require(self.leader.uses_lead, "leader.problem", self.leader.problem,
+                        f"'lead' (leader: lead) to guide a group of {c.followers} followers "
+                        f"({key}.followers): the paper's horizon problem plans for one")
+            self.guidance.steps_for(c.followers, f"{key}.followers")
             require(c.noise >= 0, f"{key}.noise", c.noise, "a standard deviation >= 0")
             if c.noise > 0:  # a hopeless noise level fails here, not after hours of runs
                 rate = noise_acceptance(world, c.noise)

@@ -7,14 +7,16 @@ from collections import defaultdict
 
 import numpy as np
 
-from stackguide.analysis.jobs import Job
+from stackguide.analysis.jobs import Job, follower_states
 from stackguide.analysis.sampling import wilson_interval
 from stackguide.analysis.study_config import NO_LEADER
 from stackguide.control.guidance import (
     COLLISIONS,
     FAILURES,
+    GROUP_FAILURES,
     SUCCESS_RADII,
     GuidanceRun,
+    classify_group_run,
     classify_run,
     summarize,
 )
@@ -27,11 +29,20 @@ ERROR = "error"  # reason and failure of a run that raised
 def result_row(job: Job, run: GuidanceRun, world: World, leader: LeaderSpec,
                build: float) -> dict:
     """The row of a finished run (one line of results.csv, plus its trajectories ``xl``,
-    ``xf`` (K+1, 4)): ``summarize``'s numbers, the job's labels, ``collision``,
-    ``build_seconds`` [s], ``classify_run``'s failure kind and radii, ``error_message`` ""."""
+    ``xf`` (K+1, 4), a group's (K+1, k, 4)): ``summarize``'s numbers (a group's: the group's),
+    the job's labels, ``collision``, ``build_seconds`` [s], ``classify_run``'s failure kind and
+    radii, ``error_message`` "". A run of a study of groups (``job.group``, k >= 1) is judged
+    by the group's rules (``classify_group_run``), and its row also has ``followers`` (k) and
+    ``home`` (how many of them ended within ``SUCCESS_RADII[0]`` of the destination)."""
     row = summarize(run, world, leader) | _labels(job)
+    each = row.pop("followers", None) or [row]
     row.update(collision=row["reason"] in COLLISIONS, build_seconds=build)
-    row |= classify_run(run, world, leader, guided=job.planner != NO_LEADER)
+    if job.group:
+        row |= {"followers": job.followers,
+                "home": sum(f["final_distance"] <= SUCCESS_RADII[0] for f in each)}
+        row |= classify_group_run(run, world, leader)
+    else:
+        row |= classify_run(run, world, leader, guided=job.planner != NO_LEADER)
     row.update(error_message="", xl=run.xl, xf=run.xf)
     return row
 
@@ -45,13 +56,15 @@ def _labels(job: Job) -> dict:
 def error_row(job: Job, message: str, build: float = float("nan")) -> dict:
     """The row of a run that raised: reason and failure ``error``, the one-line message, no
     success, NaN for every number (pandas fills the missing ones), the start states as its
-    trajectories (1, 4) each."""
+    trajectories (1, 4) each (a group's x^F (1, k, 4))."""
     row = {"success": False, "reason": ERROR, "steps": float("nan"), **_labels(job),
            "collision": False, "build_seconds": build, "failure": ERROR,
            "min_distance": float("nan")}
     row |= {f"success_r{r}": False for r in SUCCESS_RADII}
+    if job.group:
+        row |= {"followers": job.followers, "home": 0}
     row.update(error_message=message, xl=heading_state(*job.leader0)[None],
-               xf=heading_state(*job.follower0)[None])
+               xf=follower_states(job)[None])
     return row
 
 
@@ -97,7 +110,8 @@ def summarize_runs(rows: list[dict]) -> list[dict]:
             "failed_solves": int(sum(r["failed_solves"] for r in ran)),
             "unsafe_steps": int(sum(r["unsafe_steps"] for r in ran)),
         }
-        cell |= {f"failure_{kind}": failures.count(kind) for kind in FAILURES if kind}
+        kinds = GROUP_FAILURES if any("followers" in r for r in rs) else FAILURES
+        cell |= {f"failure_{kind}": failures.count(kind) for kind in kinds if kind}
         for radius in SUCCESS_RADII:
             k = sum(bool(r[f"success_r{radius}"]) for r in rs)
             lo, hi = wilson_interval(k, len(rs))

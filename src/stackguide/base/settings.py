@@ -35,6 +35,7 @@ def guide_settings(cfg: Any) -> dict:
     record["start"].pop("follower" if cfg.start.followers is not None else "followers")
     if not cfg.start.group:
         record.pop("group")
+        record["guidance"].pop("steps_per_follower")
     _drop_unused_lead(record["leader"])
     return record
 
@@ -42,10 +43,17 @@ def guide_settings(cfg: Any) -> dict:
 def study_settings(cfg: Any) -> dict:
     """The settings of one study (an ``analysis.study_config.StudyConfig``) as a JSON-ready
     dict: name, world, follower, leader, planners, starts, spread, conditions, models,
-    guidance, seed."""
+    guidance, seed; the keys of groups (``group``, ``starts.min_apart``, each condition's
+    ``followers``, ``guidance.steps_per_follower``) only for start sets of groups."""
     record = dataclasses.asdict(cfg)
     for key in ("out", "workers"):
         record.pop(key, None)
+    if record["starts"]["kind"] != "group":  # the keys of groups only where a group is guided
+        record.pop("group")
+        record["starts"].pop("min_apart")
+        record["guidance"].pop("steps_per_follower")
+        for condition in record["conditions"]:
+            condition.pop("followers")
     _drop_unused_lead(record["leader"])
     return record
 

@@ -167,8 +167,21 @@ class BoundsConfig:
 
 @dataclass
 class GuidanceConfig:
+    """A closed loop's bounds: at most ``max_steps`` steps, ``steps_per_follower`` more for each
+    follower of a group past the first (``steps_for``); reached within ``reach_radius``."""
+
     max_steps: int = 150
     reach_radius: float = 0.5
+    steps_per_follower: int = 0
+
+    def steps_for(self, followers: int, key: str = "followers") -> int:
+        """The step limit of a run guiding ``followers`` (k >= 1): max_steps +
+        steps_per_follower (k - 1); a ConfigError naming ``key`` beyond MAX_GUIDANCE_STEPS."""
+        steps = self.max_steps + self.steps_per_follower * (followers - 1)
+        require(steps <= MAX_GUIDANCE_STEPS, key, followers,
+                f"a group whose step limit guidance.max_steps + guidance.steps_per_follower "
+                f"(k - 1) = {steps} is at most {MAX_GUIDANCE_STEPS}")
+        return steps
 
     def validate(self, key: str = "guidance", world: World | None = None,
                  start_distance: tuple[float, str] | None = None) -> None:
@@ -180,6 +193,8 @@ class GuidanceConfig:
                 f"an integer in 1..{MAX_GUIDANCE_STEPS} (a planner solve each)")
         require(self.reach_radius > 0, f"{key}.reach_radius", self.reach_radius,
                 "a positive distance")
+        require(0 <= self.steps_per_follower <= MAX_GUIDANCE_STEPS, f"{key}.steps_per_follower",
+                self.steps_per_follower, f"an integer in 0..{MAX_GUIDANCE_STEPS}")
         bounds = []
         if world is not None:
             bounds.append((box_side(world), "the box side"))
@@ -232,6 +247,7 @@ class GuideConfig:
                     for f in self.start.follower_starts)
         self.guidance.validate(world=self.world, start_distance=(
             start, "the follower's start distance from the destination"))
+        self.guidance.steps_for(len(self.start.follower_starts), "start.followers")
         check_output_dir(self.out, "out", "guide")
         if self.planner.kind == "learned":
             path = Path(self.model.path)

@@ -24,16 +24,18 @@ with the planner's model, the group scored as a whole.
 * **Safety in continuous time**, as ``control.lead`` judges one follower, for every follower:
   his predicted step keeps r_t from the obstacles' bodies and ``world.separation`` + r_t from
   her step (r_t the model's error radius for t <= ``margin_steps``, 0 beyond and for the exact
-  follower). Two followers' predicted steps keep ``world.separation`` from each other (no
-  radius: the true followers keep it at their samples by their own constraint, which a
-  single-follower model does not know). Her speed is capped by her free run less
+  follower). A learned model's first step is judged on what is known of it, each follower
+  on his own ray as ``control.lead`` judges one (``first_step_slack``): he moves first along
+  his observed heading, his run within r_1 of the model's own predicted run; the group's rule
+  only shortens a run, and a shortened run keeps ``world.separation`` by that rule. Two
+  followers' predicted steps keep ``world.separation`` from each other (no radius: the true
+  followers keep it at their samples by their own constraint, which a single-follower model
+  does not know). Her speed is capped by her free run less
   ``brake_buffer``. When no candidate is safe, the family is rolled out again with her first
   step braked; if still none is safe, the candidate with the safest first step is applied and
   the plan's status is ``unsafe``.
 * **The last plan** competes shifted by one step, replaced only by a candidate better by
-  ``switch_margin``, as in ``control.lead``. There is no refinement, and the first step is
-  judged on a ball of radius r_1 like the later ones (``control.lead``'s first-step geometry
-  is for one follower).
+  ``switch_margin``, as in ``control.lead``. There is no refinement.
 """
 
 from __future__ import annotations
@@ -219,6 +221,8 @@ class GroupLeadPlanner(LeadPolicies):
             uls[:, t] = u
             xls[:, t + 1] = nxt = world.step(xls[:, t], u)
             state, x = model.step(state, xls[:, t], u, nxt)
+            ray_check = not model.exact and t == 0 and self.margins[0] > 0
+            first = x[..., :2].copy() if ray_check else None  # the bounded prediction
             if not model.exact and t == 0:  # his first step runs along his observed heading
                 run0 = np.clip(((x[..., :2] - xf[:, :2]) * xf[:, 2:]).sum(-1), 0.0, reach)
                 x[..., :2] = xf[:, :2] + run0[..., None] * xf[:, 2:]  # (Euler): on it
@@ -243,7 +247,13 @@ class GroupLeadPlanner(LeadPolicies):
                 state = self.keep_apart(state, xls[:, t], nxt, now, x)
             free = world.max_free_step(nxt[:, :2], nxt[:, 2:], probe)
             xfs[:, t + 1] = x
-            step = self.step_slack(xls[:, t], nxt, now, x, self.margins[t], pairs)
+            if ray_check:  # each follower's first step judged on his ray, as one follower's
+                step = self.step_slack(xls[:, t], nxt, now, x, 0.0, pairs, body=False)
+                for i in range(k):
+                    step = np.minimum(step, self.first_step_slack(
+                        xls[:, 0], nxt, xf[i], first[:, i], self.margins[0]))
+            else:
+                step = self.step_slack(xls[:, t], nxt, now, x, self.margins[t], pairs)
             if t == 0:
                 first_slack = step
             slack = np.minimum(slack, step)
@@ -280,7 +290,8 @@ class GroupLeadPlanner(LeadPolicies):
         return self.rollout.replace(state, cut, xf_next) if cut.any() else state
 
     def step_slack(self, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
-                   xf_next: np.ndarray, radius: float, pairs: list) -> np.ndarray:
+                   xf_next: np.ndarray, radius: float, pairs: list, body: bool = True
+                   ) -> np.ndarray:
         """The safety slack [m] (C,) of one step of her (xl -> xl_next, (C, 4)) and of the
         group's prediction (xf -> xf_next, (C, k, 4)), error radius ``radius`` [m]: the least,
         over the followers, of his body clearance less the radius (scaled units) and his least
@@ -290,10 +301,11 @@ class GroupLeadPlanner(LeadPolicies):
         a0 = np.repeat(xl[:, :2], k, axis=0)
         a1 = np.repeat(xl_next[:, :2], k, axis=0)
         p0, p1 = xf[..., :2].reshape(-1, 2), xf_next[..., :2].reshape(-1, 2)
-        apart = min_distance_moving(a0, a1, p0, p1) - world.separation - radius
-        clear = (world.swept_clearance(p0, p1) - radius * self._scaled).min(axis=-1,
-                                                                             initial=np.inf)
-        slack = np.minimum(apart, clear).reshape(c, k).min(axis=1)
+        slack = min_distance_moving(a0, a1, p0, p1) - world.separation - radius
+        if body:
+            clear = world.swept_clearance(p0, p1) - radius * self._scaled
+            slack = np.minimum(slack, clear.min(axis=-1, initial=np.inf))
+        slack = slack.reshape(c, k).min(axis=1)
         for i, j in pairs:
             gap = min_distance_moving(xf[:, i, :2], xf_next[:, i, :2], xf[:, j, :2],
                                       xf_next[:, j, :2])

@@ -20,8 +20,9 @@ run ends with one of ``REASONS``:
 
 ``hit`` says which robot and what: ``"follower: obstacle 3 between samples"``,
 ``"leader: the box"``, ``"leader and follower 0.13 m apart"``; in a group the followers are
-numbered from 0 (``"follower 1 and follower 2 0.13 m apart"``); "" when the run did not
-collide.
+numbered from 0 (``"follower 1 and follower 2 0.13 m apart"``), and an infeasible end names
+the followers with no valid control (``"follower 2: no valid control"``); "" when the run did
+not collide (one follower's infeasible end included).
 
 A failed solve is never applied: the loop applies the previous successful plan shifted by one
 more step (status ``fail_shifted``) or, when that plan is used up or there is none, stops the
@@ -167,6 +168,9 @@ def guide(planner: Planner, world: World, xl0: np.ndarray, xf0: np.ndarray,
         bar.update()
         if not np.all(feasible):
             reason = "follower_infeasible"
+            if xf_next.ndim == 2:  # which followers of the group
+                hit = ", ".join(f"{name}: no valid control" for name, ok in zip(
+                    follower_names(xf_next), np.atleast_1d(feasible), strict=True) if not ok)
         elif (broken := step_hit(world, xl[-2], xl_next, xf[-2], xf_next)) is not None:
             reason, hit = broken
         elif home(xf_next):
@@ -339,12 +343,11 @@ def classify_run(run: GuidanceRun, world: World, leader: LeaderSpec,
        destination while both still move).
 
     ``error`` (the run raised, no trajectory) is set by the caller
-    (``stackguide.analysis.study_rows``). One follower's runs only (the studies of groups
-    judge theirs by the group's own rules).
+    (``stackguide.analysis.study_rows``). A group's run is judged by the group's own rules
+    (``classify_group_run``).
     """
     if run.group:
-        raise ValueError("classify_run judges one follower's run, got a group's "
-                         f"(x^F of shape {run.xf.shape})")
+        return classify_group_run(run, world, leader)
     finite = np.isfinite(run.xf).all(axis=1)
     d = np.where(finite, world.distance_to_target(np.nan_to_num(run.xf[:, :2])), np.inf)
     collided = run.reason in COLLISIONS
@@ -366,4 +369,56 @@ def classify_run(run: GuidanceRun, world: World, leader: LeaderSpec,
         failure = "near_miss"
     else:
         failure = "wandering"
+    return {"failure": failure, **out}
+
+
+GROUP_FAILURES = ("", "collision", "separation", "infeasible", "standstill", "straggler_lost",
+                  "max_steps", "error")
+
+
+def classify_group_run(run: GuidanceRun, world: World, leader: LeaderSpec) -> dict:
+    """How a group's run ended (x^F (K+1, k, 4); one follower's (K+1, 4) is a group of one):
+    ``failure`` (one of ``GROUP_FAILURES``),
+    ``min_distance`` and ``success_r0.5`` / ``success_r1.0``, judged on the group as a whole.
+
+    ``min_distance``: the smallest, over the run's states, of the largest distance of a
+    follower to the destination (the group is home within it); a follower's unknown state
+    (NaN, after an infeasible step) counts as infinitely far. ``success_r<r>``: every follower
+    within r of the destination at the same state, before any collision.
+
+    ``failure``: the first rule that holds, in this order (the window is the last
+    w = min(WINDOW, K) steps):
+
+    1. ``""`` the run ``reached`` the destination;
+    2. ``collision``: a robot's sample or step entered an obstacle or left the box (``hit``
+       names the robot and what);
+    3. ``separation``: two robots came closer than ``world.separation``;
+    4. ``infeasible``: a follower had no valid control (``follower_infeasible``);
+    5. ``standstill``: her mean control cost u^T R u over the window is below
+       ``STANDSTILL_COST``;
+    6. ``straggler_lost``: at the end part of the group is home and a straggler is not: the
+       nearest follower within ``NEAR_MISS_DISTANCE`` of the destination, the farthest beyond;
+    7. ``max_steps``: anything else (the whole group still out when the steps ran out).
+    """
+    xf = run.xf if run.group else run.xf[:, None]  # (K+1, k, 4)
+    finite = np.isfinite(xf).all(axis=-1)
+    d = np.where(finite, world.distance_to_target(np.nan_to_num(xf[..., :2])), np.inf)
+    worst = d.max(axis=1)
+    collided = run.reason in COLLISIONS
+    before = worst[:-1] if collided else worst
+    out = {"min_distance": float(worst.min())}
+    out |= {f"success_r{r}": bool((before <= r).any()) for r in SUCCESS_RADII}
+    w = min(WINDOW, run.steps)
+    if run.reason == "reached":
+        failure = ""
+    elif collided:
+        failure = "separation" if run.reason == "separation" else "collision"
+    elif run.reason == "follower_infeasible":
+        failure = "infeasible"
+    elif w > 0 and float(leader.control_cost(run.ul[-w:]).mean()) < STANDSTILL_COST:
+        failure = "standstill"
+    elif d[-1].min() <= NEAR_MISS_DISTANCE < d[-1].max():
+        failure = "straggler_lost"
+    else:
+        failure = "max_steps"
     return {"failure": failure, **out}

@@ -322,6 +322,35 @@ class LeadPolicies:
         out[rows] = (stretch[rows] + landing) / 2.0 - wanted[rows]
         return out
 
+    def first_step_slack(self, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
+                         pf_next: np.ndarray, radius: float) -> np.ndarray:
+        """The safety slack [m] (B,) of the first step, judged on what is known of it, from
+        her step xl -> xl_next, his observed state xf (4,), his predicted position pf_next
+        (B, 2) (the model's own, unclamped: the one its bound is calibrated on) and the
+        model's 1-step error radius [m].
+
+        He moves first along his observed heading d (Euler), so his true step is p -> p + s d
+        with s in [0, v_max dt] and p + s d valid (he keeps the margin at his samples); where
+        the bound holds, the run he wants is within ``radius`` of the prediction's run
+        (p^_1 - p) . d. He takes the valid run nearest the one he wants (his speed's cost is a
+        quadratic along the ray): within his first free stretch of the ray, or across a gap
+        once he wants more than half way to its far side (``jump_slack``). Slack: the least of
+        the jump's and the robots' least distance over every run he may take, less
+        ``world.separation``."""
+        world = self.world
+        p, d = xf[:2], xf[2:]
+        run = (pf_next - p) @ d
+        reach = world.v_max * world.dt
+        lo, hi = np.clip(run - radius, 0.0, reach), np.clip(run + radius, 0.0, reach)
+        stretch, landing = (float(v[0]) for v in self.ray_landing(p[None], d[None]))
+        taken_hi = np.where(hi > (stretch + landing) / 2.0, np.maximum(hi, landing),
+                            np.minimum(hi, stretch))
+        slack = min_distance_moving_run(xl[:, :2], xl_next[:, :2], p, d,
+                                        np.minimum(lo, stretch), taken_hi) - world.separation
+        jump = self.jump_slack(np.broadcast_to(p, (len(hi), 2)), np.broadcast_to(d, (len(hi), 2)),
+                               np.full(len(hi), stretch), hi, np.full(len(hi), landing))
+        return np.minimum(slack, jump)
+
 
 class Rollouts(NamedTuple):
     """C candidates rolled out for H steps (``LeadPlanner.evaluate``)."""
@@ -477,35 +506,6 @@ class LeadPlanner(LeadPolicies):
         valid = world.is_valid(xls[:, 1:, :2].reshape(-1, 2)).reshape(c, h).all(axis=1)
         slack = np.where(valid, slack, -np.inf)
         return Rollouts(np.where(slack >= 0.0, score, np.inf), slack, first_slack, uls, xls, xfs)
-
-    def first_step_slack(self, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
-                         pf_next: np.ndarray, radius: float) -> np.ndarray:
-        """The safety slack [m] (B,) of the first step, judged on what is known of it, from
-        her step xl -> xl_next, his observed state xf (4,), his predicted position pf_next
-        (B, 2) (the model's own, unclamped: the one its bound is calibrated on) and the
-        model's 1-step error radius [m].
-
-        He moves first along his observed heading d (Euler), so his true step is p -> p + s d
-        with s in [0, v_max dt] and p + s d valid (he keeps the margin at his samples); where
-        the bound holds, the run he wants is within ``radius`` of the prediction's run
-        (p^_1 - p) . d. He takes the valid run nearest the one he wants (his speed's cost is a
-        quadratic along the ray): within his first free stretch of the ray, or across a gap
-        once he wants more than half way to its far side (``jump_slack``). Slack: the least of
-        the jump's and the robots' least distance over every run he may take, less
-        ``world.separation``."""
-        world = self.world
-        p, d = xf[:2], xf[2:]
-        run = (pf_next - p) @ d
-        reach = world.v_max * world.dt
-        lo, hi = np.clip(run - radius, 0.0, reach), np.clip(run + radius, 0.0, reach)
-        stretch, landing = (float(v[0]) for v in self.ray_landing(p[None], d[None]))
-        taken_hi = np.where(hi > (stretch + landing) / 2.0, np.maximum(hi, landing),
-                            np.minimum(hi, stretch))
-        slack = min_distance_moving_run(xl[:, :2], xl_next[:, :2], p, d,
-                                        np.minimum(lo, stretch), taken_hi) - world.separation
-        jump = self.jump_slack(np.broadcast_to(p, (len(hi), 2)), np.broadcast_to(d, (len(hi), 2)),
-                               np.full(len(hi), stretch), hi, np.full(len(hi), landing))
-        return np.minimum(slack, jump)
 
     def step_slack(self, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
                    xf_next: np.ndarray, radius: float, body: bool = True) -> np.ndarray:

@@ -45,7 +45,8 @@ def write_study(out: str | Path, rows: list[dict], settings: dict, stage: str) -
     ``failure``, ``min_distance``, ``success_r0.5``, ``success_r1.0``, the labels,
     ``collision``, ``build_seconds`` and ``error_message``, "" unless the run raised; then
     reason and failure are ``error`` and the numbers NaN), summary.csv / summary.json (per
-    cell), trajectories.npz (xl, xf (runs, K_max+1, 4) padded with NaN; steps (runs,)) and
+    cell), trajectories.npz (xl, xf (runs, K_max+1, 4) padded with NaN; steps (runs,); a study
+    of groups: xf (runs, K_max+1, k_max, 4) and followers (runs,)) and
     config.json (``settings``: the study's resolved settings, ``stackguide.base.settings``); the
     folder's marker names ``stage``.
     """
@@ -55,16 +56,25 @@ def write_study(out: str | Path, rows: list[dict], settings: dict, stage: str) -
     if ran is not None:  # the columns in a run row's order, whichever rows are errors
         table = table[[k for k in ran if k not in ("xl", "xf")]]
     steps = max(len(r["xl"]) for r in rows)
+    groups = "followers" in table  # a study of groups: x^F (runs, K_max+1, k_max, 4)
+    width = (int(table["followers"].max()),) if groups else ()
     xl = np.full((len(rows), steps, 4), np.nan)
-    xf = np.full((len(rows), steps, 4), np.nan)
+    xf = np.full((len(rows), steps, *width, 4), np.nan)
     for k, r in enumerate(rows):
-        xl[k, :len(r["xl"])], xf[k, :len(r["xf"])] = r["xl"], r["xf"]
+        xl[k, :len(r["xl"])] = r["xl"]
+        if groups:  # one follower's (K+1, 4) is a group of one
+            run = r["xf"].reshape(len(r["xf"]), -1, 4)
+            xf[k, :len(run), :run.shape[1]] = run
+        else:
+            xf[k, :len(r["xf"])] = r["xf"]
+    arrays = {"xl": xl, "xf": xf, "steps": table["steps"].to_numpy()}
+    if groups:
+        arrays["followers"] = table["followers"].to_numpy()
     with atomic_dir(out, stage=stage) as tmp:
         table.to_csv(tmp / "results.csv", index=False, float_format="%.6g")
         pd.DataFrame(summary).to_csv(tmp / "summary.csv", index=False, float_format="%.6g")
         (tmp / "summary.json").write_text(json_text(summary, sort_keys=False))
-        save_npz(tmp / "trajectories.npz", {"xl": xl, "xf": xf,
-                                            "steps": table["steps"].to_numpy()})
+        save_npz(tmp / "trajectories.npz", arrays)
         (tmp / SETTINGS_FILE).write_text(settings_text(settings))
     return summary
 

@@ -22,6 +22,7 @@ NO_GUIDANCE, ROBUST, ROBUST_LEAD = "no_guidance", "robustness", "robustness_lead
 STUDIES = (PAPER_RS, GEODESIC_RS, NO_GUIDANCE, ROBUST, LEAD_RS, LEAD_PAPER_LIKE, ROBUST_LEAD)
 CLUTTERED = "cluttered"  # runs/cluttered/: our cluttered world's bounds and lead studies
 CLUTTERED_STUDIES = (LEAD_RS, LEAD_PAPER_LIKE)
+MULTI_FOLLOWER = "multi_follower"  # runs/multi_follower/: one leader and groups of k followers
 TRAJECTORY_STUDIES = (PAPER_RS, NO_GUIDANCE, LEAD_RS)  # the ones it measures
 LEADERS = ("paper", "geodesic", "lead")
 
@@ -83,6 +84,8 @@ class Inputs:
     cluttered: dict  # name -> {"results": DataFrame, "settings": dict}: runs/cluttered/<name>
     bench: dict  # stage bench: metrics/bench.json (stackguide.bench.timing.summarize)
     bench_steps: pd.DataFrame  # stage bench: one row per timed step (metrics/bench_steps.csv)
+    # stage multi_follower: {"summary", "results": DataFrame, "settings": dict, "traj": arrays}
+    multi_follower: dict
 
     @property
     def n_max(self) -> int:
@@ -119,7 +122,11 @@ class Inputs:
                            "settings": load_settings(runs / CLUTTERED / name)}
                     for name in CLUTTERED_STUDIES},
                    json.loads((metrics / "bench.json").read_text()),
-                   pd.read_csv(metrics / "bench_steps.csv"))
+                   pd.read_csv(metrics / "bench_steps.csv"),
+                   {"summary": pd.read_csv(runs / MULTI_FOLLOWER / "summary.csv"),
+                    "results": pd.read_csv(runs / MULTI_FOLLOWER / "results.csv"),
+                    "settings": load_settings(runs / MULTI_FOLLOWER),
+                    "traj": _load_npz(runs / MULTI_FOLLOWER / "trajectories.npz")})
 
 
 def _load_npz(path: Path) -> dict:

@@ -16,6 +16,7 @@ from stackguide.report.sections import (
     intro,
     mechanism,
     model_buys,
+    multi_follower,
     no_guidance,
     paper_starts,
     planning,
@@ -50,7 +51,8 @@ def build(cfg: ReportConfig, inp: Inputs, out: Path) -> tuple[Document, dict]:
                 prediction.section(inp, save), paper_starts.section(inp, cfg, save),
                 (planning.section(inp, cfg, save, figs), {}), timing.section(inp, cfg),
                 random_starts.section(inp, cfg, save), no_guidance.section(inp),
-                robustness.section(inp), geodesic.section(inp, cfg, save), ablation.section(inp),
+                robustness.section(inp), multi_follower.section(inp, cfg, save, figs),
+                geodesic.section(inp, cfg, save), ablation.section(inp),
                 (reproduce.section(), {})]
     numbers: dict = {"profile": cfg.profile}
     for _, recorded in sections:

@@ -138,7 +138,8 @@ def _best_speed(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost, world: 
     np.clip(cand, 0.0, world.v_max, out=cand)
     # Feasibility is judged by the same numeric check used everywhere else in the study.
     if others is not None:
-        lo, hi = separation_interval(p, e, others, world.separation)
+        lo, hi = _near_intervals(p, e, np.full(len(p), world.v_max), others,
+                                 world.separation)
         ends = np.concatenate([lo - _BOUNDARY_BACKOFF * (1 + np.abs(lo)),
                                hi + _BOUNDARY_BACKOFF * (1 + np.abs(hi))], axis=1).T
         np.copyto(ends, 0.0, where=~np.isfinite(ends))
@@ -204,6 +205,31 @@ def separation_interval(p: np.ndarray, e: np.ndarray, others: np.ndarray,
     return np.where(inside, -np.inf, lo), np.where(inside, np.inf, hi)
 
 
+# how much farther than the separation a step must stay, by the bound of ``_near_intervals``,
+# for its interval to be skipped: far above the backoffs that move a boundary
+_FAR_SLACK = 1e-6
+
+
+def _near_intervals(p: np.ndarray, e: np.ndarray, reach: np.ndarray, others: np.ndarray,
+                    separation: float) -> tuple[np.ndarray, np.ndarray]:
+    """``separation_interval``'s (lo, hi) (B, M), computed only for the pairs that can come
+    within ``separation`` at a speed up to ``reach`` (B,); NaN (no speed does) for the others.
+    A pair can only when |p - q0| - reach |e| - |q1 - q0| <= separation (+ ``_FAR_SLACK``):
+    the two move apart at most that much in the step. Where a pair is skipped, every speed up
+    to ``reach`` keeps it, as ``separation_interval`` finds; its interval, if any, lies beyond
+    ``reach`` by more than the boundary backoffs, which the callers treat as no interval."""
+    start = np.hypot(*np.moveaxis(p[:, None] - others[:, :, 0], -1, 0))  # (B, M)
+    move = np.hypot(*np.moveaxis(others[:, :, 1] - others[:, :, 0], -1, 0))
+    bound = start - (reach * np.hypot(e[:, 0], e[:, 1]))[:, None] - move
+    near = ~(bound > separation + _FAR_SLACK)  # NaN others stay near: computed as before
+    lo, hi = np.full(start.shape, np.nan), np.full(start.shape, np.nan)
+    rows = near.any(axis=1)
+    if rows.any():
+        lo[rows], hi[rows] = separation_interval(p[rows], e[rows], others[rows], separation)
+        lo[~near], hi[~near] = np.nan, np.nan
+    return lo, hi
+
+
 def keeps_apart(p: np.ndarray, ends: np.ndarray, others: np.ndarray,
                 separation: float) -> np.ndarray:
     """Whether the steps p -> ends (p (B, 2), ends (..., B, 2)) keep ``separation`` from every
@@ -225,7 +251,7 @@ def separated_run(p: np.ndarray, d: np.ndarray, run: np.ndarray, others: np.ndar
     the lower end of the stretch of runs too close that holds it (through overlapping
     stretches); 0 where even standing is too close. A group's rule (``group_response``)
     applied to a predicted step of a given length."""
-    lo, hi = separation_interval(p, d, others, separation)
+    lo, hi = _near_intervals(p, d, np.asarray(run, dtype=float), others, separation)
     lo = np.maximum(lo - _BOUNDARY_BACKOFF * (1 + np.abs(lo)), 0.0)
     lo, hi = np.nan_to_num(lo, nan=0.0), np.nan_to_num(hi, nan=0.0)
     m = others.shape[1]
