@@ -57,5 +57,5 @@ cluttered:                  # our cluttered world (conf/world/cluttered.yaml) th
   seed: 0                   # the model seed calibrate and the lead studies plan with ...
   spread_seeds: 1,2         # ... and the lead study's model-seed spread (on study.spread_starts)
 multi_follower:             # stage multi_follower (conf/multi_follower.yaml): start sets per k,
-  starts: 100               # from study.evaluation_seed, and one condition per group size k
+  starts: 20                # from study.evaluation_seed (the issue asks 100: docs/decisions.md)
   conditions: "[{name:k1,followers:1},{name:k2,followers:2},{name:k3,followers:3},{name:k5,followers:5}]"

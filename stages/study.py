@@ -1,6 +1,7 @@
 """Stage `study`: many closed-loop guidance runs, one study per config in conf/ (each extends
 conf/study_base.yaml): random_starts (the default), random_starts_geodesic, random_starts_lead,
-random_starts_lead_paper_like, no_guidance, robustness, robustness_lead.
+random_starts_lead_paper_like, no_guidance, robustness, robustness_lead, multi_follower (groups of
+followers).
 
     python stages/study.py [--config-name <study>] [starts.count=...] [models.dir=...]
                            [workers=...] [out=...]

@@ -416,6 +416,6 @@ def test_the_group_study_table_is_recounted_from_its_runs(study):
             cell = study["numbers"]["multi_follower"][condition.name][planner]
             assert (cell["runs"], cell["successes"]) == (len(rows), wins)
     steps = [ri.MAX_STEPS + 11 * (c.followers - 1) for c in cfg.conditions]
-    assert f"at most {steps[0]} for k = 1, {steps[1]} for k = 2 and {steps[2]} for k = 4" in md
+    assert f"step limits {steps[0]} (k = 1), {steps[1]} (k = 2) and {steps[2]} (k = 4)" in md
     assert "within 2.4 m of her, at least 0.6 m from her" in md
     assert (study["root"] / "reports" / "figures" / "multi_follower_koopman_k4.gif").exists()

@@ -41,7 +41,7 @@ def section(inp: Inputs, cfg: ReportConfig, save: Callable[[Figure, str], str],
     planners = planner_order(sorted(set(summary.planner)))
     starts, guidance = settings["starts"], settings["guidance"]
     steps = words(f"{guidance['max_steps'] + guidance['steps_per_follower'] * (k - 1)} "
-                  f"for k = {k}" for k in sizes.values())
+                  f"(k = {k})" for k in sizes.values())
     blocks = [Heading("Several followers: one leader guides a group home"), Paragraph(
         f"One leader and a group of k followers (k = {words(sizes.values())}); each follower "
         "is the paper's, answering her next state, and also keeps world.separation = "
@@ -53,7 +53,7 @@ def section(inp: Inputs, cfg: ReportConfig, save: Callable[[Figure, str], str],
         f"{num(starts['min_goal_distance'])} m from the destination, headings uniform; every "
         f"planner of a k from the same sets. A run succeeds when every follower is within "
         f"{num(guidance['reach_radius'])} m of the destination at one step with no collision "
-        f"and no separation break before; at most {steps} steps. The lead planner plans for "
+        f"and no separation break before; step limits {steps}. The lead planner plans for "
         "the group with each learned model (its calibrated error radii as margins) or with "
         "the exact group (model_based); no_model applies the fixed lead law to the straggler; "
         "herding is Stroembom's collect/drive switch for a leader who attracts "
@@ -120,7 +120,7 @@ def fig_success_by_size(summary: pd.DataFrame, sizes: dict[str, int],
     ax.set_xlabel("followers k")
     ax.set_ylabel("reached and safe")
     ax.set_ylim(-0.02, 1.02)
-    ax.legend(fontsize=7, ncol=2, loc="lower left")
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
     return fig
 
 
