@@ -12,7 +12,6 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from stackguide.control.guidance import GROUP_FAILURES
 from stackguide.plots.figures import animation_frames
 from stackguide.report.document import Figure as FigureBlock
 from stackguide.report.document import Heading, Paragraph, Table
@@ -78,8 +77,9 @@ def section(inp: Inputs, cfg: ReportConfig, save: Callable[[Figure, str], str],
 
 def failure_table(summary: pd.DataFrame, sizes: dict[str, int], planners: list[str]) -> Table:
     """One row per (k, planner): reached of runs with its interval, the median steps of the
-    reached runs, how the others ended (``GROUP_FAILURES``), the median planning time."""
-    kinds = [k for k in GROUP_FAILURES if k]
+    reached runs, how the others ended (the cells' ``failure_<kind>`` counts, in their order:
+    ``guidance.GROUP_FAILURES``), the median planning time."""
+    kinds = [c.removeprefix("failure_") for c in summary.columns if c.startswith("failure_")]
     rows = []
     for condition, k in sizes.items():
         for planner in planners:
