@@ -150,10 +150,11 @@ def test_dvc_metrics_show_fits_a_screen_without_warnings():
     res = dvc("metrics", "show", "--md")
     assert res.returncode == 0 and not res.stderr.strip(), res.stderr
     header = res.stdout.splitlines()[0]
-    # Path, a column per learner or planner (8 with none), and claims.json's four verdict counts
-    assert header.count("|") - 1 <= 13, header
+    # Path, a column per learner or planner (9 with none and herding), and claims.json's four
+    # verdict counts
+    assert header.count("|") - 1 <= 14, header
     rows = [line for line in res.stdout.splitlines()[2:] if line.startswith("|")]
-    assert len(rows) == 2 * 10  # the ten headline files of each profile, each filled in
+    assert len(rows) == 2 * 11  # the eleven headline files of each profile, each filled in
     # (quick/.gitignore lets the quick profile's headline files into git for this view)
     assert all(line.count(" - ") < line.count("|") - 1 for line in rows), res.stdout
 
