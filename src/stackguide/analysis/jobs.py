@@ -33,7 +33,7 @@ class Job:
     model_seed: int | None
     start: int
     leader0: tuple[float, float, float]
-    follower0: tuple[float, float, float]
+    follower0: tuple[float, float, float] | tuple[tuple[float, float, float], ...]
     condition: str
     cost: FollowerCost
     noise: float

@@ -263,8 +263,8 @@ class StudyConfig:
                 require(self.starts.kind == "group", "starts.kind", self.starts.kind,
                         f"group for {key}.followers={c.followers} (start sets of a group)")
                 require(not c.alone and not c.weight_range and c.noise == 0, key, c.name,
-                        "a nominal condition, guided and noise-free, for a group (its "
-                        "followers, the only knob a group's condition has)")
+                        "a group's condition without alone, weight_range or noise (it sets "
+                        "only followers)")
                 require(self.leader.uses_lead, "leader.problem", self.leader.problem,
                         f"'lead' (leader: lead) to guide a group of {c.followers} followers "
                         f"({key}.followers): the paper's horizon problem plans for one")
