@@ -169,16 +169,35 @@ def test_local_workers_die_with_the_study(models_dir, tmp_path):
     pids = [p.pid for p in loky_workers(proc)]
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(30)
+    wait_for(lambda: not alive(pids), 15, f"the workers {pids} gone")
 
-    def alive() -> list[int]:
-        running = []
-        for pid in pids:
-            with contextlib.suppress(psutil.NoSuchProcess):
-                if psutil.Process(pid).status() != psutil.STATUS_ZOMBIE:
-                    running.append(pid)
-        return running
 
-    wait_for(lambda: not alive(), 15, f"the workers {pids} gone")
+@pytest.mark.slow
+def test_the_calibrate_stages_workers_die_with_it(models_dir, tmp_path):
+    """The other stage that runs closed loops on local workers: killed with SIGKILL as soon as
+    its two workers exist (before either has had its first chunk), both go too."""
+    out = tmp_path / "bounds"
+    proc = subprocess.Popen([*stage_argv("calibrate"), "planner=dmd",
+                             f"model.path={models_dir / 'dmd' / 'n500' / 's0'}",
+                             "calibration.runs=40", "coverage.runs=40", "workers=2",
+                             f"out={out}"], cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    wait_for(lambda: len(loky_workers(proc)) >= 2, 120, "two worker processes")
+    pids = [p.pid for p in loky_workers(proc)]
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(30)
+    wait_for(lambda: not alive(pids), 15, f"the workers {pids} gone")
+    assert not out.exists()
+
+
+def alive(pids: list[int]) -> list[int]:
+    """The processes of ``pids`` still running (a zombie is not)."""
+    running = []
+    for pid in pids:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            if psutil.Process(pid).status() != psutil.STATUS_ZOMBIE:
+                running.append(pid)
+    return running
 
 
 def test_a_folder_not_ours_where_the_study_keeps_its_runs_stops_it(models_dir, tmp_path):

@@ -22,8 +22,6 @@ import contextlib
 import dataclasses
 import functools
 import logging
-import os
-import threading
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
@@ -36,6 +34,7 @@ from stackguide.analysis.observation import noisy_observation
 from stackguide.analysis.study_config import NO_LEADER, StudyConfig, model_path
 from stackguide.analysis.study_rows import ERROR, error_row, one_line, result_row
 from stackguide.base.errors import StageError, worker_deaths
+from stackguide.base.workers import local_workers
 from stackguide.control.guidance import TrueFollower, guide
 from stackguide.control.planners import Planner
 from stackguide.control.problem import LeaderSpec
@@ -45,7 +44,6 @@ log = logging.getLogger(__name__)
 
 
 CHUNK_RUNS = 20  # runs of one planner and model seed per chunk (one planner build each)
-PARENT_POLL_S = 0.5  # how often a local worker checks that the study's process still lives
 
 
 def chunk_jobs(jobs: list[Job]) -> list[tuple[tuple, list[Job], np.ndarray]]:
@@ -76,7 +74,6 @@ def run_jobs(cfg: StudyConfig, jobs: list[Job], progress: bool = True,
         for k, row in zip(chunks[i][2], rows, strict=True):
             results[k] = row
     todo = [i for i in range(len(chunks)) if i not in done]
-    parent = os.getpid() if cfg.backend == "local" else None
     with _backend(cfg):
         bar = tqdm(total=len(jobs), initial=len(jobs) - sum(len(chunks[i][1]) for i in todo),
                    desc=cfg.name, disable=not progress)
@@ -85,8 +82,8 @@ def run_jobs(cfg: StudyConfig, jobs: list[Job], progress: bool = True,
         kept = ("the chunks that finished are kept, a rerun runs the others"
                 if finished is not None else "no study was written")
         with contextlib.closing(bar), worker_deaths("workers", cfg.workers, kept):
-            for i, rows in parallel(delayed(_run_chunk)(cfg, chunks[i][0], chunks[i][1], i,
-                                                        parent) for i in todo):
+            for i, rows in parallel(delayed(_run_chunk)(cfg, chunks[i][0], chunks[i][1], i)
+                                    for i in todo):
                 for k, row in zip(chunks[i][2], rows, strict=True):
                     results[k] = row
                     if row["failure"] == ERROR:
@@ -101,11 +98,13 @@ def run_jobs(cfg: StudyConfig, jobs: list[Job], progress: bool = True,
 
 @contextlib.contextmanager
 def _backend(cfg: StudyConfig) -> Iterator[None]:
-    """joblib's backend for the study: its own default (local processes), or the Dask cluster
-    at ``cfg.scheduler`` through a ``distributed.Client`` (a StageError naming the key when it
-    cannot be reached within Dask's connect timeout, ``distributed.comm.timeouts.connect``)."""
+    """joblib's backend for the study: local loky processes that die with this one
+    (``base.workers.local_workers``), or the Dask cluster at ``cfg.scheduler`` through a
+    ``distributed.Client`` (a StageError naming the key when it cannot be reached within
+    Dask's connect timeout, ``distributed.comm.timeouts.connect``)."""
     if cfg.backend == "local":
-        yield
+        with local_workers():
+            yield
         return
     import dask
     import joblib
@@ -124,32 +123,11 @@ def _backend(cfg: StudyConfig) -> Iterator[None]:
         client.close()
 
 
-def _watch_parent(parent: int) -> None:
-    """In a local worker process: exit as soon as the study's process ``parent`` is gone (a
-    SIGKILL gives it no chance to stop its workers), by a daemon thread started once."""
-    global _WATCHING
-    if _WATCHING or os.getpid() == parent:  # the stage's own process (workers: 1) is no worker
-        return
-    _WATCHING = True
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(PARENT_POLL_S)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="stackguide-parent-watch", daemon=True).start()
-
-
-_WATCHING = False
-
-
-def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job], index: int,
-               parent: int | None) -> tuple[int, list[dict]]:
-    """Build the chunk's planner once and run its jobs (in a worker process, which exits when
-    the study's process ``parent`` dies; None on a cluster's workers); a job that raises, or
-    every job when the planner cannot be built, gives an error row. Returns (index, rows)."""
-    if parent is not None:
-        _watch_parent(parent)
+def _run_chunk(cfg: StudyConfig, key: tuple, chunk: list[Job], index: int
+               ) -> tuple[int, list[dict]]:
+    """Build the chunk's planner once and run its jobs (in a worker process, or in the
+    stage's own with workers: 1); a job that raises, or every job when the planner cannot be
+    built, gives an error row. Returns (index, rows)."""
     world, leader = cfg.world, cfg.leader
     name, seed, followers = key
     start = time.perf_counter()

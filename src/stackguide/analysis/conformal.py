@@ -66,6 +66,7 @@ from tqdm.auto import tqdm
 from stackguide.analysis.study_config import MAX_STARTS, MAX_WORKERS, StartsConfig
 from stackguide.base.errors import ConfigError, StageError, require, worker_deaths
 from stackguide.base.io import check_output_dir
+from stackguide.base.workers import local_workers
 from stackguide.control.config import GuidanceConfig, ModelConfig, PlannerConfig, check_model
 from stackguide.control.guidance import TrueFollower, guide
 from stackguide.control.problem import LeaderSpec
@@ -308,11 +309,11 @@ def run_sets(cfg: CalibrateConfig, progress: bool = True) -> dict[str, list[RunE
     workers = min(cfg.workers, len(jobs))
     # interleaved chunks: long and short runs spread over the workers, a planner built per chunk
     chunks = [jobs[w::workers] for w in range(workers)]
-    parallel = Parallel(n_jobs=workers, return_as="generator_unordered")
     done: dict[tuple[str, int], RunErrors] = {}
     bar = tqdm(total=len(jobs), desc=STAGE, disable=not progress)
-    with contextlib.closing(bar), worker_deaths("workers", cfg.workers,
-                                                 "no bounds were written"):
+    with contextlib.closing(bar), local_workers(), worker_deaths("workers", cfg.workers,
+                                                                 "no bounds were written"):
+        parallel = Parallel(n_jobs=workers, return_as="generator_unordered")
         for rows in parallel(delayed(_run_chunk)(cfg, chunk) for chunk in chunks):
             done |= {(r.set, r.index): r for r in rows}
             bar.update(len(rows))
