@@ -343,24 +343,22 @@ def classify_run(run: GuidanceRun, world: World, leader: LeaderSpec,
        destination while both still move).
 
     ``error`` (the run raised, no trajectory) is set by the caller
-    (``stackguide.analysis.study_rows``). A group's run is judged by the group's own rules
-    (``classify_group_run``).
+    (``stackguide.analysis.study_rows``). One follower's runs only (a group's run is judged
+    by the group's own rules, ``classify_group_run``).
     """
     if run.group:
-        return classify_group_run(run, world, leader)
+        raise ValueError("classify_run judges one follower's run, got a group's "
+                         f"(x^F of shape {run.xf.shape})")
     finite = np.isfinite(run.xf).all(axis=1)
     d = np.where(finite, world.distance_to_target(np.nan_to_num(run.xf[:, :2])), np.inf)
-    collided = run.reason in COLLISIONS
-    before = d[:-1] if collided else d
-    out = {"min_distance": float(d.min())}
-    out |= {f"success_r{r}": bool((before <= r).any()) for r in SUCCESS_RADII}
+    out = _closeness(d, run.reason)
     w = min(WINDOW, run.steps)
     pf = run.xf[finite, :2][-(w + 1):]
     if run.reason == "reached":
         failure = ""
-    elif collided:
+    elif run.reason in COLLISIONS:
         failure = "separation" if run.reason == "separation" else "collision"
-    elif guided and w > 0 and float(leader.control_cost(run.ul[-w:]).mean()) < STANDSTILL_COST:
+    elif guided and _stood(run, leader):
         failure = "standstill"
     elif (float(world.min_clearance(pf[-1])) < PINNED_CLEARANCE
           and float(np.linalg.norm(pf - pf[-1], axis=1).max()) < PINNED_MOTION):
@@ -370,6 +368,22 @@ def classify_run(run: GuidanceRun, world: World, leader: LeaderSpec,
     else:
         failure = "wandering"
     return {"failure": failure, **out}
+
+
+def _closeness(d: np.ndarray, reason: str) -> dict:
+    """``min_distance`` and ``success_r<r>`` from the distance to the destination at each
+    state (K+1,) (inf where unknown); a run that ended in a collision counts its states before
+    the colliding one only."""
+    before = d[:-1] if reason in COLLISIONS else d
+    return {"min_distance": float(d.min())} | {
+        f"success_r{r}": bool((before <= r).any()) for r in SUCCESS_RADII}
+
+
+def _stood(run: GuidanceRun, leader: LeaderSpec) -> bool:
+    """Her mean control cost u^T R u over the run's last min(WINDOW, K) steps is below
+    ``STANDSTILL_COST`` (False for a run of no steps)."""
+    w = min(WINDOW, run.steps)
+    return w > 0 and float(leader.control_cost(run.ul[-w:]).mean()) < STANDSTILL_COST
 
 
 GROUP_FAILURES = ("", "collision", "separation", "infeasible", "standstill", "straggler_lost",
@@ -403,19 +417,14 @@ def classify_group_run(run: GuidanceRun, world: World, leader: LeaderSpec) -> di
     xf = run.xf if run.group else run.xf[:, None]  # (K+1, k, 4)
     finite = np.isfinite(xf).all(axis=-1)
     d = np.where(finite, world.distance_to_target(np.nan_to_num(xf[..., :2])), np.inf)
-    worst = d.max(axis=1)
-    collided = run.reason in COLLISIONS
-    before = worst[:-1] if collided else worst
-    out = {"min_distance": float(worst.min())}
-    out |= {f"success_r{r}": bool((before <= r).any()) for r in SUCCESS_RADII}
-    w = min(WINDOW, run.steps)
+    out = _closeness(d.max(axis=1), run.reason)
     if run.reason == "reached":
         failure = ""
-    elif collided:
+    elif run.reason in COLLISIONS:
         failure = "separation" if run.reason == "separation" else "collision"
     elif run.reason == "follower_infeasible":
         failure = "infeasible"
-    elif w > 0 and float(leader.control_cost(run.ul[-w:]).mean()) < STANDSTILL_COST:
+    elif _stood(run, leader):
         failure = "standstill"
     elif d[-1].min() <= NEAR_MISS_DISTANCE < d[-1].max():
         failure = "straggler_lost"

@@ -38,6 +38,8 @@ def section(inp: Inputs, cfg: ReportConfig, save: Callable[[Figure, str], str],
     settings, summary, results = mf["settings"], mf["summary"], mf["results"]
     sizes = {c["name"]: c["followers"] for c in settings["conditions"]}
     planners = planner_order(sorted(set(summary.planner)))
+    # one cell per (condition, planner): a study of groups has no model-seed spread
+    cells = {(row.condition, row.planner): row for _, row in summary.iterrows()}
     starts, guidance = settings["starts"], settings["guidance"]
     steps = words(f"{guidance['max_steps'] + guidance['steps_per_follower'] * (k - 1)} "
                   f"(k = {k})" for k in sizes.values())
@@ -58,8 +60,8 @@ def section(inp: Inputs, cfg: ReportConfig, save: Callable[[Figure, str], str],
         "herding is Stroembom's collect/drive switch for a leader who attracts "
         "(conf/planner/herding.yaml). Intervals are Wilson 95 %. Planning times are per step "
         f"under the study's parallel load. Source: `runs/{MULTI_FOLLOWER}/`."),
-        failure_table(summary, sizes, planners)]
-    fig_path = save(fig_success_by_size(summary, sizes, planners), "multi_follower_success.png")
+        failure_table(cells, sizes, planners)]
+    fig_path = save(fig_success_by_size(cells, sizes, planners), "multi_follower_success.png")
     blocks.append(FigureBlock(fig_path, "Success against the group size k, Wilson 95 % "
                                         "intervals", width_percent=60))
     gif = animate_one_run(cfg.world, mf, results, sizes, cfg.gif.planner, figures)
@@ -69,26 +71,25 @@ def section(inp: Inputs, cfg: ReportConfig, save: Callable[[Figure, str], str],
     numbers = {c: {p: {"runs": int(row.runs), "successes": int(row.successes),
                        "success_rate": float(row.success_rate), "lo": float(row.success_lo),
                        "hi": float(row.success_hi)}
-                   for p in planners for row in summary[(summary.condition == c)
-                                                        & (summary.planner == p)].itertuples()}
+                   for p in planners if (row := cells.get((c, p))) is not None}
                for c in sizes}
     return blocks, {MULTI_FOLLOWER: numbers}
 
 
-def failure_table(summary: pd.DataFrame, sizes: dict[str, int], planners: list[str]) -> Table:
-    """One row per (k, planner): reached of runs with its interval, the median steps of the
-    reached runs, how the others ended (the cells' ``failure_<kind>`` counts, in their order:
-    ``guidance.GROUP_FAILURES``), the median planning time."""
-    kinds = [c.removeprefix("failure_") for c in summary.columns if c.startswith("failure_")]
+def failure_table(cells: dict, sizes: dict[str, int], planners: list[str]) -> Table:
+    """One row per (k, planner) of the summary ``cells`` ((condition, planner) -> row):
+    reached of runs with its interval, the median steps of the reached runs, how the others
+    ended (the cells' ``failure_<kind>`` counts, in their order: ``guidance.GROUP_FAILURES``),
+    the median planning time."""
     rows = []
     for condition, k in sizes.items():
         for planner in planners:
-            cell = summary[(summary.condition == condition) & (summary.planner == planner)]
-            if cell.empty:
+            c = cells.get((condition, planner))
+            if c is None:
                 continue
-            c = cell.iloc[0]
-            ended = ", ".join(f"{int(c[f'failure_{kind}'])} {kind}" for kind in kinds
-                              if c.get(f"failure_{kind}", 0) > 0) or "-"
+            ended = ", ".join(f"{int(c[col])} {col.removeprefix('failure_')}"
+                              for col in c.index if col.startswith("failure_") and c[col] > 0
+                              ) or "-"
             rows.append([str(k), planner, f"{int(c.successes)}/{int(c.runs)}",
                          pct(c.success_lo, c.success_hi), num(c.median_steps_success),
                          ended, num(c.planning_ms_median)])
@@ -96,9 +97,9 @@ def failure_table(summary: pd.DataFrame, sizes: dict[str, int], planners: list[s
                   "the others ended", "median ms per step"], rows)
 
 
-def fig_success_by_size(summary: pd.DataFrame, sizes: dict[str, int],
-                        planners: list[str]) -> Figure:
-    """Success rate against k per planner, with its Wilson interval as error bars."""
+def fig_success_by_size(cells: dict, sizes: dict[str, int], planners: list[str]) -> Figure:
+    """Success rate against k per planner, with its Wilson interval as error bars, from the
+    summary ``cells`` ((condition, planner) -> row)."""
     fig = Figure(figsize=(6.0, 3.8), layout="constrained")
     ax = fig.subplots()
     order = sorted(sizes, key=sizes.get)
@@ -106,10 +107,9 @@ def fig_success_by_size(summary: pd.DataFrame, sizes: dict[str, int],
     for j, planner in enumerate(planners):
         ks, rate, lo, hi = [], [], [], []
         for condition in order:
-            cell = summary[(summary.condition == condition) & (summary.planner == planner)]
-            if cell.empty:
+            c = cells.get((condition, planner))
+            if c is None:
                 continue
-            c = cell.iloc[0]
             ks.append(sizes[condition])
             rate.append(c.success_rate)
             lo.append(c.success_rate - c.success_lo)
