@@ -228,12 +228,19 @@ def other_worlds() -> tuple[World, ...]:
 
 def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
     """True when a and b have one shape and dtype and every element has the same bits
-    (stricter than ``np.array_equal``: tells -0.0 from 0.0, needs NaN in the same places)."""
+    (stricter than ``np.array_equal``: tells -0.0 from 0.0, needs NaN in the same places).
+    A NaN's sign and payload are not compared: IEEE 754 leaves which operand's NaN an
+    operation returns to the hardware and the compiler (numpy's loops and the compiled
+    kernels of ``sim.compiled`` order the operands of a sum differently), and no comparison
+    or output of ours reads them."""
     a, b = np.asarray(a), np.asarray(b)
     if a.shape != b.shape or a.dtype != b.dtype:
         return False
     if a.dtype == np.float64:
-        a, b = a.view(np.uint64), b.view(np.uint64)
+        nan = np.isnan(a)
+        if not np.array_equal(nan, np.isnan(b)):
+            return False
+        a, b = np.where(nan, 0.0, a).view(np.uint64), np.where(nan, 0.0, b).view(np.uint64)
     return bool(np.array_equal(a, b))
 
 

@@ -75,6 +75,7 @@ import numpy as np
 from stackguide.control.ocp import Plan
 from stackguide.control.problem import LeadPolicy, LeadSpec
 from stackguide.models.base import FollowerModel
+from stackguide.sim import compiled
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.world import World, min_distance_moving, min_distance_moving_run
 
@@ -244,13 +245,10 @@ class LeadPolicies:
         a supporting direction, so sliding along its tangent never aims into the obstacle (an
         interpolated grid gradient mixes faces near a vertex, and a slide along its tangent
         stalled her against the face)."""
-        world = self.world
-        probe = (p[None] + _PROBES[:, None]).reshape(-1, 2)
-        walls = np.minimum(probe - world.lower, world.upper - probe).min(axis=-1)
-        c = np.minimum(world.min_clearance(probe), walls).reshape(len(_PROBES), len(p))
-        gx, gy = c[1] - c[2], c[3] - c[4]
-        norm = np.maximum(np.hypot(gx, gy), _EPS)
-        return c[0], gx / norm, gy / norm
+        world, arrays = self.world, self.world.obstacle_arrays
+        return compiled.clearance_normal(np.ascontiguousarray(p, dtype=float), _PROBES,
+                                         float(world.lower), float(world.upper), arrays.kind,
+                                         arrays.centre, arrays.scale, arrays.big)
 
     def policy(self, xl: np.ndarray, xf: np.ndarray, steps: np.ndarray, cos_o: np.ndarray,
                sin_o: np.ndarray) -> np.ndarray:

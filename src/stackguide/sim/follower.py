@@ -29,6 +29,7 @@ import numpy as np
 
 from stackguide.base.errors import require
 from stackguide.base.frozen import freeze
+from stackguide.sim import compiled
 from stackguide.sim.backend import CASADI, NUMPY, Backend, Sym, Value
 from stackguide.sim.world import World, min_distance_moving, pair, unicycle
 
@@ -164,45 +165,9 @@ def separation_interval(p: np.ndarray, e: np.ndarray, others: np.ndarray,
     line, so the step is too close when b(v) lies in the shadow of the open disc of radius
     ``separation`` seen from a: the disc's near arc and the two tangent half-lines beyond the
     tangent points bound it, a convex set, unbounded beyond the disc. The ends are where the
-    line b(v) crosses them, or infinite where the line runs on inside the cone."""
-    a = p[:, None] - others[:, :, 0]  # (B, M, 2)
-    c = a - (others[:, :, 1] - others[:, :, 0])
-    e = np.broadcast_to(e[:, None], a.shape)
-    s2 = separation**2
-    aa = (a * a).sum(-1)
-    ee, ce, cc = (e * e).sum(-1), (c * e).sum(-1), (c * c).sum(-1)
-    crossings = []
-    with np.errstate(divide="ignore", invalid="ignore"):
-        root = np.sqrt(ce * ce - ee * (cc - s2))  # the line's crossings of the circle
-        for v in ((-ce - root) / ee, (-ce + root) / ee):
-            x = c + v[..., None] * e
-            near = (x * a).sum(-1) >= s2 * (1 - 1e-12)  # on the arc facing a
-            crossings.append(np.where(near, v, np.nan))
-        perp = np.stack([-a[..., 1], a[..., 0]], axis=-1)
-        side = np.sqrt(np.maximum(aa - s2, 0.0)) * separation / aa
-        for sign in (1.0, -1.0):  # the tangent points T and the half-lines T + l (T - a)
-            t = (s2 / aa)[..., None] * a + sign * side[..., None] * perp
-            g, r = t - a, t - c
-            det = g[..., 0] * e[..., 1] - e[..., 0] * g[..., 1]
-            v = (g[..., 0] * r[..., 1] - g[..., 1] * r[..., 0]) / det
-            beyond = (e[..., 0] * r[..., 1] - e[..., 1] * r[..., 0]) / det >= 0.0
-            crossings.append(np.where(beyond & (det != 0), v, np.nan))
-    crossings = np.stack(crossings)  # (4, B, M)
-    known = np.isfinite(crossings)
-    first = np.where(known, crossings, np.inf).min(axis=0)
-    last = np.where(known, crossings, -np.inf).max(axis=0)
-    # the shadow is unbounded (the cone beyond the disc): an end of the line far along +-e
-    # stays in it when that direction is within the cone's half-angle of -a
-    with np.errstate(divide="ignore", invalid="ignore"):
-        towards = -(a * e).sum(-1) / np.sqrt(aa * ee)  # cos of the angle between e and -a
-        half = np.sqrt(np.maximum(1.0 - s2 / aa, 0.0))  # cos of the cone's half-angle
-    plus, minus = towards > half, -towards > half
-    count = known.sum(axis=0)
-    has = (count >= 2) | ((plus | minus) & (count >= 1))  # the line enters the shadow
-    lo = np.where(has, np.where(minus, -np.inf, first), np.nan)
-    hi = np.where(has, np.where(plus, np.inf, last), np.nan)
-    inside = aa < s2
-    return np.where(inside, -np.inf, lo), np.where(inside, np.inf, hi)
+    line b(v) crosses them, or infinite where the line runs on inside the cone
+    (``sim.compiled``, pair by pair)."""
+    return _near_intervals(p, e, np.full(len(p), np.inf), others, separation)
 
 
 # how much farther than the separation a step must stay, by the bound of ``_near_intervals``,
@@ -218,16 +183,9 @@ def _near_intervals(p: np.ndarray, e: np.ndarray, reach: np.ndarray, others: np.
     the two move apart at most that much in the step. Where a pair is skipped, every speed up
     to ``reach`` keeps it, as ``separation_interval`` finds; its interval, if any, lies beyond
     ``reach`` by more than the boundary backoffs, which the callers treat as no interval."""
-    start = np.hypot(*np.moveaxis(p[:, None] - others[:, :, 0], -1, 0))  # (B, M)
-    move = np.hypot(*np.moveaxis(others[:, :, 1] - others[:, :, 0], -1, 0))
-    bound = start - (reach * np.hypot(e[:, 0], e[:, 1]))[:, None] - move
-    near = ~(bound > separation + _FAR_SLACK)  # NaN others stay near: computed as before
-    lo, hi = np.full(start.shape, np.nan), np.full(start.shape, np.nan)
-    rows = near.any(axis=1)
-    if rows.any():
-        lo[rows], hi[rows] = separation_interval(p[rows], e[rows], others[rows], separation)
-        lo[~near], hi[~near] = np.nan, np.nan
-    return lo, hi
+    return compiled.near_intervals(*(np.ascontiguousarray(v, dtype=float)
+                                     for v in (p, e, reach, others)),
+                                   float(separation), _FAR_SLACK)
 
 
 def keeps_apart(p: np.ndarray, ends: np.ndarray, others: np.ndarray,

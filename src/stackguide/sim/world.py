@@ -36,6 +36,7 @@ import numpy as np
 
 from stackguide.base.errors import require
 from stackguide.base.frozen import freeze
+from stackguide.sim import compiled
 from stackguide.sim.backend import CASADI, NUMPY, Backend, Sym, Value
 
 if TYPE_CHECKING:
@@ -155,31 +156,11 @@ class World:
         the l1 and l_inf norms are piecewise linear, so their minimum is at an end or at a
         kink (a coordinate crossing 0, or |qx| = |qy|).
         """
-        p0, p1 = np.asarray(p0, dtype=float), np.asarray(p1, dtype=float)
-        out = np.empty((*p0.shape[:-1], len(self.obstacles)))
-        for j, ob in enumerate(self.obstacles):
-            scale = np.asarray(ob.scale, dtype=float)
-            a = (p0 - np.asarray(ob.centre)) / scale
-            b = (p1 - p0) / scale
-            if ob.norm == "l2":
-                bb = np.einsum("...i,...i->...", b, b)
-                t = np.clip(-np.einsum("...i,...i->...", a, b) / np.where(bb > 0, bb, 1.0),
-                            0.0, 1.0)
-                q = a + t[..., None] * b
-                norm = np.hypot(q[..., 0], q[..., 1])
-            else:
-                ax, ay, bx, by = a[..., 0], a[..., 1], b[..., 0], b[..., 1]
-                kinks = [(-ax, bx), (-ay, by), (ay - ax, bx - by), (-(ax + ay), bx + by)]
-                ts = [np.zeros_like(ax), np.ones_like(ax)]
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    ts += [np.clip(np.where(den != 0, num / den, 0.0), 0.0, 1.0)
-                           for num, den in kinks]
-                t = np.stack(ts, axis=-1)  # (..., 6)
-                qx, qy = np.abs(ax[..., None] + t * bx[..., None]), np.abs(
-                    ay[..., None] + t * by[..., None])
-                norm = (qx + qy if ob.norm == "l1" else np.maximum(qx, qy)).min(axis=-1)
-            out[..., j] = norm - ob.radius
-        return out
+        p0, p1 = np.broadcast_arrays(np.asarray(p0, dtype=float), np.asarray(p1, dtype=float))
+        lead, arrays = p0.shape[:-1], self.obstacle_arrays
+        out = compiled.swept_clearance(_rows(p0), _rows(p1), arrays.kind, arrays.centre,
+                                       arrays.scale, arrays.radius)
+        return out.reshape(*lead, len(self.obstacles))
 
     def min_swept_clearance(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
         """``swept_clearance`` minimised over the obstacles: (...,); +inf without obstacles."""
@@ -222,16 +203,16 @@ class World:
     def ray_ends(self, p: np.ndarray, d: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``ray_free_intervals`` as one array (2 + 2M, B), written to ``out`` if given: rows
         box_lo, box_hi, obs_lo (M rows), obs_hi (M rows). p, d: (B, 2)."""
-        m = len(self.obstacles)
+        m, arrays = len(self.obstacles), self.obstacle_arrays
         out = np.empty((2 + 2 * m, len(p))) if out is None else out
-        with np.errstate(divide="ignore", invalid="ignore"):
-            _ray_box(p.T, d.T, self.lower, self.upper, out[0], out[1])
-            self._ray_geometry.obstacle_ends(p, d, out)
+        compiled.ray_ends(_rows(p), _rows(d), float(self.lower), float(self.upper), arrays.kind,
+                          arrays.centre, arrays.scale, arrays.big, out)
         return out
 
     @cached_property
-    def _ray_geometry(self) -> _RayGeometry:
-        return _RayGeometry(self.obstacles, self.margin)
+    def obstacle_arrays(self) -> compiled.ObstacleArrays:
+        """The obstacles as the compiled kernels take them."""
+        return compiled.ObstacleArrays.of(self.obstacles, self.margin)
 
     def max_free_step(self, p: np.ndarray, d: np.ndarray, t_max: float) -> np.ndarray:
         """Largest t in [0, t_max] such that ``p + s d`` is valid for every s in [0, t].
@@ -241,20 +222,10 @@ class World:
         entry root of a ray that grazes an obstacle is ill-conditioned: off by more than that
         back-off), so the end point is valid in floating point too.
         """
-        _, box_hi, obs_lo, obs_hi = self.ray_free_intervals(p, d)
-        t = np.minimum(np.full(p.shape[0], float(t_max)), box_hi)
-        # obstacles entered ahead of the start: the free run ends at the entry
-        ahead = (obs_lo < obs_hi) & (obs_lo >= 0.0)
-        t = np.minimum(t, np.where(ahead, obs_lo, np.inf).min(axis=-1, initial=np.inf))
-        t = np.clip(t * (1.0 - 1e-9) - 1e-12, 0.0, None)
-        bad = np.flatnonzero(~self.is_valid(p + t[:, None] * d))
-        for _ in range(64):  # 2^-64 of any step is below the position's resolution
-            if bad.size == 0:
-                break
-            t[bad] *= 0.5
-            bad = bad[~self.is_valid(p[bad] + t[bad, None] * d[bad])]
-        t[bad] = 0.0
-        return t
+        arrays = self.obstacle_arrays
+        return compiled.max_free_step(_rows(p), _rows(d), float(t_max), float(self.lower),
+                                      float(self.upper), arrays.kind, arrays.centre,
+                                      arrays.scale, arrays.big)
 
     # ------------------------------------------------------------------ casadi, symbolic
     def step_sym(self, x: Sym, u: Sym) -> Sym:
@@ -272,12 +243,14 @@ def min_distance_moving(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray,
     """Smallest distance over one step between two points moving linearly in time, from a0 to
     a1 and from b0 to b1 ((..., 2) each): (...,). Closed form: their difference is affine in
     time, nearest the origin at its projection."""
-    r0 = np.asarray(a0, dtype=float) - np.asarray(b0, dtype=float)
-    dr = (np.asarray(a1, dtype=float) - np.asarray(b1, dtype=float)) - r0
-    dd = np.einsum("...i,...i->...", dr, dr)
-    t = np.clip(-np.einsum("...i,...i->...", r0, dr) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
-    r = r0 + t[..., None] * dr
-    return np.hypot(r[..., 0], r[..., 1])
+    a0, a1, b0, b1 = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (a0, a1, b0, b1)))
+    lead = a0.shape[:-1]
+    return compiled.min_distance_moving(_rows(a0), _rows(a1), _rows(b0), _rows(b1)).reshape(lead)
+
+
+def _rows(v: np.ndarray) -> np.ndarray:
+    """v (..., 2) as a C-contiguous float array (n, 2), the kernels' layout."""
+    return np.ascontiguousarray(np.asarray(v, dtype=float).reshape(-1, 2))
 
 
 def min_distance_moving_run(a0: np.ndarray, a1: np.ndarray, p: np.ndarray, d: np.ndarray,
@@ -373,88 +346,3 @@ def scaled_norm(px: Value, py: Value, ob: Obstacle, b: Backend) -> Value:
 def obstacle_clearance(px: Value, py: Value, ob: Obstacle, margin: float, b: Backend) -> Value:
     """Exact clearance of positions px, py to one obstacle, margin included (shape of px)."""
     return scaled_norm(px, py, ob, b) - (ob.radius + margin)
-
-
-# Outward normals of the faces of the l1 and l_inf unit balls in scaled coordinates: the ball of
-# radius R is {z : a . z <= R for every row a}.
-_FACES = {
-    "linf": np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]),
-    "l1": np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]]),
-}
-
-
-class _RayGeometry:
-    """A world's obstacles as arrays, so ``World.ray_ends`` meets every obstacle of a kind in
-    one batch of numpy calls: the l2 balls (a quadratic in t), and the l1 and l_inf balls
-    (four half-planes each). Built once per world; each obstacle's interval is computed with
-    the same elementwise arithmetic as it would be alone."""
-
-    def __init__(self, obstacles: tuple[Obstacle, ...], margin: float) -> None:
-        round_ = [j for j, ob in enumerate(obstacles) if ob.norm == "l2"]
-        faceted = [j for j, ob in enumerate(obstacles) if ob.norm != "l2"]
-        m = len(obstacles)
-        # their rows in World.ray_ends: obs_lo[j] is row 2 + j, obs_hi[j] row 2 + M + j
-        self.round_rows = 2 + np.array(round_, int), 2 + m + np.array(round_, int)
-        self.faceted_rows = 2 + np.array(faceted, int), 2 + m + np.array(faceted, int)
-        # l2: (K, 1, 2) so that p (B, 2) broadcasts to (K, B, 2)
-        self.round_centre = np.array([obstacles[j].centre for j in round_]).reshape(-1, 1, 2)
-        self.round_scale = np.array([obstacles[j].scale for j in round_]).reshape(-1, 1, 2)
-        self.round_big2 = np.array([(obstacles[j].radius + margin) ** 2 for j in round_])[:, None]
-        # l1, l_inf: (K, 2, 1) so that p.T (2, B) broadcasts to (K, 2, B); faces (K, 4, 2)
-        self.faceted_centre = np.array([obstacles[j].centre for j in faceted]).reshape(-1, 2, 1)
-        self.faceted_scale = np.array([obstacles[j].scale for j in faceted]).reshape(-1, 2, 1)
-        self.faceted_big = np.array([obstacles[j].radius + margin for j in faceted])[:, None, None]
-        self.faces = np.array([_FACES[obstacles[j].norm] for j in faceted]).reshape(-1, 4, 2)
-
-    def obstacle_ends(self, p: np.ndarray, d: np.ndarray, out: np.ndarray) -> None:
-        """Write the obstacle rows of ``World.ray_ends``' out (2 + 2M, B): the open interval
-        (lo, hi) of t where p + t d is strictly inside each obstacle (empty when lo >= hi).
-        p, d: (B, 2). Floating-point errors are the caller's to silence."""
-        if len(self.round_centre):
-            lo_rows, hi_rows = self.round_rows
-            out[lo_rows], out[hi_rows] = self._round(p, d)
-        if len(self.faceted_centre):
-            lo_rows, hi_rows = self.faceted_rows
-            out[lo_rows], out[hi_rows] = self._faceted(p.T, d.T)
-
-    def _round(self, p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """p, d: (B, 2) -> lo, hi (K, B)."""
-        k = len(self.round_centre)
-        z0 = ((p - self.round_centre) / self.round_scale).reshape(-1, 2)  # (K B, 2)
-        e = (d / self.round_scale).reshape(-1, 2)
-        a = np.einsum("bi,bi->b", e, e).reshape(k, -1)
-        b = np.einsum("bi,bi->b", z0, e).reshape(k, -1)
-        c = np.einsum("bi,bi->b", z0, z0).reshape(k, -1) - self.round_big2
-        disc = b * b - a * c
-        root = np.sqrt(np.maximum(disc, 0.0))
-        lo, hi = (-b - root) / a, (-b + root) / a
-        empty = (disc <= 0.0) | (a == 0.0)
-        return np.where(empty, np.inf, lo), np.where(empty, -np.inf, hi)
-
-    def _faceted(self, p_t: np.ndarray, d_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """p_t, d_t: (2, B) -> lo, hi (K, B)."""
-        z0 = (p_t - self.faceted_centre) / self.faceted_scale  # (K, 2, B)
-        e = d_t / self.faceted_scale
-        az0, ae = self.faces @ z0, self.faces @ e  # (K, 4, B): a.z(t) = az0 + t ae < big
-        big = self.faceted_big
-        t_cross = (big - az0) / ae
-        lo = np.where(ae < 0, t_cross, -np.inf).max(axis=1)
-        hi = np.where(ae > 0, t_cross, np.inf).min(axis=1)
-        never = ((ae == 0) & (az0 >= big)).any(axis=1)  # parallel to a face, outside it
-        return np.where(never, np.inf, lo), np.where(never, -np.inf, hi)
-
-
-def _ray_box(p_t: np.ndarray, d_t: np.ndarray, lower: float, upper: float, lo: np.ndarray,
-             hi: np.ndarray) -> None:
-    """Write to lo, hi (B,) the closed interval of t where p + t d lies in [lower, upper]^2.
-
-    p_t, d_t: (2, B). Floating-point errors are the caller's to silence."""
-    t1, t2 = (lower - p_t) / d_t, (upper - p_t) / d_t
-    lo_ax, hi_ax = np.minimum(t1, t2), np.maximum(t1, t2)  # (2, B), per axis
-    parallel = d_t == 0
-    if parallel.any():  # inside the slab of that axis for every t, or for none
-        inside = (p_t >= lower) & (p_t <= upper)
-        lo_ax[parallel] = np.where(inside, -np.inf, np.inf)[parallel]
-        hi_ax[parallel] = np.where(inside, np.inf, -np.inf)[parallel]
-    lo_ax.max(axis=0, out=lo)
-    hi_ax.min(axis=0, out=hi)

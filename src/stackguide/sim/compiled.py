@@ -1,0 +1,332 @@
+"""The world's geometry compiled (numba): the ray, segment and moving-point queries that the
+lead planners and the follower's best response make thousands of times per plan.
+
+Each kernel loops over a batch of B small problems (rays, segments, pairs of moving points)
+in one call, where the numpy formulation spent nearly all its time in the per-call overhead of
+a few dozen array operations on B ~ 20-240 rows. The arithmetic is the numpy formulation's,
+operation for operation (the same roundings, no fast-math, no contraction into FMA), so the
+results are bitwise those of the batched numpy code they replace (checked on random batches,
+``tests/test_compiled.py``) and independent of the CPU they run on.
+
+Obstacles enter as ``ObstacleArrays``: a kind code per obstacle (``L2``, ``L1``, ``LINF``),
+centres and scales (M, 2), radii (M,) and ``big`` = radius + margin (M,). Kernels compile on
+first use and are cached on disk (numba's ``cache=True``, beside this module or in
+``NUMBA_CACHE_DIR``), so a process loads them instead of compiling again.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, NamedTuple
+
+import numba
+import numpy as np
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from stackguide.sim.world import Obstacle
+
+Array = np.ndarray  # the kernels' float64 (and int64) arrays
+L2, L1, LINF = 0, 1, 2
+KINDS = {"l2": L2, "l1": L1, "linf": LINF}
+# outward normals (x, y) of the four faces of the l1 and l_inf unit balls, scaled coordinates
+_L1_FACES = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))
+_LINF_FACES = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
+_EPS = 1e-12
+# numpy's arithmetic: a division by zero gives inf or nan, not ZeroDivisionError
+_kernel = numba.njit(cache=True, error_model="numpy")
+
+
+@_kernel
+def _min(a: float, b: float) -> float:
+    """np.minimum of two floats, bit for bit: NaN from either, and b on a tie (so -0.0 and 0.0
+    come out as numpy's do; a reduction is _min(_min(v0, v1), v2) ...)."""
+    return a if (a < b or np.isnan(a)) else b
+
+
+@_kernel
+def _max(a: float, b: float) -> float:
+    """np.maximum of two floats, bit for bit (as ``_min``)."""
+    return a if (a > b or np.isnan(a)) else b
+
+
+class ObstacleArrays(NamedTuple):
+    """A world's obstacles as arrays: kind (M,) int, centre (M, 2), scale (M, 2), radius (M,),
+    big (M,) = radius + margin."""
+
+    kind: np.ndarray
+    centre: np.ndarray
+    scale: np.ndarray
+    radius: np.ndarray
+    big: np.ndarray
+
+    @classmethod
+    def of(cls, obstacles: Sequence[Obstacle], margin: float) -> ObstacleArrays:
+        """From ``World.obstacles`` and its margin."""
+        return cls(np.array([KINDS[o.norm] for o in obstacles], dtype=np.int64),
+                   np.array([o.centre for o in obstacles], dtype=float).reshape(-1, 2),
+                   np.array([o.scale for o in obstacles], dtype=float).reshape(-1, 2),
+                   np.array([o.radius for o in obstacles], dtype=float),
+                   np.array([o.radius + margin for o in obstacles], dtype=float))
+
+
+@_kernel
+def _scaled_norm(px: float, py: float, kind: int, cx: float, cy: float, sx: float,
+                 sy: float) -> float:
+    """||diag(1/s)(p - c)|| of one point in the obstacle's norm; the division is skipped for a
+    unit scale, as ``world.scaled_norm`` skips it."""
+    zx, zy = px - cx, py - cy
+    if sx != 1.0:
+        zx = zx / sx
+    if sy != 1.0:
+        zy = zy / sy
+    if kind == L2:
+        return np.sqrt(zx * zx + zy * zy)
+    zx, zy = abs(zx), abs(zy)
+    return zx + zy if kind == L1 else _max(zx, zy)
+
+
+@_kernel
+def _is_valid(px: float, py: float, lower: float, upper: float, kind: Array, centre: Array,
+              scale: Array, big: Array) -> bool:
+    """``World.is_valid`` of one point."""
+    if not (px >= lower and px <= upper and py >= lower and py <= upper):
+        return False
+    for j in range(kind.shape[0]):
+        if not (_scaled_norm(px, py, kind[j], centre[j, 0], centre[j, 1], scale[j, 0],
+                             scale[j, 1]) >= big[j]):
+            return False
+    return True
+
+
+@_kernel
+def _box_interval(pa: float, da: float, lower: float, upper: float) -> tuple[float, float]:
+    """The closed interval (lo, hi) of t where pa + t da lies in [lower, upper] (one axis)."""
+    if da == 0.0:
+        inside = pa >= lower and pa <= upper
+        return (-np.inf, np.inf) if inside else (np.inf, -np.inf)
+    t1, t2 = (lower - pa) / da, (upper - pa) / da
+    return _min(t1, t2), _max(t1, t2)
+
+
+@_kernel
+def _obstacle_interval(px: float, py: float, dx: float, dy: float, kind: int, cx: float,
+                       cy: float, sx: float, sy: float, big: float) -> tuple[float, float]:
+    """The open interval (lo, hi) of t where p + t d is strictly inside one obstacle with its
+    margin; (inf, -inf) when never. l2: the roots of a quadratic; l1 and l_inf: four
+    half-planes."""
+    zx, zy = (px - cx) / sx, (py - cy) / sy
+    ex, ey = dx / sx, dy / sy
+    if kind == L2:
+        a = ex * ex + ey * ey
+        b = zx * ex + zy * ey
+        c = (zx * zx + zy * zy) - big * big
+        disc = b * b - a * c
+        if disc <= 0.0 or a == 0.0:
+            return np.inf, -np.inf
+        root = np.sqrt(_max(disc, 0.0))
+        return (-b - root) / a, (-b + root) / a
+    faces = _L1_FACES if kind == L1 else _LINF_FACES
+    lo, hi = -np.inf, np.inf
+    for f in range(4):
+        fx, fy = faces[f]
+        az0, ae = fx * zx + fy * zy, fx * ex + fy * ey  # a . z(t) = az0 + t ae < big
+        if ae == 0.0:
+            if az0 >= big:  # parallel to a face, outside it
+                return np.inf, -np.inf
+            continue
+        t_cross = (big - az0) / ae
+        if ae < 0.0:
+            lo = _max(lo, t_cross)
+        else:
+            hi = _min(hi, t_cross)
+    return lo, hi
+
+
+@_kernel
+def ray_ends(p: Array, d: Array, lower: float, upper: float, kind: Array, centre: Array,
+             scale: Array, big: Array, out: Array) -> None:
+    """``World.ray_ends``: write to out (2 + 2M, B) the rows box_lo, box_hi, obs_lo (M rows),
+    obs_hi (M rows) of the rays p + t d, p and d (B, 2)."""
+    m = kind.shape[0]
+    for i in range(p.shape[0]):
+        px, py, dx, dy = p[i, 0], p[i, 1], d[i, 0], d[i, 1]
+        lo_x, hi_x = _box_interval(px, dx, lower, upper)
+        lo_y, hi_y = _box_interval(py, dy, lower, upper)
+        out[0, i], out[1, i] = _max(lo_x, lo_y), _min(hi_x, hi_y)
+        for j in range(m):
+            out[2 + j, i], out[2 + m + j, i] = _obstacle_interval(
+                px, py, dx, dy, kind[j], centre[j, 0], centre[j, 1], scale[j, 0], scale[j, 1],
+                big[j])
+
+
+@_kernel
+def max_free_step(p: Array, d: Array, t_max: float, lower: float, upper: float, kind: Array,
+                  centre: Array, scale: Array, big: Array) -> Array:
+    """``World.max_free_step``: the largest t in [0, t_max] with p + s d valid for every s in
+    [0, t], backed off by a relative 1e-9 from the first boundary and halved while the end
+    point fails ``is_valid``. p, d (B, 2) -> (B,)."""
+    n, m = p.shape[0], kind.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        px, py, dx, dy = p[i, 0], p[i, 1], d[i, 0], d[i, 1]
+        t = _min(t_max, _min(_box_interval(px, dx, lower, upper)[1],
+                             _box_interval(py, dy, lower, upper)[1]))
+        entry = np.inf  # the first obstacle entered ahead of the start: the run ends there
+        for j in range(m):
+            lo, hi = _obstacle_interval(px, py, dx, dy, kind[j], centre[j, 0], centre[j, 1],
+                                        scale[j, 0], scale[j, 1], big[j])
+            entry = _min(entry, lo if (lo < hi and lo >= 0.0) else np.inf)
+        t = _min(t, entry)
+        t = _max(t * (1.0 - 1e-9) - 1e-12, 0.0)
+        for _ in range(64):  # 2^-64 of any step is below the position's resolution
+            if _is_valid(px + t * dx, py + t * dy, lower, upper, kind, centre, scale, big):
+                break
+            t *= 0.5
+        else:
+            t = 0.0
+        out[i] = t
+    return out
+
+
+@_kernel
+def _clip01(t: float) -> float:
+    return _min(_max(t, 0.0), 1.0)
+
+
+@_kernel
+def swept_clearance(p0: Array, p1: Array, kind: Array, centre: Array, scale: Array,
+                    radius: Array) -> Array:
+    """``World.swept_clearance``: the least body clearance (margin 0) to each obstacle along
+    the segments p0 -> p1 (B, 2) each: (B, M). l2: at the centre's projection; l1 and l_inf:
+    at an end or a kink of the piecewise-linear norm."""
+    n, m = p0.shape[0], kind.shape[0]
+    out = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            sx, sy = scale[j, 0], scale[j, 1]
+            ax, ay = (p0[i, 0] - centre[j, 0]) / sx, (p0[i, 1] - centre[j, 1]) / sy
+            bx, by = (p1[i, 0] - p0[i, 0]) / sx, (p1[i, 1] - p0[i, 1]) / sy
+            if kind[j] == L2:
+                bb = bx * bx + by * by
+                t = _clip01(-(ax * bx + ay * by) / (bb if bb > 0 else 1.0))
+                norm = np.hypot(ax + t * bx, ay + t * by)
+            else:
+                norm = np.inf
+                for k in range(6):
+                    if k < 2:
+                        t = float(k)
+                    else:
+                        num, den = ((-ax, bx), (-ay, by), (ay - ax, bx - by),
+                                    (-(ax + ay), bx + by))[k - 2]
+                        t = _clip01(num / den if den != 0 else 0.0)
+                    qx, qy = abs(ax + t * bx), abs(ay + t * by)
+                    norm = _min(norm, qx + qy if kind[j] == L1 else _max(qx, qy))
+            out[i, j] = norm - radius[j]
+    return out
+
+
+@_kernel
+def min_distance_moving(a0: Array, a1: Array, b0: Array, b1: Array) -> Array:
+    """``world.min_distance_moving`` on (B, 2) arrays: the least distance over one step of two
+    points moving linearly in time, a0 -> a1 and b0 -> b1: (B,)."""
+    n = a0.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        r0x, r0y = a0[i, 0] - b0[i, 0], a0[i, 1] - b0[i, 1]
+        drx, dry = (a1[i, 0] - b1[i, 0]) - r0x, (a1[i, 1] - b1[i, 1]) - r0y
+        dd = drx * drx + dry * dry
+        t = _clip01(-(r0x * drx + r0y * dry) / (dd if dd > 0 else 1.0))
+        out[i] = np.hypot(r0x + t * drx, r0y + t * dry)
+    return out
+
+
+@_kernel
+def clearance_normal(p: Array, probes: Array, lower: float, upper: float, kind: Array,
+                     centre: Array, scale: Array, big: Array) -> tuple[Array, Array, Array]:
+    """``LeadPolicies.clearance_normal``: the exact clearance (B,) of positions p (B, 2) to the
+    obstacles (margin included) and the box walls, and the unit normal (nx, ny) of its central
+    difference over ``probes`` (5, 2) = [0, +x, -x, +y, -y] offsets."""
+    n, m = p.shape[0], kind.shape[0]
+    c, nx, ny = np.empty(n), np.empty(n), np.empty(n)
+    at = np.empty(5)
+    for i in range(n):
+        for k in range(5):
+            qx, qy = p[i, 0] + probes[k, 0], p[i, 1] + probes[k, 1]
+            clear = np.inf
+            for j in range(m):
+                norm = _scaled_norm(qx, qy, kind[j], centre[j, 0], centre[j, 1], scale[j, 0],
+                                    scale[j, 1])
+                clear = _min(clear, norm - big[j])
+            walls = _min(_min(qx - lower, upper - qx), _min(qy - lower, upper - qy))
+            at[k] = _min(clear, walls)
+        gx, gy = at[1] - at[2], at[3] - at[4]
+        norm = _max(np.hypot(gx, gy), _EPS)
+        c[i], nx[i], ny[i] = at[0], gx / norm, gy / norm
+    return c, nx, ny
+
+
+@_kernel
+def _separation_interval(px: float, py: float, ex: float, ey: float, q0x: float, q0y: float,
+                         q1x: float, q1y: float, separation: float) -> tuple[float, float]:
+    """``sim.follower.separation_interval`` of one pair: the open interval (lo, hi) of speeds v
+    at which the step p -> p + v e comes closer than ``separation`` to the step q0 -> q1 at
+    some instant; (nan, nan) where no v does, (-inf, inf) where they start too close."""
+    ax, ay = px - q0x, py - q0y
+    cx, cy = ax - (q1x - q0x), ay - (q1y - q0y)
+    s2 = separation**2
+    aa = ax * ax + ay * ay
+    ee, ce, cc = ex * ex + ey * ey, cx * ex + cy * ey, cx * cx + cy * cy
+    first, last, count = np.inf, -np.inf, 0
+    root = np.sqrt(ce * ce - ee * (cc - s2))  # the line's crossings of the circle
+    for k in range(4):
+        if k < 2:
+            v = (-ce - root) / ee if k == 0 else (-ce + root) / ee
+            xx, xy = cx + v * ex, cy + v * ey
+            if not (xx * ax + xy * ay >= s2 * (1 - 1e-12)):  # on the arc facing a
+                continue
+        else:  # the tangent points T and the half-lines T + l (T - a)
+            sign = 1.0 if k == 2 else -1.0
+            side = np.sqrt(_max(aa - s2, 0.0)) * separation / aa
+            tx = (s2 / aa) * ax + sign * side * -ay
+            ty = (s2 / aa) * ay + sign * side * ax
+            gx, gy, rx, ry = tx - ax, ty - ay, tx - cx, ty - cy
+            det = gx * ey - ex * gy
+            v = (gx * ry - gy * rx) / det
+            if not ((ex * ry - ey * rx) / det >= 0.0 and det != 0):
+                continue
+        if np.isfinite(v):
+            first, last, count = _min(first, v), _max(last, v), count + 1
+    if aa < s2:
+        return -np.inf, np.inf
+    # the shadow is unbounded (the cone beyond the disc): an end of the line far along +-e
+    # stays in it when that direction is within the cone's half-angle of -a
+    towards = -(ax * ex + ay * ey) / np.sqrt(aa * ee)  # cos of the angle between e and -a
+    half = np.sqrt(_max(1.0 - s2 / aa, 0.0))  # cos of the cone's half-angle
+    plus, minus = towards > half, -towards > half
+    if not (count >= 2 or ((plus or minus) and count >= 1)):  # the line misses the shadow
+        return np.nan, np.nan
+    return (-np.inf if minus else first), (np.inf if plus else last)
+
+
+@_kernel
+def near_intervals(p: Array, e: Array, reach: Array, others: Array, separation: float,
+                   far_slack: float) -> tuple[Array, Array]:
+    """``sim.follower._near_intervals``: the separation intervals (lo, hi) (B, M) of the steps
+    p -> p + v e (p, e (B, 2)) against others (B, M, 2, 2), computed only for the pairs that
+    can come within ``separation`` (+ ``far_slack``) at a speed up to ``reach`` (B,); NaN for
+    the others."""
+    n, m = others.shape[0], others.shape[1]
+    lo, hi = np.full((n, m), np.nan), np.full((n, m), np.nan)
+    for i in range(n):
+        px, py, ex, ey = p[i, 0], p[i, 1], e[i, 0], e[i, 1]
+        run = reach[i] * np.hypot(ex, ey)
+        for j in range(m):
+            q0x, q0y, q1x, q1y = others[i, j, 0, 0], others[i, j, 0, 1], others[i, j, 1, 0], \
+                others[i, j, 1, 1]
+            bound = np.hypot(px - q0x, py - q0y) - run - np.hypot(q1x - q0x, q1y - q0y)
+            if bound > separation + far_slack:  # NaN others stay near: computed
+                continue
+            lo[i, j], hi[i, j] = _separation_interval(px, py, ex, ey, q0x, q0y, q1x, q1y,
+                                                      separation)
+    return lo, hi
