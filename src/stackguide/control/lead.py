@@ -264,25 +264,19 @@ class LeadPolicies:
         """Controls u^L (B, 2) at her states xl (B, 4) toward lead points q (B, 2) with heading
         targets (hx, hy) ((B,) each, unit): the aim, sliding, turn and speed of the module
         docstring, before the cap of v dt."""
+        world, arrays = self.world, self.world.obstacle_arrays
+        return compiled.steer(*(np.ascontiguousarray(v, dtype=float) for v in (xl, q, hx, hy)),
+                              self._gains, _PROBES, float(world.lower), float(world.upper),
+                              arrays.kind, arrays.centre, arrays.scale, arrays.big)
+
+    @functools.cached_property
+    def _gains(self) -> np.ndarray:
+        """``compiled.steer``'s gains (8,): 1 / blend, heading_bias, slide_clearance,
+        slide_push, 1 / dt, w_max, v_max, speed_gain."""
         spec, world = self.spec, self.world
-        pl = xl[:, :2]
-        d = q - pl
-        dist = np.hypot(d[:, 0], d[:, 1])
-        s = np.minimum(dist * (1.0 / spec.blend), 1.0)
-        toward = s / np.maximum(dist, _EPS)
-        along = 1.0 - s + spec.heading_bias * s
-        ax, ay = toward * d[:, 0] + along * hx, toward * d[:, 1] + along * hy
-        clear, nx, ny = self.clearance_normal(pl)
-        inward = ax * nx + ay * ny
-        slide = (clear < spec.slide_clearance) & (inward < 0.0)
-        corr = np.where(slide, spec.slide_push - inward, 0.0)
-        ax, ay = ax + corr * nx, ay + corr * ny
-        err = np.arctan2(ay, ax) - np.arctan2(xl[:, 3], xl[:, 2])
-        err = (err + np.pi) % (2.0 * np.pi) - np.pi
-        w = np.clip(err * (1.0 / world.dt), -world.w_max, world.w_max)
-        align = np.maximum(np.cos(err), 0.0)
-        v = np.minimum(spec.speed_gain * dist, world.v_max) * align * align
-        return np.column_stack([v, w])
+        return np.array([1.0 / spec.blend, spec.heading_bias, spec.slide_clearance,
+                         spec.slide_push, 1.0 / world.dt, world.w_max, world.v_max,
+                         spec.speed_gain], dtype=float)
 
     def ray_landing(self, p: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Along the rays p + s d ((B, 2) each, d unit): his first free stretch (the run s

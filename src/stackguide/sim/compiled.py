@@ -330,3 +330,35 @@ def near_intervals(p: Array, e: Array, reach: Array, others: Array, separation: 
             lo[i, j], hi[i, j] = _separation_interval(px, py, ex, ey, q0x, q0y, q1x, q1y,
                                                       separation)
     return lo, hi
+
+
+@_kernel
+def steer(xl: Array, q: Array, hx: Array, hy: Array, gains: Array, probes: Array,
+          lower: float, upper: float, kind: Array, centre: Array, scale: Array,
+          big: Array) -> Array:
+    """``LeadPolicies.steer``: her controls u (B, 2) at states xl (B, 4) toward lead points
+    q (B, 2) with unit heading targets (hx, hy) (B,) each, before the cap of v dt. ``gains``
+    (8,) = [1 / blend, heading_bias, slide_clearance, slide_push, 1 / dt, w_max, v_max,
+    speed_gain]; the clearance normal is ``clearance_normal``'s over ``probes``."""
+    inv_blend, bias, slide_clearance, push, inv_dt, w_max, v_max, gain = (
+        gains[0], gains[1], gains[2], gains[3], gains[4], gains[5], gains[6], gains[7])
+    n = xl.shape[0]
+    u = np.empty((n, 2))
+    clear, nx, ny = clearance_normal(xl[:, :2].copy(), probes, lower, upper, kind, centre,
+                                     scale, big)
+    for i in range(n):
+        dx, dy = q[i, 0] - xl[i, 0], q[i, 1] - xl[i, 1]
+        dist = np.hypot(dx, dy)
+        s = _min(dist * inv_blend, 1.0)
+        toward = s / _max(dist, _EPS)
+        along = 1.0 - s + bias * s
+        ax, ay = toward * dx + along * hx[i], toward * dy + along * hy[i]
+        inward = ax * nx[i] + ay * ny[i]
+        corr = push - inward if (clear[i] < slide_clearance and inward < 0.0) else 0.0
+        ax, ay = ax + corr * nx[i], ay + corr * ny[i]
+        err = np.arctan2(ay, ax) - np.arctan2(xl[i, 3], xl[i, 2])
+        err = (err + np.pi) % (2.0 * np.pi) - np.pi
+        align = _max(np.cos(err), 0.0)
+        u[i, 0] = _min(gain * dist, v_max) * align * align
+        u[i, 1] = _min(_max(err * inv_dt, -w_max), w_max)
+    return u
