@@ -102,17 +102,11 @@ class GridLookup:
         a, bx, by = t[:-1, :-1], t[1:, :-1] - t[:-1, :-1], t[:-1, 1:] - t[:-1, :-1]
         bxy = t[1:, 1:] - t[1:, :-1] - t[:-1, 1:] + t[:-1, :-1]
         self.coef = np.stack([a, bx, by, bxy], axis=2).reshape((self.n - 1) ** 2, 4, t.shape[2])
-        self._stride = np.array([self.n - 1, 1])
 
     def __call__(self, p: np.ndarray) -> np.ndarray:
-        """Channels at positions p (B, 2) -> (B, K)."""
-        g = np.minimum(np.maximum((p - self.origin) * (1.0 / self.spacing), 0.0),
-                       self.n - 1 - 1e-9)
-        i = g.astype(np.intp)
-        f = g - i
-        c = self.coef[i @ self._stride]
-        fx, fy = f[:, :1], f[:, 1:]
-        return c[:, 0] + fx * c[:, 1] + fy * (c[:, 2] + fx * c[:, 3])
+        """Channels at positions p (B, 2) -> (B, K) (``compiled.grid_lookup``)."""
+        return compiled.grid_lookup(np.ascontiguousarray(p, dtype=float), self.coef, self.n,
+                                    1.0 / self.spacing, self.origin)
 
 
 class LeadField:
@@ -149,7 +143,6 @@ class LeadField:
         grad = self._distance(nodes)[:, 1:]
         self._walk = walk
         self._delta = -grad / np.maximum(np.hypot(grad[:, 0], grad[:, 1]), _EPS)[:, None]
-        self._stride = np.array([n, 1])
 
     def steps(self, gap: np.ndarray) -> np.ndarray:
         """Walk steps (int, >= 1) nearest to path lengths ``gap`` (m)."""
@@ -162,10 +155,9 @@ class LeadField:
     def lead(self, p: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lead points and descent directions, (B, 2) each, for positions p (B, 2) and walk
         steps k (B,)."""
-        node = np.minimum(np.maximum(np.rint((p - self.origin) * (1.0 / self.spacing)), 0),
-                          self.n - 1)
-        node = node.astype(np.intp) @ self._stride
-        return self._walk[k, node], self._delta[node]
+        return compiled.nearest_node_lead(
+            np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(k, dtype=np.intp),
+            self._walk, self._delta, self.n, 1.0 / self.spacing, self.origin)
 
 
 def _with_gradient(v: np.ndarray, spacing: float) -> np.ndarray:

@@ -362,3 +362,53 @@ def steer(xl: Array, q: Array, hx: Array, hy: Array, gains: Array, probes: Array
         u[i, 0] = _min(gain * dist, v_max) * align * align
         u[i, 1] = _min(_max(err * inv_dt, -w_max), w_max)
     return u
+
+
+@_kernel
+def unicycle_step(x: Array, u: Array, dt: float) -> Array:
+    """``world.unicycle`` on rows: x (B, 4) = [px, py, cos th, sin th], u (B, 2) = [v, w] ->
+    x' (B, 4); the position moves along the old heading, the heading turns by w dt exactly."""
+    out = np.empty_like(x)
+    for i in range(x.shape[0]):
+        px, py, c0, s0, v, w = x[i, 0], x[i, 1], x[i, 2], x[i, 3], u[i, 0], u[i, 1]
+        c, s = np.cos(w * dt), np.sin(w * dt)
+        out[i, 0], out[i, 1] = px + dt * v * c0, py + dt * v * s0
+        out[i, 2], out[i, 3] = c * c0 - s * s0, s * c0 + c * s0
+    return out
+
+
+@_kernel
+def grid_lookup(p: Array, coef: Array, n: int, inv_spacing: float, origin: float) -> Array:
+    """``control.lead.GridLookup``: bilinear interpolation of K channels at positions
+    p (B, 2) from the patch coefficients coef ((n - 1)^2, 4, K), positions clamped to the
+    grid: (B, K)."""
+    m, k = p.shape[0], coef.shape[2]
+    out = np.empty((m, k))
+    top = n - 1 - 1e-9
+    for i in range(m):
+        gx = _min(_max((p[i, 0] - origin) * inv_spacing, 0.0), top)
+        gy = _min(_max((p[i, 1] - origin) * inv_spacing, 0.0), top)
+        ix, iy = int(gx), int(gy)
+        fx, fy = gx - ix, gy - iy
+        cell = ix * (n - 1) + iy
+        for j in range(k):
+            out[i, j] = (coef[cell, 0, j] + fx * coef[cell, 1, j]
+                         + fy * (coef[cell, 2, j] + fx * coef[cell, 3, j]))
+    return out
+
+
+@_kernel
+def nearest_node_lead(p: Array, steps: Array, walk: Array, delta: Array, n: int,
+                      inv_spacing: float, origin: float) -> tuple[Array, Array]:
+    """``control.lead.LeadField.lead``: at the grid node nearest each position p (B, 2), the
+    point ``steps`` (B,) walk steps down the field (walk (S + 1, n^2, 2)) and the descent
+    direction (delta (n^2, 2)): (B, 2) each."""
+    m = p.shape[0]
+    q, d = np.empty((m, 2)), np.empty((m, 2))
+    for i in range(m):
+        ix = int(_min(_max(np.rint((p[i, 0] - origin) * inv_spacing), 0.0), n - 1.0))
+        iy = int(_min(_max(np.rint((p[i, 1] - origin) * inv_spacing), 0.0), n - 1.0))
+        node = ix * n + iy
+        q[i, 0], q[i, 1] = walk[steps[i], node, 0], walk[steps[i], node, 1]
+        d[i, 0], d[i, 1] = delta[node, 0], delta[node, 1]
+    return q, d

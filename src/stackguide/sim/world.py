@@ -243,13 +243,15 @@ def min_distance_moving(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray,
     """Smallest distance over one step between two points moving linearly in time, from a0 to
     a1 and from b0 to b1 ((..., 2) each): (...,). Closed form: their difference is affine in
     time, nearest the origin at its projection."""
-    a0, a1, b0, b1 = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (a0, a1, b0, b1)))
-    lead = a0.shape[:-1]
-    return compiled.min_distance_moving(_rows(a0), _rows(a1), _rows(b0), _rows(b1)).reshape(lead)
+    points = [np.asarray(v, dtype=float) for v in (a0, a1, b0, b1)]
+    if any(v.shape != points[0].shape for v in points):
+        points = np.broadcast_arrays(*points)
+    return compiled.min_distance_moving(*(_rows(v) for v in points)).reshape(
+        points[0].shape[:-1])
 
 
 def _rows(v: np.ndarray) -> np.ndarray:
-    """v (..., 2) as a C-contiguous float array (n, 2), the kernels' layout."""
+    """v (..., 2) float as a C-contiguous array (n, 2), the kernels' layout."""
     return np.ascontiguousarray(np.asarray(v, dtype=float).reshape(-1, 2))
 
 
@@ -312,8 +314,16 @@ def heading_state(px: ArrayLike, py: ArrayLike, theta: ArrayLike) -> np.ndarray:
 
 
 def unicycle_step(x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
-    """Euler unicycle step with the heading rotated exactly. x (..., 4), u (..., 2) -> (..., 4)."""
-    return NUMPY.stack(unicycle(NUMPY.split(x), NUMPY.split(u), dt, NUMPY))
+    """Euler unicycle step with the heading rotated exactly. x (..., 4), u (..., 2) -> (..., 4):
+    ``unicycle``'s formula, compiled (``compiled.unicycle_step``, bit for bit the numpy
+    backend's)."""
+    x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+    lead = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
+    rows = int(np.prod(lead, dtype=int))
+    out = compiled.unicycle_step(
+        np.ascontiguousarray(np.broadcast_to(x, (*lead, 4)).reshape(rows, 4)),
+        np.ascontiguousarray(np.broadcast_to(u, (*lead, 2)).reshape(rows, 2)), float(dt))
+    return out.reshape(*lead, 4)
 
 
 def unicycle(x: list, u: list, dt: float, b: Backend) -> list:
