@@ -156,10 +156,10 @@ def test_bits_match_the_frozen_reference_for_any_weights(world, w, seed):
     assert_same_bits_as_reference(world, cost, xf[-1:], xl[-1:])  # B = 1
 
 
-@pytest.mark.parametrize("rows", [2, 40])  # brackets below and above follower._SCALAR_BELOW
+@pytest.mark.parametrize("rows", [2, 40])  # few brackets and many
 @pytest.mark.parametrize("max_iter", [0, 1, 2, 4, 100])
 def test_newton_bits_match_the_frozen_reference_at_any_iteration_cap(rows, max_iter):
-    # numpy iterations, then the last brackets in Python floats: both stop where the old loop did
+    # the compiled loop, bracket by bracket, stops where the old numpy loop did
     from follower_reference import _TurnCost as ReferenceTurnCost
 
     from stackguide.sim.follower import _TurnCost

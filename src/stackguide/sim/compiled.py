@@ -412,3 +412,41 @@ def nearest_node_lead(p: Array, steps: Array, walk: Array, delta: Array, n: int,
         q[i, 0], q[i, 1] = walk[steps[i], node, 0], walk[steps[i], node, 1]
         d[i, 0], d[i, 1] = delta[node, 0], delta[node, 1]
     return q, d
+
+
+@_kernel
+def stationary_points(lo: Array, hi: Array, rising: Array, alpha: Array, beta: Array,
+                      dt: float, q3dt: float, q3dt2: float, rw2: float,
+                      max_iter: int) -> Array:
+    """``sim.follower._TurnCost.stationary_points``: the root of f'(w) = q3 dt (beta cos(w dt)
+    - alpha sin(w dt)) + rw2 w in each bracket [lo, hi] (K,) where f' is monotone and changes
+    sign (``rising``: f'(lo) < 0), by safeguarded Newton (a Newton step when it stays strictly
+    inside the bracket, else bisection) until the step is below 1e-15 (1 + |w|), at most
+    ``max_iter`` steps. q3dt = q3 dt, q3dt2 = q3 dt^2, rw2 = 2 rw: (K,)."""
+    roots = np.empty(lo.shape[0])
+    for i in range(lo.shape[0]):
+        neg, pos = (lo[i], hi[i]) if rising[i] else (hi[i], lo[i])  # f'(neg) <= 0 <= f'(pos)
+        a, b = alpha[i], beta[i]
+        x = 0.5 * (neg + pos)
+        root = x
+        for _ in range(max_iter):
+            phase = x * dt
+            c, s = np.cos(phase), np.sin(phase)
+            fx = q3dt * (b * c - a * s) + rw2 * x  # f'(x)
+            if fx < 0:
+                neg = x
+            if fx > 0:
+                pos = x
+            newton = x - fx / (rw2 - q3dt2 * (a * c + b * s))  # fx / f''(x); +-inf: outside
+            if fx == 0:
+                x_new = x
+            elif _min(neg, pos) < newton < _max(neg, pos):
+                x_new = newton
+            else:
+                x_new = 0.5 * (neg + pos)
+            root = x_new
+            if not abs(x_new - x) > 1e-15 * (1.0 + abs(x)):
+                break
+            x = x_new
+        roots[i] = root
+    return roots

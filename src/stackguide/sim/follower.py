@@ -22,7 +22,6 @@ weights (convexity is never assumed).
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,10 +35,6 @@ from stackguide.sim.world import World, min_distance_moving, pair, unicycle
 # Candidates that lie on a constraint boundary are moved this far (in v units, relative) into the
 # valid side, so the returned next position is valid in floating point; it costs < 1e-7 in J^F.
 _BOUNDARY_BACKOFF = 1e-9
-
-# Newton brackets still moving below which the iteration goes on in Python floats: one numpy
-# iteration costs ~14 us at any small size, one bracket's iteration in floats ~1.2 us.
-_SCALAR_BELOW = 12
 
 
 @dataclass(frozen=True)
@@ -338,63 +333,10 @@ class _TurnCost:
 
         All inputs (K,); ``rising``: f'(lo) < 0. Safeguarded Newton, a Newton step when it
         stays strictly inside the bracket, else bisection, until the step is below
-        1e-15 (1 + |w|). Works on compact arrays of the brackets still moving, shrunk only
-        when one stops, so each bracket sees the same operations as an element-wise loop;
-        the last few brackets finish in ``_newton_one``.
+        1e-15 (1 + |w|); compiled, bracket by bracket (``compiled.stationary_points``).
         """
-        neg = np.where(rising, lo, hi)  # f'(neg) <= 0 <= f'(pos)
-        pos = np.where(rising, hi, lo)
-        x = 0.5 * (neg + pos)
-        roots = np.empty(len(x))
-        piece = np.arange(len(x))  # which bracket each working element is
-        q3dt, q3dt2, rw2 = self.q3 * self.dt, self.q3 * self.dt**2, 2.0 * self.rw
-        done = 0  # iterations so far
-        with np.errstate(divide="ignore", invalid="ignore"):
-            while done < max_iter and len(piece) >= _SCALAR_BELOW:
-                done += 1
-                phase = x * self.dt
-                c, s = np.cos(phase), np.sin(phase)
-                fx = q3dt * (beta * c - alpha * s) + rw2 * x  # f'(x)
-                np.copyto(neg, x, where=fx < 0)
-                np.copyto(pos, x, where=fx > 0)
-                newton = x - fx / (rw2 - q3dt2 * (alpha * c + beta * s))  # fx / f''(x)
-                inside = (newton > np.minimum(neg, pos)) & (newton < np.maximum(neg, pos))
-                x_new = 0.5 * (neg + pos)
-                np.copyto(x_new, newton, where=inside)
-                np.copyto(x_new, x, where=fx == 0)
-                moving = np.abs(x_new - x) > 1e-15 * (1.0 + np.abs(x))
-                if np.count_nonzero(moving) < len(x):
-                    roots[piece[~moving]] = x_new[~moving]
-                    x_new, neg, pos = x_new[moving], neg[moving], pos[moving]
-                    alpha, beta, piece = alpha[moving], beta[moving], piece[moving]
-                x = x_new
-        for j, *state in zip(piece.tolist(), x.tolist(), neg.tolist(), pos.tolist(),
-                             alpha.tolist(), beta.tolist(), strict=True):
-            roots[j] = self._newton_one(*state, max_iter - done)
-        return roots
-
-    def _newton_one(self, x: float, neg: float, pos: float, alpha: float, beta: float,
-                    max_iter: int) -> float:
-        """``stationary_points``' iteration for one bracket, from iterate x, in Python floats:
-        the same IEEE operations in the same order (np.cos and np.sin as for arrays)."""
-        q3dt, q3dt2, rw2 = self.q3 * self.dt, self.q3 * self.dt**2, 2.0 * self.rw
-        for _ in range(max_iter):
-            phase = x * self.dt
-            c, s = float(np.cos(phase)), float(np.sin(phase))
-            fx = q3dt * (beta * c - alpha * s) + rw2 * x
-            if fx < 0:
-                neg = x
-            if fx > 0:
-                pos = x
-            d2f = rw2 - q3dt2 * (alpha * c + beta * s)
-            newton = x - fx / d2f if d2f != 0 else math.nan  # numpy's +-inf: never inside
-            if fx == 0:
-                x_new = x
-            elif min(neg, pos) < newton < max(neg, pos):
-                x_new = newton
-            else:
-                x_new = 0.5 * (neg + pos)
-            if not abs(x_new - x) > 1e-15 * (1.0 + abs(x)):
-                return x_new
-            x = x_new
-        return x
+        return compiled.stationary_points(
+            *(np.ascontiguousarray(v, dtype=float) for v in (lo, hi)),
+            np.ascontiguousarray(rising, dtype=bool),
+            *(np.ascontiguousarray(v, dtype=float) for v in (alpha, beta)),
+            self.dt, self.q3 * self.dt, self.q3 * self.dt**2, 2.0 * self.rw, max_iter)

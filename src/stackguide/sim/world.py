@@ -318,11 +318,12 @@ def unicycle_step(x: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
     ``unicycle``'s formula, compiled (``compiled.unicycle_step``, bit for bit the numpy
     backend's)."""
     x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
-    lead = np.broadcast_shapes(x.shape[:-1], u.shape[:-1])
-    rows = int(np.prod(lead, dtype=int))
-    out = compiled.unicycle_step(
-        np.ascontiguousarray(np.broadcast_to(x, (*lead, 4)).reshape(rows, 4)),
-        np.ascontiguousarray(np.broadcast_to(u, (*lead, 2)).reshape(rows, 2)), float(dt))
+    lead = x.shape[:-1]
+    if u.shape[:-1] != lead:
+        lead = np.broadcast_shapes(lead, u.shape[:-1])
+        x, u = np.broadcast_to(x, (*lead, 4)), np.broadcast_to(u, (*lead, 2))
+    out = compiled.unicycle_step(np.ascontiguousarray(x.reshape(-1, 4)),
+                                 np.ascontiguousarray(u.reshape(-1, 2)), float(dt))
     return out.reshape(*lead, 4)
 
 
