@@ -162,12 +162,12 @@ def test_newton_bits_match_the_frozen_reference_at_any_iteration_cap(rows, max_i
     # the compiled loop, bracket by bracket, stops where the old numpy loop did
     from follower_reference import _TurnCost as ReferenceTurnCost
 
-    from stackguide.sim.follower import _TurnCost
+    from stackguide.sim import compiled
 
     q3, rw, dt = -1.0, 0.05, 0.2  # the default cost: one root per row
     th = np.random.default_rng(rows + max_iter).uniform(-np.pi, np.pi, rows)
     alpha, beta = np.cos(th), np.sin(th)
-    old, new = ReferenceTurnCost(q3, rw, dt), _TurnCost(q3, rw, dt)
+    old = ReferenceTurnCost(q3, rw, dt)
     breaks = old.inflection_points(alpha, beta, -2.0, 2.0)
     lo, hi = breaks[:, :-1], breaks[:, 1:]
     a, b = np.broadcast_to(alpha[:, None], lo.shape), np.broadcast_to(beta[:, None], lo.shape)
@@ -175,7 +175,8 @@ def test_newton_bits_match_the_frozen_reference_at_any_iteration_cap(rows, max_i
     has = ~np.isnan(ref)
     assert has.sum() >= rows
     rising = old.df(lo, a, b)[has] < 0
-    ours = new.stationary_points(lo[has], hi[has], rising, a[has], b[has], max_iter)
+    ours = compiled.stationary_points(lo[has], hi[has], rising, a[has], b[has], dt, q3 * dt,
+                                      q3 * dt**2, 2.0 * rw, max_iter)
     assert same_bits(ours, ref[has])
 
 

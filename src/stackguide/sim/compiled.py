@@ -415,38 +415,115 @@ def nearest_node_lead(p: Array, steps: Array, walk: Array, delta: Array, n: int,
 
 
 @_kernel
+def _newton_root(lo: float, hi: float, rising: bool, a: float, b: float, dt: float,
+                 q3dt: float, q3dt2: float, rw2: float, max_iter: int) -> float:
+    """The root of f'(w) = q3dt (b cos(w dt) - a sin(w dt)) + rw2 w in the bracket [lo, hi],
+    where f' is monotone and changes sign (``rising``: f'(lo) < 0): safeguarded Newton (a
+    Newton step when it stays strictly inside the bracket, else bisection) until the step is
+    below 1e-15 (1 + |w|), at most ``max_iter`` steps; q3dt2 = q3 dt^2."""
+    neg, pos = (lo, hi) if rising else (hi, lo)  # f'(neg) <= 0 <= f'(pos)
+    x = 0.5 * (neg + pos)
+    root = x
+    for _ in range(max_iter):
+        phase = x * dt
+        c, s = np.cos(phase), np.sin(phase)
+        fx = q3dt * (b * c - a * s) + rw2 * x  # f'(x)
+        if fx < 0:
+            neg = x
+        if fx > 0:
+            pos = x
+        newton = x - fx / (rw2 - q3dt2 * (a * c + b * s))  # fx / f''(x); +-inf: outside
+        if fx == 0:
+            x_new = x
+        elif _min(neg, pos) < newton < _max(neg, pos):
+            x_new = newton
+        else:
+            x_new = 0.5 * (neg + pos)
+        root = x_new
+        if not abs(x_new - x) > 1e-15 * (1.0 + abs(x)):
+            break
+        x = x_new
+    return root
+
+
+@_kernel
 def stationary_points(lo: Array, hi: Array, rising: Array, alpha: Array, beta: Array,
                       dt: float, q3dt: float, q3dt2: float, rw2: float,
                       max_iter: int) -> Array:
-    """``sim.follower._TurnCost.stationary_points``: the root of f'(w) = q3 dt (beta cos(w dt)
-    - alpha sin(w dt)) + rw2 w in each bracket [lo, hi] (K,) where f' is monotone and changes
-    sign (``rising``: f'(lo) < 0), by safeguarded Newton (a Newton step when it stays strictly
-    inside the bracket, else bisection) until the step is below 1e-15 (1 + |w|), at most
-    ``max_iter`` steps. q3dt = q3 dt, q3dt2 = q3 dt^2, rw2 = 2 rw: (K,)."""
+    """``sim.follower._TurnCost.stationary_points``: ``_newton_root`` of each bracket
+    [lo, hi] (K,) with its ``rising``, alpha and beta (K,) each: (K,)."""
     roots = np.empty(lo.shape[0])
     for i in range(lo.shape[0]):
-        neg, pos = (lo[i], hi[i]) if rising[i] else (hi[i], lo[i])  # f'(neg) <= 0 <= f'(pos)
-        a, b = alpha[i], beta[i]
-        x = 0.5 * (neg + pos)
-        root = x
-        for _ in range(max_iter):
-            phase = x * dt
-            c, s = np.cos(phase), np.sin(phase)
-            fx = q3dt * (b * c - a * s) + rw2 * x  # f'(x)
-            if fx < 0:
-                neg = x
-            if fx > 0:
-                pos = x
-            newton = x - fx / (rw2 - q3dt2 * (a * c + b * s))  # fx / f''(x); +-inf: outside
-            if fx == 0:
-                x_new = x
-            elif _min(neg, pos) < newton < _max(neg, pos):
-                x_new = newton
-            else:
-                x_new = 0.5 * (neg + pos)
-            root = x_new
-            if not abs(x_new - x) > 1e-15 * (1.0 + abs(x)):
-                break
-            x = x_new
-        roots[i] = root
+        roots[i] = _newton_root(lo[i], hi[i], rising[i], alpha[i], beta[i], dt, q3dt, q3dt2,
+                                rw2, max_iter)
     return roots
+
+
+@_kernel
+def _turn_f_df(w: float, alpha: float, beta: float, q3: float, rw: float,
+               dt: float) -> tuple[float, float]:
+    """f(w) = q3 (alpha cos(w dt) + beta sin(w dt)) + rw w^2 and f'(w)."""
+    phase = w * dt
+    c, s = np.cos(phase), np.sin(phase)
+    return (q3 * (alpha * c + beta * s) + rw * w * w,
+            q3 * dt * (beta * c - alpha * s) + 2.0 * rw * w)
+
+
+@_kernel
+def best_turn(d: Array, dl: Array, q3: float, rw: float, dt: float, w_lo: float,
+              w_hi: float, max_iter: int) -> Array:
+    """``sim.follower._best_turn``: the exact minimiser over [w_lo, w_hi] of f(w) = q3 (alpha
+    cos(w dt) + beta sin(w dt)) + rw w^2, alpha = dl . d, beta = dl . [-d_y, d_x], for his
+    headings d and the leader's next headings dl (B, 2) each: (B,).
+
+    f'' = 2 rw - q3 dt^2 rho cos(w dt - psi) vanishes where w dt = psi +- arccos(kappa) + 2 pi k
+    (kappa = 2 rw / (q3 dt^2 rho)); f' is monotone between those breaks, so the minimum is at
+    a break or at the one root of f' in a piece where f' changes sign (``stationary_points``).
+    Ties go to the first candidate (breaks in ascending order, then the roots), as
+    ``np.argmin`` breaks them."""
+    n = d.shape[0]
+    two_pi = 2 * np.pi
+    phi_lo, phi_hi = w_lo * dt, w_hi * dt
+    per_branch = int(np.floor((phi_hi - phi_lo) / two_pi)) + 1  # zeros of f'' per branch
+    p = 2 * per_branch + 2
+    breaks, f_breaks, df_breaks = np.empty(p), np.empty(p), np.empty(p)
+    out = np.empty(n)
+    for i in range(n):
+        alpha = (0.0 + dl[i, 0] * d[i, 0]) + dl[i, 1] * d[i, 1]  # numpy's sum: 0 + a + b
+        beta = dl[i, 1] * d[i, 0] - dl[i, 0] * d[i, 1]
+        rho = np.hypot(alpha, beta)
+        kappa = 2.0 * rw / (q3 * dt**2 * rho)
+        has = np.isfinite(kappa) and abs(kappa) <= 1.0
+        breaks[0], breaks[p - 1] = w_lo, w_hi
+        psi = np.arctan2(beta, alpha)
+        acos = np.arccos(_min(_max(kappa, -1.0), 1.0))
+        for side in range(2):
+            branch = psi + acos if side == 0 else psi - acos
+            first = np.ceil((phi_lo - branch) / two_pi)  # the first turn k at or above phi_lo
+            for k in range(per_branch):
+                w = (branch + two_pi * (first + k)) / dt
+                breaks[1 + side * per_branch + k] = (w if (has and w > w_lo and w < w_hi)
+                                                     else w_hi)
+        for a in range(1, p):  # insertion sort: ascending, as np.sort
+            v, b = breaks[a], a - 1
+            while b >= 0 and breaks[b] > v:
+                breaks[b + 1] = breaks[b]
+                b -= 1
+            breaks[b + 1] = v
+        for a in range(p):
+            f_breaks[a], df_breaks[a] = _turn_f_df(breaks[a], alpha, beta, q3, rw, dt)
+        best, f_best = breaks[0], f_breaks[0]
+        for a in range(1, p):
+            if f_breaks[a] < f_best or (np.isnan(f_breaks[a]) and not np.isnan(f_best)):
+                best, f_best = breaks[a], f_breaks[a]
+        for a in range(p - 1):  # one stationary point inside each piece where f' changes sign
+            lo, hi = breaks[a], breaks[a + 1]
+            if not (np.sign(df_breaks[a]) != np.sign(df_breaks[a + 1]) and hi > lo):
+                continue
+            x = _newton_root(lo, hi, df_breaks[a] < 0, alpha, beta, dt, q3 * dt, q3 * dt**2,
+                             2.0 * rw, max_iter)
+            fx = _turn_f_df(x, alpha, beta, q3, rw, dt)[0]
+            if fx < f_best or (np.isnan(fx) and not np.isnan(f_best)):
+                best, f_best = x, fx
+        out[i] = best
+    return out

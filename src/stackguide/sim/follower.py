@@ -261,82 +261,11 @@ def _backoff(m: int) -> np.ndarray:
 
 def _best_turn(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost,
                world: World) -> np.ndarray:
-    """Exact minimiser of f(w) = Q3 (alpha cos(w dt) + beta sin(w dt)) + R_w w^2. -> w (B,)."""
-    d, dl = xf[:, 2:], xl_next[:, 2:]
-    alpha = (dl * d).sum(-1)  # dL' . d
-    beta = dl[:, 1] * d[:, 0] - dl[:, 0] * d[:, 1]  # dL' . [-sin th, cos th]
-    turn = _TurnCost(cost.q_align, cost.r[1], world.dt)
-    breaks = turn.inflection_points(alpha, beta, -world.w_max, world.w_max)  # (B, P + 1)
-    f_breaks, df_breaks = turn.f_df(breaks, alpha[:, None], beta[:, None])
-    lo, hi = breaks[:, :-1], breaks[:, 1:]  # the P pieces on which f' is monotone
-    df_lo, df_hi = df_breaks[:, :-1], df_breaks[:, 1:]
-    change = (np.sign(df_lo) != np.sign(df_hi)) & (hi > lo)  # one stationary point inside
-    roots = np.full(lo.shape, np.nan)
-    f_roots = np.full(lo.shape, np.inf)
-    if change.any():
-        rows = change.nonzero()[0]  # the row of each bracket, in the order of lo[change]
-        a, b = alpha[rows], beta[rows]
-        x = turn.stationary_points(lo[change], hi[change], df_lo[change] < 0, a, b)
-        roots[change] = x
-        f_roots[change] = turn.f_df(x, a, b)[0]
-    cand = np.concatenate([breaks, roots], axis=1)
-    best = np.concatenate([f_breaks, f_roots], axis=1).argmin(axis=1)
-    return cand[np.arange(len(cand)), best]
-
-
-@dataclass(frozen=True)
-class _TurnCost:
-    """f(w) = q3 (alpha cos(w dt) + beta sin(w dt)) + rw w^2 and its derivatives (elementwise)."""
-
-    q3: float
-    rw: float
-    dt: float
-
-    def f_df(self, w: np.ndarray, alpha: np.ndarray,
-             beta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """f(w) and f'(w), sharing cos(w dt) and sin(w dt)."""
-        phase = w * self.dt
-        c, s = np.cos(phase), np.sin(phase)
-        f = self.q3 * (alpha * c + beta * s) + self.rw * w * w
-        return f, self.q3 * self.dt * (beta * c - alpha * s) + 2.0 * self.rw * w
-
-    def inflection_points(self, alpha: np.ndarray, beta: np.ndarray, w_lo: float,
-                          w_hi: float) -> np.ndarray:
-        """Sorted [w_lo, zeros of f'' inside (w_lo, w_hi) ..., w_hi], padded with w_hi: (B, P + 1).
-
-        f''(w) = 2 rw - q3 dt^2 rho cos(w dt - psi), (rho, psi) the polar form of (alpha, beta),
-        vanishes where cos(w dt - psi) = kappa: w dt = psi +- arccos(kappa) + 2 pi k.
-        """
-        rho = np.hypot(alpha, beta)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # inf: |kappa| > 1
-            kappa = 2.0 * self.rw / (self.q3 * self.dt**2 * rho)
-        has = np.isfinite(kappa) & (np.abs(kappa) <= 1.0)
-        phi_lo, phi_hi = w_lo * self.dt, w_hi * self.dt
-        per_branch = int(np.floor((phi_hi - phi_lo) / (2 * np.pi))) + 1  # zeros per branch
-        if has.any():
-            psi, acos = np.arctan2(beta, alpha), np.arccos(np.clip(kappa, -1.0, 1.0))
-            zeros = []
-            for branch in (psi + acos, psi - acos):
-                first = np.ceil((phi_lo - branch) / (2 * np.pi))  # first turn k at or above phi_lo
-                zeros.append(branch[:, None] + 2 * np.pi * (first[:, None] + np.arange(per_branch)))
-            w = np.concatenate(zeros, axis=1) / self.dt
-            w = np.where(has[:, None] & (w > w_lo) & (w < w_hi), w, w_hi)
-        else:  # f'' keeps its sign in every row (a convex or concave turn cost): only padding
-            w = np.full((len(alpha), 2 * per_branch), w_hi)
-        ends = np.ones((len(w), 1))
-        return np.sort(np.concatenate([w_lo * ends, w, w_hi * ends], axis=1), axis=1)
-
-    def stationary_points(self, lo: np.ndarray, hi: np.ndarray, rising: np.ndarray,
-                          alpha: np.ndarray, beta: np.ndarray,
-                          max_iter: int = 100) -> np.ndarray:
-        """The root of f' in each bracket [lo, hi] where f' is monotone and changes sign.
-
-        All inputs (K,); ``rising``: f'(lo) < 0. Safeguarded Newton, a Newton step when it
-        stays strictly inside the bracket, else bisection, until the step is below
-        1e-15 (1 + |w|); compiled, bracket by bracket (``compiled.stationary_points``).
-        """
-        return compiled.stationary_points(
-            *(np.ascontiguousarray(v, dtype=float) for v in (lo, hi)),
-            np.ascontiguousarray(rising, dtype=bool),
-            *(np.ascontiguousarray(v, dtype=float) for v in (alpha, beta)),
-            self.dt, self.q3 * self.dt, self.q3 * self.dt**2, 2.0 * self.rw, max_iter)
+    """Exact minimiser of f(w) = Q3 (alpha cos(w dt) + beta sin(w dt)) + R_w w^2 over
+    [-w_max, w_max], alpha = dL' . d, beta = dL' . [-sin th, cos th] (``compiled.best_turn``:
+    the breaks where f'' vanishes, then the root of f' in each piece where it changes
+    sign). -> w (B,)."""
+    return compiled.best_turn(np.ascontiguousarray(xf[:, 2:]),
+                              np.ascontiguousarray(xl_next[:, 2:]), float(cost.q_align),
+                              float(cost.r[1]), float(world.dt), -float(world.w_max),
+                              float(world.w_max), 100)
