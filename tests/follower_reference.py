@@ -17,7 +17,7 @@ import numpy as np
 from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import Obstacle, World, heading_state
 
-_BOUNDARY_BACKOFF = 1e-9
+BOUNDARY_BACKOFF = 1e-9
 
 
 def reference_best_response(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost | None = None,
@@ -44,7 +44,7 @@ def _best_speed(xf, xl_next, cost: FollowerCost, world: World):
     b = 2.0 * (e * (q1 * (p - xl_next[:, :2]) + q2 * (p - np.asarray(world.target)))).sum(-1)
 
     box_lo, box_hi, obs_lo, obs_hi = reference_ray_free_intervals(world, p, e)
-    eps = _BOUNDARY_BACKOFF
+    eps = BOUNDARY_BACKOFF
     with np.errstate(divide="ignore", invalid="ignore"):
         vertex = np.where(a > 0, -b / (2.0 * a), 0.0)
         cand = np.concatenate(

@@ -57,8 +57,14 @@ from stackguide.control.lead import (
 from stackguide.control.ocp import Plan
 from stackguide.control.problem import GroupSpec, LeadSpec
 from stackguide.models.base import FollowerModel
-from stackguide.sim.follower import FollowerCost, group_response, separated_run
-from stackguide.sim.world import World, min_distance_moving
+from stackguide.sim import compiled
+from stackguide.sim.follower import (
+    BOUNDARY_BACKOFF,
+    FAR_SLACK,
+    FollowerCost,
+    group_response,
+)
+from stackguide.sim.world import World
 
 
 class ExactGroupRollout:
@@ -208,7 +214,6 @@ class GroupLeadPlanner(LeadPolicies):
         free = world.max_free_step(xls[:, 0, :2], xls[:, 0, 2:], probe)
         score, slack = np.zeros(c), np.full(c, np.inf)
         first_slack = np.full(c, np.inf)
-        pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
         for t in range(h):
             now = xfs[:, t]
             anchor = now[np.arange(c), pick].copy()  # (C, 4); only its position is read
@@ -248,12 +253,12 @@ class GroupLeadPlanner(LeadPolicies):
             free = world.max_free_step(nxt[:, :2], nxt[:, 2:], probe)
             xfs[:, t + 1] = x
             if ray_check:  # each follower's first step judged on his ray, as one follower's
-                step = self.step_slack(xls[:, t], nxt, now, x, 0.0, pairs, body=False)
+                step = self.step_slack(xls[:, t], nxt, now, x, 0.0, body=False)
                 for i in range(k):
                     step = np.minimum(step, self.first_step_slack(
                         xls[:, 0], nxt, xf[i], first[:, i], self.margins[0]))
             else:
-                step = self.step_slack(xls[:, t], nxt, now, x, self.margins[t], pairs)
+                step = self.step_slack(xls[:, t], nxt, now, x, self.margins[t])
             if t == 0:
                 first_slack = step
             slack = np.minimum(slack, step)
@@ -271,46 +276,26 @@ class GroupLeadPlanner(LeadPolicies):
         """The group's rule on a learned prediction: in index order, each follower's predicted
         step xf -> xf_next ((C, k, 4), cut in place) is cut where it would come closer than
         ``world.separation`` to her step (xl -> xl_next, (C, 4) each), to the others' cut steps
-        below him or to those above him standing (``separated_run``); the cut followers are
+        below him or to those above him standing (``compiled.keep_apart``); the cut followers are
         lifted again. Returns the model state."""
-        c, k = xf.shape[:2]
-        cut = np.zeros((c, k), dtype=bool)
-        for i in range(k):
-            prev = xf[:, i, :2]
-            move = xf_next[:, i, :2] - prev
-            length = np.hypot(move[:, 0], move[:, 1])
-            direction = move / np.maximum(length, _EPS)[:, None]
-            others = np.concatenate([
-                np.stack([xl[:, :2], xl_next[:, :2]], axis=1)[:, None],
-                np.stack([xf[:, :i, :2], xf_next[:, :i, :2]], axis=2),
-                np.repeat(xf[:, i + 1:, None, :2], 2, axis=2)], axis=1)  # (C, k, 2, 2)
-            run = separated_run(prev, direction, length, others, self.world.separation)
-            cut[:, i] = run < length
-            xf_next[cut[:, i], i, :2] = prev[cut[:, i]] + (run[:, None] * direction)[cut[:, i]]
+        cut = compiled.keep_apart(*(np.ascontiguousarray(v, dtype=float)
+                                    for v in (xl, xl_next, xf)), xf_next,
+                                  float(self.world.separation), FAR_SLACK, BOUNDARY_BACKOFF)
         return self.rollout.replace(state, cut, xf_next) if cut.any() else state
 
     def step_slack(self, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
-                   xf_next: np.ndarray, radius: float, pairs: list, body: bool = True
+                   xf_next: np.ndarray, radius: float, body: bool = True
                    ) -> np.ndarray:
         """The safety slack [m] (C,) of one step of her (xl -> xl_next, (C, 4)) and of the
         group's prediction (xf -> xf_next, (C, k, 4)), error radius ``radius`` [m]: the least,
         over the followers, of his body clearance less the radius (scaled units) and his least
         distance from her less ``world.separation`` and the radius, and over the pairs of
         followers of their least distance less ``world.separation``; < 0 is unsafe."""
-        world, (c, k) = self.world, xf.shape[:2]
-        a0 = np.repeat(xl[:, :2], k, axis=0)
-        a1 = np.repeat(xl_next[:, :2], k, axis=0)
-        p0, p1 = xf[..., :2].reshape(-1, 2), xf_next[..., :2].reshape(-1, 2)
-        slack = min_distance_moving(a0, a1, p0, p1) - world.separation - radius
-        if body:
-            clear = world.swept_clearance(p0, p1) - radius * self._scaled
-            slack = np.minimum(slack, clear.min(axis=-1, initial=np.inf))
-        slack = slack.reshape(c, k).min(axis=1)
-        for i, j in pairs:
-            gap = min_distance_moving(xf[:, i, :2], xf_next[:, i, :2], xf[:, j, :2],
-                                      xf_next[:, j, :2])
-            slack = np.minimum(slack, gap - world.separation)
-        return slack
+        world, arrays = self.world, self.world.obstacle_arrays
+        return compiled.group_step_slack(
+            *(np.ascontiguousarray(v, dtype=float) for v in (xl, xl_next, xf, xf_next)),
+            float(world.separation), float(radius), self._scaled, bool(body), arrays.kind,
+            arrays.centre, arrays.scale, arrays.radius)
 
 
 def make_group_lead_planner(world: World, spec: LeadSpec, group: GroupSpec,

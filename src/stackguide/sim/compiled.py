@@ -195,49 +195,63 @@ def _clip01(t: float) -> float:
 
 
 @_kernel
+def _swept_one(p0x: float, p0y: float, p1x: float, p1y: float, kind: int, cx: float,
+               cy: float, sx: float, sy: float, radius: float) -> float:
+    """The least body clearance (margin 0) to one obstacle along the segment p0 -> p1. l2: at
+    the centre's projection; l1 and l_inf: at an end or a kink of the piecewise-linear
+    norm."""
+    ax, ay = (p0x - cx) / sx, (p0y - cy) / sy
+    bx, by = (p1x - p0x) / sx, (p1y - p0y) / sy
+    if kind == L2:
+        bb = bx * bx + by * by
+        t = _clip01(-(ax * bx + ay * by) / (bb if bb > 0 else 1.0))
+        return np.hypot(ax + t * bx, ay + t * by) - radius
+    norm = np.inf
+    for k in range(6):
+        if k < 2:
+            t = float(k)
+        else:
+            num, den = ((-ax, bx), (-ay, by), (ay - ax, bx - by), (-(ax + ay), bx + by))[k - 2]
+            t = _clip01(num / den if den != 0 else 0.0)
+        qx, qy = abs(ax + t * bx), abs(ay + t * by)
+        norm = _min(norm, qx + qy if kind == L1 else _max(qx, qy))
+    return norm - radius
+
+
+@_kernel
 def swept_clearance(p0: Array, p1: Array, kind: Array, centre: Array, scale: Array,
                     radius: Array) -> Array:
-    """``World.swept_clearance``: the least body clearance (margin 0) to each obstacle along
-    the segments p0 -> p1 (B, 2) each: (B, M). l2: at the centre's projection; l1 and l_inf:
-    at an end or a kink of the piecewise-linear norm."""
+    """``World.swept_clearance``: ``_swept_one`` of each segment p0 -> p1 (B, 2) each and
+    each obstacle: (B, M)."""
     n, m = p0.shape[0], kind.shape[0]
     out = np.empty((n, m))
     for i in range(n):
         for j in range(m):
-            sx, sy = scale[j, 0], scale[j, 1]
-            ax, ay = (p0[i, 0] - centre[j, 0]) / sx, (p0[i, 1] - centre[j, 1]) / sy
-            bx, by = (p1[i, 0] - p0[i, 0]) / sx, (p1[i, 1] - p0[i, 1]) / sy
-            if kind[j] == L2:
-                bb = bx * bx + by * by
-                t = _clip01(-(ax * bx + ay * by) / (bb if bb > 0 else 1.0))
-                norm = np.hypot(ax + t * bx, ay + t * by)
-            else:
-                norm = np.inf
-                for k in range(6):
-                    if k < 2:
-                        t = float(k)
-                    else:
-                        num, den = ((-ax, bx), (-ay, by), (ay - ax, bx - by),
-                                    (-(ax + ay), bx + by))[k - 2]
-                        t = _clip01(num / den if den != 0 else 0.0)
-                    qx, qy = abs(ax + t * bx), abs(ay + t * by)
-                    norm = _min(norm, qx + qy if kind[j] == L1 else _max(qx, qy))
-            out[i, j] = norm - radius[j]
+            out[i, j] = _swept_one(p0[i, 0], p0[i, 1], p1[i, 0], p1[i, 1], kind[j],
+                                   centre[j, 0], centre[j, 1], scale[j, 0], scale[j, 1],
+                                   radius[j])
     return out
 
 
 @_kernel
+def _moving_one(a0x: float, a0y: float, a1x: float, a1y: float, b0x: float, b0y: float,
+                b1x: float, b1y: float) -> float:
+    """The least distance over one step of two points moving linearly in time, a0 -> a1 and
+    b0 -> b1: their difference is affine in time, nearest the origin at its projection."""
+    r0x, r0y = a0x - b0x, a0y - b0y
+    drx, dry = (a1x - b1x) - r0x, (a1y - b1y) - r0y
+    dd = drx * drx + dry * dry
+    t = _clip01(-(r0x * drx + r0y * dry) / (dd if dd > 0 else 1.0))
+    return np.hypot(r0x + t * drx, r0y + t * dry)
+
+
+@_kernel
 def min_distance_moving(a0: Array, a1: Array, b0: Array, b1: Array) -> Array:
-    """``world.min_distance_moving`` on (B, 2) arrays: the least distance over one step of two
-    points moving linearly in time, a0 -> a1 and b0 -> b1: (B,)."""
-    n = a0.shape[0]
-    out = np.empty(n)
-    for i in range(n):
-        r0x, r0y = a0[i, 0] - b0[i, 0], a0[i, 1] - b0[i, 1]
-        drx, dry = (a1[i, 0] - b1[i, 0]) - r0x, (a1[i, 1] - b1[i, 1]) - r0y
-        dd = drx * drx + dry * dry
-        t = _clip01(-(r0x * drx + r0y * dry) / (dd if dd > 0 else 1.0))
-        out[i] = np.hypot(r0x + t * drx, r0y + t * dry)
+    """``world.min_distance_moving`` on (B, 2) arrays: ``_moving_one`` of each row: (B,)."""
+    out = np.empty(a0.shape[0])
+    for i in range(a0.shape[0]):
+        out[i] = _moving_one(a0[i, 0], a0[i, 1], a1[i, 0], a1[i, 1], b0[i, 0], b0[i, 1],
+                             b1[i, 0], b1[i, 1])
     return out
 
 
@@ -526,4 +540,116 @@ def best_turn(d: Array, dl: Array, q3: float, rw: float, dt: float, w_lo: float,
             if fx < f_best or (np.isnan(fx) and not np.isnan(f_best)):
                 best, f_best = x, fx
         out[i] = best
+    return out
+
+
+@_kernel
+def _separated_run(p: Array, d: Array, run: float, others: Array, separation: float,
+                   far_slack: float, backoff: float) -> float:
+    """``sim.follower.separated_run`` of one ray p + s d (p, d (2,), d unit) and its wanted
+    ``run``: the run at or below it nearest to it whose step keeps ``separation`` from every
+    step of others (M, 2, 2) (NaN rows ignored); a stretch of runs too close that holds it
+    gives way to its lower end (moved ``backoff`` relative into the valid side), through
+    overlapping stretches."""
+    m = others.shape[0]
+    lo, hi = np.empty(m), np.empty(m)
+    reach = np.empty(1)
+    reach[0] = run
+    lo2, hi2 = near_intervals(p.reshape(1, 2), d.reshape(1, 2), reach,
+                              others.reshape(1, m, 2, 2), separation, far_slack)
+    for j in range(m):
+        low = _max(lo2[0, j] - backoff * (1 + abs(lo2[0, j])), 0.0)
+        lo[j] = 0.0 if np.isnan(low) else low  # no interval: an empty one at 0
+        hi[j] = 0.0 if np.isnan(hi2[0, j]) else hi2[0, j]
+    s = run
+    for _ in range(m):
+        inside, lowest = False, np.inf
+        for j in range(m):
+            if s > lo[j] and s < hi[j]:
+                inside, lowest = True, _min(lowest, lo[j])
+        if not inside:
+            break
+        s = lowest
+    return s
+
+
+@_kernel
+def keep_apart(xl: Array, xl_next: Array, xf: Array, xf_next: Array, separation: float,
+               far_slack: float, backoff: float) -> Array:
+    """``control.group_lead.GroupLeadPlanner.keep_apart``: the group's rule on predicted
+    steps. In index order, follower i's step xf -> xf_next ((C, k, 4) each; xf_next cut in
+    place) is cut where it would come closer than ``separation`` to her step (xl -> xl_next,
+    (C, 4) each), to the cut steps of followers below him or to those above him standing
+    (``_separated_run``). Returns which followers were cut: (C, k) bool."""
+    c, k = xf.shape[0], xf.shape[1]
+    cut = np.zeros((c, k), dtype=np.bool_)
+    others = np.empty((k, 2, 2))
+    p, d = np.empty(2), np.empty(2)
+    for a in range(c):
+        for i in range(k):
+            p[0], p[1] = xf[a, i, 0], xf[a, i, 1]
+            mx, my = xf_next[a, i, 0] - p[0], xf_next[a, i, 1] - p[1]
+            length = np.hypot(mx, my)
+            norm = _max(length, _EPS)
+            d[0], d[1] = mx / norm, my / norm
+            others[0, 0, 0], others[0, 0, 1] = xl[a, 0], xl[a, 1]
+            others[0, 1, 0], others[0, 1, 1] = xl_next[a, 0], xl_next[a, 1]
+            for j in range(k):
+                if j == i:
+                    continue
+                row = j + 1 if j < i else j
+                others[row, 0, 0], others[row, 0, 1] = xf[a, j, 0], xf[a, j, 1]
+                ends = xf_next if j < i else xf  # below him: as cut; above: standing
+                others[row, 1, 0], others[row, 1, 1] = ends[a, j, 0], ends[a, j, 1]
+            run = _separated_run(p, d, length, others, separation, far_slack, backoff)
+            if run < length:
+                cut[a, i] = True
+                xf_next[a, i, 0], xf_next[a, i, 1] = p[0] + run * d[0], p[1] + run * d[1]
+    return cut
+
+
+@_kernel
+def separated_runs(p: Array, d: Array, run: Array, others: Array, separation: float,
+                   far_slack: float, backoff: float) -> Array:
+    """``_separated_run`` of each ray p + s d ((B, 2) each), wanted run (B,) and others
+    (B, M, 2, 2): (B,)."""
+    out = np.empty(p.shape[0])
+    for i in range(p.shape[0]):
+        out[i] = _separated_run(p[i], d[i], run[i], others[i], separation, far_slack, backoff)
+    return out
+
+
+@_kernel
+def group_step_slack(xl: Array, xl_next: Array, xf: Array, xf_next: Array, separation: float,
+                     radius: float, scaled: Array, body: bool, kind: Array, centre: Array,
+                     scale: Array, obstacle_radius: Array) -> Array:
+    """``control.group_lead.GroupLeadPlanner.step_slack``: the safety slack [m] (C,) of her
+    step xl -> xl_next ((C, 4) each) and the group's predicted steps xf -> xf_next ((C, k, 4)
+    each) with error radius ``radius``: over the followers, the least of his least distance
+    from her less ``separation`` and the radius and (with ``body``) of his swept body
+    clearance less radius ``scaled`` (M,) per obstacle; then over the pairs of followers
+    their least distance less ``separation``."""
+    c, k, m = xf.shape[0], xf.shape[1], kind.shape[0]
+    out = np.empty(c)
+    for a in range(c):
+        slack = np.inf
+        for i in range(k):
+            s = _moving_one(xl[a, 0], xl[a, 1], xl_next[a, 0], xl_next[a, 1], xf[a, i, 0],
+                            xf[a, i, 1], xf_next[a, i, 0], xf_next[a, i, 1]) \
+                - separation - radius
+            if body:
+                clear = np.inf
+                for j in range(m):
+                    clear = _min(clear, _swept_one(
+                        xf[a, i, 0], xf[a, i, 1], xf_next[a, i, 0], xf_next[a, i, 1], kind[j],
+                        centre[j, 0], centre[j, 1], scale[j, 0], scale[j, 1],
+                        obstacle_radius[j]) - radius * scaled[j])
+                s = _min(s, clear)
+            slack = s if i == 0 else _min(slack, s)
+        for i in range(k):
+            for j in range(i + 1, k):
+                gap = _moving_one(xf[a, i, 0], xf[a, i, 1], xf_next[a, i, 0], xf_next[a, i, 1],
+                                  xf[a, j, 0], xf[a, j, 1], xf_next[a, j, 0], xf_next[a, j, 1])
+                slack = _min(slack, gap - separation)
+        out[a] = slack
     return out

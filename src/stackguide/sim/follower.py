@@ -34,7 +34,7 @@ from stackguide.sim.world import World, min_distance_moving, pair, unicycle
 
 # Candidates that lie on a constraint boundary are moved this far (in v units, relative) into the
 # valid side, so the returned next position is valid in floating point; it costs < 1e-7 in J^F.
-_BOUNDARY_BACKOFF = 1e-9
+BOUNDARY_BACKOFF = 1e-9
 
 
 @dataclass(frozen=True)
@@ -136,8 +136,8 @@ def _best_speed(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost, world: 
     if others is not None:
         lo, hi = _near_intervals(p, e, np.full(len(p), world.v_max), others,
                                  world.separation)
-        ends = np.concatenate([lo - _BOUNDARY_BACKOFF * (1 + np.abs(lo)),
-                               hi + _BOUNDARY_BACKOFF * (1 + np.abs(hi))], axis=1).T
+        ends = np.concatenate([lo - BOUNDARY_BACKOFF * (1 + np.abs(lo)),
+                               hi + BOUNDARY_BACKOFF * (1 + np.abs(hi))], axis=1).T
         np.copyto(ends, 0.0, where=~np.isfinite(ends))
         cand = np.concatenate([cand, np.clip(ends, 0.0, world.v_max)])
     px, py = p[:, 0] + cand * e[:, 0], p[:, 1] + cand * e[:, 1]
@@ -167,20 +167,20 @@ def separation_interval(p: np.ndarray, e: np.ndarray, others: np.ndarray,
 
 # how much farther than the separation a step must stay, by the bound of ``_near_intervals``,
 # for its interval to be skipped: far above the backoffs that move a boundary
-_FAR_SLACK = 1e-6
+FAR_SLACK = 1e-6
 
 
 def _near_intervals(p: np.ndarray, e: np.ndarray, reach: np.ndarray, others: np.ndarray,
                     separation: float) -> tuple[np.ndarray, np.ndarray]:
     """``separation_interval``'s (lo, hi) (B, M), computed only for the pairs that can come
     within ``separation`` at a speed up to ``reach`` (B,); NaN (no speed does) for the others.
-    A pair can only when |p - q0| - reach |e| - |q1 - q0| <= separation (+ ``_FAR_SLACK``):
+    A pair can only when |p - q0| - reach |e| - |q1 - q0| <= separation (+ ``FAR_SLACK``):
     the two move apart at most that much in the step. Where a pair is skipped, every speed up
     to ``reach`` keeps it, as ``separation_interval`` finds; its interval, if any, lies beyond
     ``reach`` by more than the boundary backoffs, which the callers treat as no interval."""
     return compiled.near_intervals(*(np.ascontiguousarray(v, dtype=float)
                                      for v in (p, e, reach, others)),
-                                   float(separation), _FAR_SLACK)
+                                   float(separation), FAR_SLACK)
 
 
 def keeps_apart(p: np.ndarray, ends: np.ndarray, others: np.ndarray,
@@ -204,17 +204,9 @@ def separated_run(p: np.ndarray, d: np.ndarray, run: np.ndarray, others: np.ndar
     the lower end of the stretch of runs too close that holds it (through overlapping
     stretches); 0 where even standing is too close. A group's rule (``group_response``)
     applied to a predicted step of a given length."""
-    lo, hi = _near_intervals(p, d, np.asarray(run, dtype=float), others, separation)
-    lo = np.maximum(lo - _BOUNDARY_BACKOFF * (1 + np.abs(lo)), 0.0)
-    lo, hi = np.nan_to_num(lo, nan=0.0), np.nan_to_num(hi, nan=0.0)
-    m = others.shape[1]
-    s = np.asarray(run, dtype=float).copy()
-    for _ in range(m):
-        inside = (s[:, None] > lo) & (s[:, None] < hi)
-        if not inside.any():
-            break
-        s = np.where(inside.any(axis=1), np.where(inside, lo, np.inf).min(axis=1), s)
-    return s
+    return compiled.separated_runs(*(np.ascontiguousarray(v, dtype=float)
+                                     for v in (p, d, np.broadcast_to(run, len(p)), others)),
+                                   float(separation), FAR_SLACK, BOUNDARY_BACKOFF)
 
 
 def group_response(xf: np.ndarray, xl: np.ndarray, xl_next: np.ndarray,
@@ -252,9 +244,9 @@ def group_response(xf: np.ndarray, xl: np.ndarray, xl_next: np.ndarray,
 
 @functools.cache
 def _backoff(m: int) -> np.ndarray:
-    """(2 + 2M, 1): +-_BOUNDARY_BACKOFF, the sign that moves each row of World.ray_ends (box_lo,
+    """(2 + 2M, 1): +-BOUNDARY_BACKOFF, the sign that moves each row of World.ray_ends (box_lo,
     box_hi, obs_lo x M, obs_hi x M) into its valid side. Read-only (shared)."""
-    side = np.repeat([1.0, -1.0, -1.0, 1.0], [1, 1, m, m])[:, None] * _BOUNDARY_BACKOFF
+    side = np.repeat([1.0, -1.0, -1.0, 1.0], [1, 1, m, m])[:, None] * BOUNDARY_BACKOFF
     side.flags.writeable = False
     return side
 
