@@ -653,3 +653,22 @@ def group_step_slack(xl: Array, xl_next: Array, xf: Array, xf_next: Array, separ
                 slack = _min(slack, gap - separation)
         out[a] = slack
     return out
+
+
+@_kernel
+def keeps_apart(p: Array, ends: Array, others: Array, separation: float) -> Array:
+    """``sim.follower.keeps_apart``: whether each step p -> ends (p (B, 2), ends (C, B, 2))
+    keeps ``separation`` from every step of others (B, M, 2, 2) at every instant (NaN others
+    ignored): (C, B) bool."""
+    c, b, m = ends.shape[0], ends.shape[1], others.shape[1]
+    out = np.ones((c, b), dtype=np.bool_)
+    for a in range(c):
+        for i in range(b):
+            for j in range(m):
+                gap = _moving_one(p[i, 0], p[i, 1], ends[a, i, 0], ends[a, i, 1],
+                                  others[i, j, 0, 0], others[i, j, 0, 1], others[i, j, 1, 0],
+                                  others[i, j, 1, 1])
+                if not np.isnan(gap) and not gap >= separation:
+                    out[a, i] = False
+                    break
+    return out

@@ -30,7 +30,7 @@ from stackguide.base.errors import require
 from stackguide.base.frozen import freeze
 from stackguide.sim import compiled
 from stackguide.sim.backend import CASADI, NUMPY, Backend, Sym, Value
-from stackguide.sim.world import World, min_distance_moving, pair, unicycle
+from stackguide.sim.world import World, pair, unicycle
 
 # Candidates that lie on a constraint boundary are moved this far (in v units, relative) into the
 # valid side, so the returned next position is valid in floating point; it costs < 1e-7 in J^F.
@@ -188,12 +188,12 @@ def keeps_apart(p: np.ndarray, ends: np.ndarray, others: np.ndarray,
     """Whether the steps p -> ends (p (B, 2), ends (..., B, 2)) keep ``separation`` from every
     step of others (B, M, 2, 2) at every instant (``min_distance_moving``; NaN others
     ignored): (..., B) bool."""
-    shape = (*ends.shape[:-1], others.shape[1], 2)
-    gap = min_distance_moving(np.broadcast_to(p[:, None], shape),
-                              np.broadcast_to(ends[..., None, :], shape),
-                              np.broadcast_to(others[:, :, 0], shape),
-                              np.broadcast_to(others[:, :, 1], shape))
-    return np.where(np.isnan(gap), True, gap >= separation).all(axis=-1)
+    ends = np.asarray(ends, dtype=float)
+    lead = ends.shape[:-2]
+    ok = compiled.keeps_apart(np.ascontiguousarray(p, dtype=float),
+                              np.ascontiguousarray(ends.reshape(-1, *ends.shape[-2:])),
+                              np.ascontiguousarray(others, dtype=float), float(separation))
+    return ok.reshape(*lead, ends.shape[-2])
 
 
 def separated_run(p: np.ndarray, d: np.ndarray, run: np.ndarray, others: np.ndarray,
