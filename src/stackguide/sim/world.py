@@ -20,7 +20,9 @@ Conventions (all lengths in workspace units, time in seconds):
 Numpy functions are batched over leading axes. ``*_sym`` functions build the same expressions in
 casadi for the planners (one state, column vectors): each formula is written once, over vector
 components and a ``sim.backend.Backend`` (``unicycle``, ``obstacle_clearance``);
-``tests/test_world.py`` checks that both backends agree.
+``tests/test_world.py`` checks that both backends agree. The hot batched queries (ray intervals,
+free runs, swept clearance, moving distance, the unicycle step) run as ``sim.compiled`` kernels
+with the numpy arithmetic, bit for bit (``tests/test_compiled.py``).
 """
 
 from __future__ import annotations
