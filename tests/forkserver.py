@@ -38,7 +38,7 @@ READ_AT_IMPORT = ("OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES", "MKL_CBWR",
                   "MKL_NUM_THREADS", "PYTHONHASHSEED")
 WARM = ("mlflow", "mlflow.store.db.utils", "mlflow.store.tracking.sqlalchemy_store", "torch",
         "casadi", "hydra", "omegaconf", "pandas", "scipy.sparse.csgraph", "matplotlib",
-        "safetensors.torch", "joblib", "tqdm")
+        "safetensors.torch", "joblib", "tqdm", "numba")
 
 
 # ------------------------------------------------------------------------------- the server

@@ -69,3 +69,16 @@ def test_the_clearance_normal_is_the_central_difference_of_the_exact_clearance()
     gx, gy = at[1] - at[2], at[3] - at[4]
     norm = np.maximum(np.hypot(gx, gy), 1e-12)
     assert same_bits(c, at[0]) and same_bits(nx, gx / norm) and same_bits(ny, gy / norm)
+
+
+def test_numba_is_imported_only_by_a_process_that_calls_a_kernel():
+    import subprocess
+    import sys
+
+    code = ("import sys, numpy as np; import stackguide.sim.follower; "
+            "from stackguide.sim.world import World; a = 'numba' in sys.modules; "
+            "World().max_free_step(np.ones((1, 2)), np.ones((1, 2)), 0.1); "
+            "print(a, 'numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "True"]

@@ -44,6 +44,7 @@ import time
 
 import numpy as np
 
+from stackguide.base.lazy import lazy_module
 from stackguide.control.lead import (
     _EPS,
     UNSAFE,
@@ -57,7 +58,6 @@ from stackguide.control.lead import (
 from stackguide.control.ocp import Plan
 from stackguide.control.problem import GroupSpec, LeadSpec
 from stackguide.models.base import FollowerModel
-from stackguide.sim import compiled
 from stackguide.sim.follower import (
     BOUNDARY_BACKOFF,
     FAR_SLACK,
@@ -65,6 +65,8 @@ from stackguide.sim.follower import (
     group_response,
 )
 from stackguide.sim.world import World
+
+compiled = lazy_module("stackguide.sim.compiled")  # numba: imported at first use
 
 
 class ExactGroupRollout:

@@ -72,12 +72,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from stackguide.base.lazy import lazy_module
 from stackguide.control.ocp import Plan
 from stackguide.control.problem import LeadPolicy, LeadSpec
 from stackguide.models.base import FollowerModel
-from stackguide.sim import compiled
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.world import World, min_distance_moving, min_distance_moving_run
+
+compiled = lazy_module("stackguide.sim.compiled")  # numba: imported at first use
 
 _EPS = 1e-12
 UNSAFE = "unsafe"  # the status of a plan applied although no candidate was safe

@@ -28,9 +28,11 @@ import numpy as np
 
 from stackguide.base.errors import require
 from stackguide.base.frozen import freeze
-from stackguide.sim import compiled
+from stackguide.base.lazy import lazy_module
 from stackguide.sim.backend import CASADI, NUMPY, Backend, Sym, Value
 from stackguide.sim.world import World, pair, unicycle
+
+compiled = lazy_module("stackguide.sim.compiled")  # numba: imported at first use
 
 # Candidates that lie on a constraint boundary are moved this far (in v units, relative) into the
 # valid side, so the returned next position is valid in floating point; it costs < 1e-7 in J^F.

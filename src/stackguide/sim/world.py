@@ -38,8 +38,10 @@ import numpy as np
 
 from stackguide.base.errors import require
 from stackguide.base.frozen import freeze
-from stackguide.sim import compiled
+from stackguide.base.lazy import lazy_module
 from stackguide.sim.backend import CASADI, NUMPY, Backend, Sym, Value
+
+compiled = lazy_module("stackguide.sim.compiled")  # numba: imported at first use
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
