@@ -656,19 +656,55 @@ def group_step_slack(xl: Array, xl_next: Array, xf: Array, xf_next: Array, separ
 
 
 @_kernel
-def keeps_apart(p: Array, ends: Array, others: Array, separation: float) -> Array:
-    """``sim.follower.keeps_apart``: whether each step p -> ends (p (B, 2), ends (C, B, 2))
-    keeps ``separation`` from every step of others (B, M, 2, 2) at every instant (NaN others
-    ignored): (C, B) bool."""
-    c, b, m = ends.shape[0], ends.shape[1], others.shape[1]
-    out = np.ones((c, b), dtype=np.bool_)
-    for a in range(c):
-        for i in range(b):
-            for j in range(m):
-                gap = _moving_one(p[i, 0], p[i, 1], ends[a, i, 0], ends[a, i, 1],
-                                  others[i, j, 0, 0], others[i, j, 0, 1], others[i, j, 1, 0],
-                                  others[i, j, 1, 1])
-                if not np.isnan(gap) and not gap >= separation:
-                    out[a, i] = False
-                    break
-    return out
+def best_speed(p: Array, e: Array, a: Array, b: Array, v_max: float, lower: float,
+               upper: float, kind: Array, centre: Array, scale: Array, big: Array,
+               sep_lo: Array, sep_hi: Array, others: Array, separation: float,
+               backoff: float) -> tuple[Array, Array]:
+    """``sim.follower._best_speed``: the exact minimiser of J(v) = a v^2 + b v (a, b (B,)) over
+    the valid speeds of the steps p -> p + v e (p, e (B, 2)), and whether it is valid:
+    v (B,), feasible (B,). Candidates, in this order: 0, v_max, the vertex, the ray's interval
+    ends (box, then each obstacle's entry and exit) and the separation intervals' ends
+    (sep_lo, sep_hi (B, M'); M' = 0 for the paper's follower), each moved ``backoff``
+    (relative) into its valid side, non-finite ones at 0, all clipped to [0, v_max]. A
+    candidate is valid where its end point is (``_is_valid``) and its step keeps
+    ``separation`` from every step of others (B, M', 2, 2) (NaN rows ignored); the first least
+    J wins, as ``np.argmin`` picks."""
+    n, m, m2 = p.shape[0], kind.shape[0], sep_lo.shape[1]
+    cand = np.empty(5 + 2 * m + 2 * m2)
+    v, feasible = np.empty(n), np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        px, py, ex, ey = p[i, 0], p[i, 1], e[i, 0], e[i, 1]
+        cand[0], cand[1] = 0.0, v_max
+        cand[2] = -b[i] / (2.0 * a[i]) if a[i] > 0 else 0.0
+        lo_x, hi_x = _box_interval(px, ex, lower, upper)
+        lo_y, hi_y = _box_interval(py, ey, lower, upper)
+        box_lo, box_hi = _max(lo_x, lo_y), _min(hi_x, hi_y)
+        cand[3] = box_lo + backoff * (1 + abs(box_lo))
+        cand[4] = box_hi + -backoff * (1 + abs(box_hi))
+        for j in range(m):
+            lo, hi = _obstacle_interval(px, py, ex, ey, kind[j], centre[j, 0], centre[j, 1],
+                                        scale[j, 0], scale[j, 1], big[j])
+            cand[5 + j] = lo + -backoff * (1 + abs(lo))
+            cand[5 + m + j] = hi + backoff * (1 + abs(hi))
+        for j in range(m2):
+            lo, hi = sep_lo[i, j], sep_hi[i, j]
+            cand[5 + 2 * m + j] = lo - backoff * (1 + abs(lo))
+            cand[5 + 2 * m + m2 + j] = hi + backoff * (1 + abs(hi))
+        best, j_best, ok_best = 0, np.inf, False
+        for r in range(cand.shape[0]):
+            c = _min(_max(cand[r] if np.isfinite(cand[r]) else 0.0, 0.0), v_max)
+            cand[r] = c
+            qx, qy = px + c * ex, py + c * ey
+            ok = _is_valid(qx, qy, lower, upper, kind, centre, scale, big)
+            if ok:
+                for k in range(m2):
+                    gap = _moving_one(px, py, qx, qy, others[i, k, 0, 0], others[i, k, 0, 1],
+                                      others[i, k, 1, 0], others[i, k, 1, 1])
+                    if not np.isnan(gap) and not gap >= separation:
+                        ok = False
+                        break
+            cost = a[i] * (c * c) + b[i] * c if ok else np.inf
+            if r == 0 or (not np.isnan(j_best) and (cost < j_best or np.isnan(cost))):
+                best, j_best, ok_best = r, cost, ok
+        v[i], feasible[i] = cand[best], ok_best
+    return v, feasible

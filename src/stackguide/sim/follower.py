@@ -21,7 +21,6 @@ weights (convexity is never assumed).
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,33 +121,20 @@ def _best_speed(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost, world: 
     q1, q2 = np.asarray(cost.q_leader), np.asarray(cost.q_target)
     a = e**2 @ (q1 + q2) + cost.r[0]
     b = 2.0 * (e * (q1 * (p - xl_next[:, :2]) + q2 * (p - np.asarray(world.target)))).sum(-1)
-
-    # (C, B): every candidate of the optimum, 0, v_max, the vertex, then the interval ends of
-    # World.ray_ends each moved into its valid side; non-finite ones are dropped below
-    m = len(world.obstacles)
-    cand = np.empty((5 + 2 * m, len(p)))
-    cand[0], cand[1] = 0.0, world.v_max
-    ends = world.ray_ends(p, e, out=cand[3:])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        np.copyto(cand[2], np.where(a > 0, -b / (2.0 * a), 0.0))
-        ends += _backoff(m) * (1 + np.abs(ends))  # x +- eps (1 + |x|)
-    np.copyto(cand, 0.0, where=~np.isfinite(cand))
-    np.clip(cand, 0.0, world.v_max, out=cand)
-    # Feasibility is judged by the same numeric check used everywhere else in the study.
-    if others is not None:
-        lo, hi = _near_intervals(p, e, np.full(len(p), world.v_max), others,
-                                 world.separation)
-        ends = np.concatenate([lo - BOUNDARY_BACKOFF * (1 + np.abs(lo)),
-                               hi + BOUNDARY_BACKOFF * (1 + np.abs(hi))], axis=1).T
-        np.copyto(ends, 0.0, where=~np.isfinite(ends))
-        cand = np.concatenate([cand, np.clip(ends, 0.0, world.v_max)])
-    px, py = p[:, 0] + cand * e[:, 0], p[:, 1] + cand * e[:, 1]
-    valid = world.is_valid_xy(px, py)
-    if others is not None:
-        valid &= keeps_apart(p, np.stack([px, py], axis=-1), others, world.separation)
-    j = np.where(valid, a * cand**2 + b * cand, np.inf)
-    best, cols = j.argmin(axis=0), np.arange(len(p))
-    return cand[best, cols], valid[best, cols]
+    if others is None:  # the paper's follower: no separation intervals
+        sep_lo = sep_hi = np.empty((len(p), 0))
+        others = np.empty((len(p), 0, 2, 2))
+    else:
+        sep_lo, sep_hi = _near_intervals(p, e, np.full(len(p), world.v_max), others,
+                                         world.separation)
+    # the candidates, their validity and the least cost, row by row (compiled.best_speed);
+    # feasibility is judged by the same numeric check used everywhere else in the study
+    arrays = world.obstacle_arrays
+    return compiled.best_speed(
+        *(np.ascontiguousarray(x, dtype=float) for x in (p, e, a, b)), float(world.v_max),
+        float(world.lower), float(world.upper), arrays.kind, arrays.centre, arrays.scale,
+        arrays.big, *(np.ascontiguousarray(x, dtype=float) for x in (sep_lo, sep_hi, others)),
+        float(world.separation), BOUNDARY_BACKOFF)
 
 
 def separation_interval(p: np.ndarray, e: np.ndarray, others: np.ndarray,
@@ -183,19 +169,6 @@ def _near_intervals(p: np.ndarray, e: np.ndarray, reach: np.ndarray, others: np.
     return compiled.near_intervals(*(np.ascontiguousarray(v, dtype=float)
                                      for v in (p, e, reach, others)),
                                    float(separation), FAR_SLACK)
-
-
-def keeps_apart(p: np.ndarray, ends: np.ndarray, others: np.ndarray,
-                separation: float) -> np.ndarray:
-    """Whether the steps p -> ends (p (B, 2), ends (..., B, 2)) keep ``separation`` from every
-    step of others (B, M, 2, 2) at every instant (``min_distance_moving``; NaN others
-    ignored): (..., B) bool."""
-    ends = np.asarray(ends, dtype=float)
-    lead = ends.shape[:-2]
-    ok = compiled.keeps_apart(np.ascontiguousarray(p, dtype=float),
-                              np.ascontiguousarray(ends.reshape(-1, *ends.shape[-2:])),
-                              np.ascontiguousarray(others, dtype=float), float(separation))
-    return ok.reshape(*lead, ends.shape[-2])
 
 
 def separated_run(p: np.ndarray, d: np.ndarray, run: np.ndarray, others: np.ndarray,
@@ -242,15 +215,6 @@ def group_response(xf: np.ndarray, xl: np.ndarray, xl_next: np.ndarray,
         steps[:, i + 1, 1] = world.step(xf[:, i], u[:, i])[:, :2]
         steps[~feasible[:, i], i + 1] = np.nan
     return u, feasible
-
-
-@functools.cache
-def _backoff(m: int) -> np.ndarray:
-    """(2 + 2M, 1): +-BOUNDARY_BACKOFF, the sign that moves each row of World.ray_ends (box_lo,
-    box_hi, obs_lo x M, obs_hi x M) into its valid side. Read-only (shared)."""
-    side = np.repeat([1.0, -1.0, -1.0, 1.0], [1, 1, m, m])[:, None] * BOUNDARY_BACKOFF
-    side.flags.writeable = False
-    return side
 
 
 def _best_turn(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost,
