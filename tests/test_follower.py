@@ -159,7 +159,7 @@ def test_bits_match_the_frozen_reference_for_any_weights(world, w, seed):
 @pytest.mark.parametrize("rows", [2, 40])  # few brackets and many
 @pytest.mark.parametrize("max_iter", [0, 1, 2, 4, 100])
 def test_newton_bits_match_the_frozen_reference_at_any_iteration_cap(rows, max_iter):
-    # the compiled loop, bracket by bracket, stops where the old numpy loop did
+    # the compiled Newton root, bracket by bracket, stops where the old numpy loop did
     from follower_reference import _TurnCost as ReferenceTurnCost
 
     from stackguide.sim import compiled
@@ -175,8 +175,8 @@ def test_newton_bits_match_the_frozen_reference_at_any_iteration_cap(rows, max_i
     has = ~np.isnan(ref)
     assert has.sum() >= rows
     rising = old.df(lo, a, b)[has] < 0
-    ours = compiled.stationary_points(lo[has], hi[has], rising, a[has], b[has], dt, q3 * dt,
-                                      q3 * dt**2, 2.0 * rw, max_iter)
+    ours = np.array([compiled._newton_root(*bracket, dt, q3 * dt, q3 * dt**2, 2.0 * rw, max_iter)
+                     for bracket in zip(lo[has], hi[has], rising, a[has], b[has], strict=True)])
     assert same_bits(ours, ref[has])
 
 

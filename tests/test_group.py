@@ -62,10 +62,12 @@ def apart(p0: np.ndarray, p1: np.ndarray, others: np.ndarray) -> np.ndarray:
 
 
 def test_the_interval_of_too_close_speeds_against_a_scan(world):
-    """separation_interval's shadow geometry against a scan of 40001 speeds per row (the
-    world's own min_distance_moving): the speeds too close form one open interval, with the
-    ends found, for standing and moving others, heading at, past and away from them."""
-    from stackguide.sim.follower import separation_interval
+    """The separation interval's shadow geometry (``compiled._separation_interval``, every pair
+    near at an unbounded reach) against a scan of 40001 speeds per row (the world's own
+    min_distance_moving): the speeds too close form one open interval, with the ends found, for
+    standing and moving others, heading at, past and away from them."""
+    from stackguide.sim import compiled
+    from stackguide.sim.follower import FAR_SLACK
 
     rng = np.random.default_rng(5)
     b = 400
@@ -74,7 +76,8 @@ def test_the_interval_of_too_close_speeds_against_a_scan(world):
     q0 = p + rng.normal(0, 0.5, (b, 2))
     q1 = q0 + rng.uniform(-0.4, 0.4, (b, 2)) * (rng.uniform(size=(b, 1)) > 0.3)
     others = np.stack([q0, q1], axis=1)[:, None]
-    lo, hi = (x[:, 0] for x in separation_interval(p, e, others, world.separation))
+    lo, hi = (x[:, 0] for x in compiled.near_intervals(p, e, np.full(b, np.inf), others,
+                                                       world.separation, FAR_SLACK))
     v = np.linspace(-2.0, 6.0, 40001)  # speeds beyond [0, v_max] too: the geometry is global
     h = v[1] - v[0]
     shape = (b, len(v), 2)
@@ -307,7 +310,8 @@ def test_the_figure_and_the_animation_draw_every_follower(world):
 def test_a_separated_run_is_the_last_one_that_keeps_apart_below_the_wanted_run(world):
     """Against a scan of 4001 runs along each ray: the largest run at or below the wanted one
     whose step keeps the separation from every other robot's step at every instant."""
-    from stackguide.sim.follower import separated_run
+    from stackguide.sim import compiled
+    from stackguide.sim.follower import BOUNDARY_BACKOFF, FAR_SLACK
 
     rng = np.random.default_rng(11)
     b, m = 200, 3
@@ -319,7 +323,9 @@ def test_a_separated_run_is_the_last_one_that_keeps_apart_below_the_wanted_run(w
         + rng.normal(0, 0.15, (b, m, 2))
     move = rng.uniform(-0.2, 0.2, (b, m, 2)) * (rng.uniform(size=(b, m, 1)) > 0.5)
     others = np.stack([start, start + move], axis=2)
-    ours = separated_run(p, d, wanted, others, world.separation)
+    ours = np.array([compiled._separated_run(p[i], d[i], wanted[i], others[i],
+                                             world.separation, FAR_SLACK, BOUNDARY_BACKOFF)
+                     for i in range(b)])
     s = np.linspace(0, 1, 4001)[None] * wanted[:, None]  # (B, S)
     ends = p[:, None] + s[..., None] * d[:, None]
     shape = (b, s.shape[1], m, 2)

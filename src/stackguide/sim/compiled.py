@@ -283,9 +283,15 @@ def clearance_normal(p: Array, probes: Array, lower: float, upper: float, kind: 
 @_kernel
 def _separation_interval(px: float, py: float, ex: float, ey: float, q0x: float, q0y: float,
                          q1x: float, q1y: float, separation: float) -> tuple[float, float]:
-    """``sim.follower.separation_interval`` of one pair: the open interval (lo, hi) of speeds v
-    at which the step p -> p + v e comes closer than ``separation`` to the step q0 -> q1 at
-    some instant; (nan, nan) where no v does, (-inf, inf) where they start too close."""
+    """The open interval (lo, hi) of speeds v at which the step p -> p + v e comes closer than
+    ``separation`` to the step q0 -> q1 at some instant, both moving linearly in time;
+    (nan, nan) where no v does (or the other is NaN), (-inf, inf) where they start too close.
+
+    Their difference runs from a = p - q0 to b(v) = c + v e, c = a - (q1 - q0), in a straight
+    line, so the step is too close when b(v) lies in the shadow of the open disc of radius
+    ``separation`` seen from a: the disc's near arc and the two tangent half-lines beyond the
+    tangent points bound it, a convex set, unbounded beyond the disc. The ends are where the
+    line b(v) crosses them, or infinite where the line runs on inside the cone."""
     ax, ay = px - q0x, py - q0y
     cx, cy = ax - (q1x - q0x), ay - (q1y - q0y)
     s2 = separation**2
@@ -326,10 +332,10 @@ def _separation_interval(px: float, py: float, ex: float, ey: float, q0x: float,
 @_kernel
 def near_intervals(p: Array, e: Array, reach: Array, others: Array, separation: float,
                    far_slack: float) -> tuple[Array, Array]:
-    """``sim.follower._near_intervals``: the separation intervals (lo, hi) (B, M) of the steps
-    p -> p + v e (p, e (B, 2)) against others (B, M, 2, 2), computed only for the pairs that
-    can come within ``separation`` (+ ``far_slack``) at a speed up to ``reach`` (B,); NaN for
-    the others."""
+    """``sim.follower._near_intervals``: the separation intervals (lo, hi) (B, M)
+    (``_separation_interval``) of the steps p -> p + v e (p, e (B, 2)) against others
+    (B, M, 2, 2), computed only for the pairs that can come within ``separation``
+    (+ ``far_slack``) at a speed up to ``reach`` (B,); NaN for the others."""
     n, m = others.shape[0], others.shape[1]
     lo, hi = np.full((n, m), np.nan), np.full((n, m), np.nan)
     for i in range(n):
@@ -461,19 +467,6 @@ def _newton_root(lo: float, hi: float, rising: bool, a: float, b: float, dt: flo
 
 
 @_kernel
-def stationary_points(lo: Array, hi: Array, rising: Array, alpha: Array, beta: Array,
-                      dt: float, q3dt: float, q3dt2: float, rw2: float,
-                      max_iter: int) -> Array:
-    """``sim.follower._TurnCost.stationary_points``: ``_newton_root`` of each bracket
-    [lo, hi] (K,) with its ``rising``, alpha and beta (K,) each: (K,)."""
-    roots = np.empty(lo.shape[0])
-    for i in range(lo.shape[0]):
-        roots[i] = _newton_root(lo[i], hi[i], rising[i], alpha[i], beta[i], dt, q3dt, q3dt2,
-                                rw2, max_iter)
-    return roots
-
-
-@_kernel
 def _turn_f_df(w: float, alpha: float, beta: float, q3: float, rw: float,
                dt: float) -> tuple[float, float]:
     """f(w) = q3 (alpha cos(w dt) + beta sin(w dt)) + rw w^2 and f'(w)."""
@@ -492,7 +485,7 @@ def best_turn(d: Array, dl: Array, q3: float, rw: float, dt: float, w_lo: float,
 
     f'' = 2 rw - q3 dt^2 rho cos(w dt - psi) vanishes where w dt = psi +- arccos(kappa) + 2 pi k
     (kappa = 2 rw / (q3 dt^2 rho)); f' is monotone between those breaks, so the minimum is at
-    a break or at the one root of f' in a piece where f' changes sign (``stationary_points``).
+    a break or at the one root of f' in a piece where f' changes sign (``_newton_root``).
     Ties go to the first candidate (breaks in ascending order, then the roots), as
     ``np.argmin`` breaks them."""
     n = d.shape[0]
@@ -546,11 +539,12 @@ def best_turn(d: Array, dl: Array, q3: float, rw: float, dt: float, w_lo: float,
 @_kernel
 def _separated_run(p: Array, d: Array, run: float, others: Array, separation: float,
                    far_slack: float, backoff: float) -> float:
-    """``sim.follower.separated_run`` of one ray p + s d (p, d (2,), d unit) and its wanted
-    ``run``: the run at or below it nearest to it whose step keeps ``separation`` from every
-    step of others (M, 2, 2) (NaN rows ignored); a stretch of runs too close that holds it
-    gives way to its lower end (moved ``backoff`` relative into the valid side), through
-    overlapping stretches."""
+    """The group's rule on a step of a given length: along the ray p + s d (p, d (2,), d unit),
+    the run at or below the wanted ``run`` nearest to it whose step keeps ``separation`` from
+    every step of others (M, 2, 2) (NaN rows ignored) at every instant: ``run`` itself where it
+    keeps it, else the lower end (moved ``backoff`` relative into the valid side) of the
+    stretch of runs too close that holds it, through overlapping stretches; 0 where even
+    standing is too close."""
     m = others.shape[0]
     lo, hi = np.empty(m), np.empty(m)
     reach = np.empty(1)
@@ -606,17 +600,6 @@ def keep_apart(xl: Array, xl_next: Array, xf: Array, xf_next: Array, separation:
                 cut[a, i] = True
                 xf_next[a, i, 0], xf_next[a, i, 1] = p[0] + run * d[0], p[1] + run * d[1]
     return cut
-
-
-@_kernel
-def separated_runs(p: Array, d: Array, run: Array, others: Array, separation: float,
-                   far_slack: float, backoff: float) -> Array:
-    """``_separated_run`` of each ray p + s d ((B, 2) each), wanted run (B,) and others
-    (B, M, 2, 2): (B,)."""
-    out = np.empty(p.shape[0])
-    for i in range(p.shape[0]):
-        out[i] = _separated_run(p[i], d[i], run[i], others[i], separation, far_slack, backoff)
-    return out
 
 
 @_kernel

@@ -137,22 +137,6 @@ def _best_speed(xf: np.ndarray, xl_next: np.ndarray, cost: FollowerCost, world: 
         float(world.separation), BOUNDARY_BACKOFF)
 
 
-def separation_interval(p: np.ndarray, e: np.ndarray, others: np.ndarray,
-                        separation: float) -> tuple[np.ndarray, np.ndarray]:
-    """The open interval (lo, hi) of speeds v, (B, M) each, at which the step p -> p + v e
-    (p, e (B, 2)) comes closer than ``separation`` to the step of others[:, m] ((B, M, 2, 2):
-    [start, end]) at some instant, both moving linearly in time; NaN where no v does (or the
-    other is NaN), (-inf, inf) where every v does (they start too close).
-
-    Their difference runs from a = p - q0 to b(v) = c + v e, c = a - (q1 - q0), in a straight
-    line, so the step is too close when b(v) lies in the shadow of the open disc of radius
-    ``separation`` seen from a: the disc's near arc and the two tangent half-lines beyond the
-    tangent points bound it, a convex set, unbounded beyond the disc. The ends are where the
-    line b(v) crosses them, or infinite where the line runs on inside the cone
-    (``sim.compiled``, pair by pair)."""
-    return _near_intervals(p, e, np.full(len(p), np.inf), others, separation)
-
-
 # how much farther than the separation a step must stay, by the bound of ``_near_intervals``,
 # for its interval to be skipped: far above the backoffs that move a boundary
 FAR_SLACK = 1e-6
@@ -160,28 +144,18 @@ FAR_SLACK = 1e-6
 
 def _near_intervals(p: np.ndarray, e: np.ndarray, reach: np.ndarray, others: np.ndarray,
                     separation: float) -> tuple[np.ndarray, np.ndarray]:
-    """``separation_interval``'s (lo, hi) (B, M), computed only for the pairs that can come
+    """The separation intervals (lo, hi) (B, M) of the steps p -> p + v e (p, e (B, 2)) against
+    the steps of others (B, M, 2, 2) (``compiled._separation_interval``: the open interval of
+    speeds v at which the two come closer than ``separation`` at some instant; NaN where no v
+    does, (-inf, inf) where they start too close), computed only for the pairs that can come
     within ``separation`` at a speed up to ``reach`` (B,); NaN (no speed does) for the others.
     A pair can only when |p - q0| - reach |e| - |q1 - q0| <= separation (+ ``FAR_SLACK``):
     the two move apart at most that much in the step. Where a pair is skipped, every speed up
-    to ``reach`` keeps it, as ``separation_interval`` finds; its interval, if any, lies beyond
+    to ``reach`` keeps it; its interval, if any, lies beyond
     ``reach`` by more than the boundary backoffs, which the callers treat as no interval."""
     return compiled.near_intervals(*(np.ascontiguousarray(v, dtype=float)
                                      for v in (p, e, reach, others)),
                                    float(separation), FAR_SLACK)
-
-
-def separated_run(p: np.ndarray, d: np.ndarray, run: np.ndarray, others: np.ndarray,
-                  separation: float) -> np.ndarray:
-    """The runs s (B,) at or below ``run`` (B,) along the rays p + s d (p, d (B, 2), d unit)
-    nearest to it whose steps p -> p + s d keep ``separation`` from every step of others
-    ((B, M, 2, 2), NaN rows ignored) at every instant: ``run`` itself where it keeps it, else
-    the lower end of the stretch of runs too close that holds it (through overlapping
-    stretches); 0 where even standing is too close. A group's rule (``group_response``)
-    applied to a predicted step of a given length."""
-    return compiled.separated_runs(*(np.ascontiguousarray(v, dtype=float)
-                                     for v in (p, d, np.broadcast_to(run, len(p)), others)),
-                                   float(separation), FAR_SLACK, BOUNDARY_BACKOFF)
 
 
 def group_response(xf: np.ndarray, xl: np.ndarray, xl_next: np.ndarray,
