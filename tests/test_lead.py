@@ -14,9 +14,10 @@ from planning_helpers import dmd_model
 from stackguide.base.errors import ConfigError
 from stackguide.control.config import PlannerConfig
 from stackguide.control.guidance import TrueFollower, guide
-from stackguide.control.lead import make_lead_planner
+from stackguide.control.lead import _PROBES, make_lead_planner
 from stackguide.control.planners import LeaderSpec, LeadSpec, make_planner
 from stackguide.models.dmd import DMD
+from stackguide.sim import compiled
 from stackguide.sim.follower import FollowerCost, best_response
 from stackguide.sim.world import World, heading_state
 
@@ -268,7 +269,9 @@ def test_the_sliding_normal_sees_the_box_walls(x, gap, wall):
     lo, hi = W.lower + gap, W.upper - gap
     p = np.array([[x, hi], [x, lo], [hi, x], [lo, x]])[wall][None]
     assume(W.min_clearance(p)[0] > 0.3)
-    clear, nx, ny = exact_planner().clearance_normal(p)
+    arrays = W.obstacle_arrays
+    clear, nx, ny = compiled.clearance_normal(p, _PROBES, W.lower, W.upper, arrays.kind,
+                                              arrays.centre, arrays.scale, arrays.big)
     inward = np.array([(0, -1), (0, 1), (-1, 0), (1, 0)])[wall]
     assert clear[0] == pytest.approx(gap, abs=1e-9)
     np.testing.assert_allclose([nx[0], ny[0]], inward, atol=1e-6)

@@ -232,18 +232,6 @@ class LeadPolicies:
         self.field = lead_field(world, spec.field_spacing, spec.field_clearance,
                                 max(max(spec.gaps), _MAX_REFINED_GAP, max_gap))
 
-    def clearance_normal(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Exact clearance (B,) at positions p (B, 2) to the obstacles and the box walls, and the
-        unit normal (nx, ny) of its central difference, in one batched clearance call. Near a
-        face it is the face's normal; at a vertex of a convex obstacle it averages the faces',
-        a supporting direction, so sliding along its tangent never aims into the obstacle (an
-        interpolated grid gradient mixes faces near a vertex, and a slide along its tangent
-        stalled her against the face)."""
-        world, arrays = self.world, self.world.obstacle_arrays
-        return compiled.clearance_normal(np.ascontiguousarray(p, dtype=float), _PROBES,
-                                         float(world.lower), float(world.upper), arrays.kind,
-                                         arrays.centre, arrays.scale, arrays.big)
-
     def policy(self, xl: np.ndarray, xf: np.ndarray, steps: np.ndarray, cos_o: np.ndarray,
                sin_o: np.ndarray) -> np.ndarray:
         """Controls u^L (B, 2) of the policies (walk steps to the lead point, cos and sin of the

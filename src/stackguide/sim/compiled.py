@@ -258,9 +258,13 @@ def min_distance_moving(a0: Array, a1: Array, b0: Array, b1: Array) -> Array:
 @_kernel
 def clearance_normal(p: Array, probes: Array, lower: float, upper: float, kind: Array,
                      centre: Array, scale: Array, big: Array) -> tuple[Array, Array, Array]:
-    """``LeadPolicies.clearance_normal``: the exact clearance (B,) of positions p (B, 2) to the
-    obstacles (margin included) and the box walls, and the unit normal (nx, ny) of its central
-    difference over ``probes`` (5, 2) = [0, +x, -x, +y, -y] offsets."""
+    """The exact clearance (B,) of positions p (B, 2) to the obstacles (margin included) and
+    the box walls, and the unit normal (nx, ny) of its central difference over ``probes``
+    (5, 2) = [0, +x, -x, +y, -y] offsets: the normal the lead policies slide by (``steer``).
+    Near a face it is the face's normal; at a vertex of a convex obstacle it averages the
+    faces', a supporting direction, so sliding along its tangent never aims into the obstacle
+    (an interpolated grid gradient mixes faces near a vertex, and a slide along its tangent
+    stalled her against the face)."""
     n, m = p.shape[0], kind.shape[0]
     c, nx, ny = np.empty(n), np.empty(n), np.empty(n)
     at = np.empty(5)
@@ -330,25 +334,33 @@ def _separation_interval(px: float, py: float, ex: float, ey: float, q0x: float,
 
 
 @_kernel
+def _near_interval(px: float, py: float, ex: float, ey: float, reach: float, q0x: float,
+                   q0y: float, q1x: float, q1y: float, separation: float,
+                   far_slack: float) -> tuple[float, float]:
+    """``_separation_interval`` of the step p -> p + v e against q0 -> q1, computed only where
+    the two can come within ``separation`` (+ ``far_slack``) at a speed up to ``reach``:
+    |p - q0| - reach |e| - |q1 - q0| bounds how close they come; (nan, nan) beyond it (NaN
+    others stay near: computed)."""
+    bound = np.hypot(px - q0x, py - q0y) - reach * np.hypot(ex, ey) - np.hypot(q1x - q0x,
+                                                                                q1y - q0y)
+    if bound > separation + far_slack:
+        return np.nan, np.nan
+    return _separation_interval(px, py, ex, ey, q0x, q0y, q1x, q1y, separation)
+
+
+@_kernel
 def near_intervals(p: Array, e: Array, reach: Array, others: Array, separation: float,
                    far_slack: float) -> tuple[Array, Array]:
-    """``sim.follower._near_intervals``: the separation intervals (lo, hi) (B, M)
-    (``_separation_interval``) of the steps p -> p + v e (p, e (B, 2)) against others
-    (B, M, 2, 2), computed only for the pairs that can come within ``separation``
-    (+ ``far_slack``) at a speed up to ``reach`` (B,); NaN for the others."""
+    """``sim.follower._near_intervals``: ``_near_interval`` of the steps p -> p + v e (p, e
+    (B, 2)) with reach (B,) against each step of others (B, M, 2, 2): (lo, hi) (B, M)."""
     n, m = others.shape[0], others.shape[1]
-    lo, hi = np.full((n, m), np.nan), np.full((n, m), np.nan)
+    lo, hi = np.empty((n, m)), np.empty((n, m))
     for i in range(n):
-        px, py, ex, ey = p[i, 0], p[i, 1], e[i, 0], e[i, 1]
-        run = reach[i] * np.hypot(ex, ey)
         for j in range(m):
-            q0x, q0y, q1x, q1y = others[i, j, 0, 0], others[i, j, 0, 1], others[i, j, 1, 0], \
-                others[i, j, 1, 1]
-            bound = np.hypot(px - q0x, py - q0y) - run - np.hypot(q1x - q0x, q1y - q0y)
-            if bound > separation + far_slack:  # NaN others stay near: computed
-                continue
-            lo[i, j], hi[i, j] = _separation_interval(px, py, ex, ey, q0x, q0y, q1x, q1y,
-                                                      separation)
+            lo[i, j], hi[i, j] = _near_interval(
+                p[i, 0], p[i, 1], e[i, 0], e[i, 1], reach[i], others[i, j, 0, 0],
+                others[i, j, 0, 1], others[i, j, 1, 0], others[i, j, 1, 1], separation,
+                far_slack)
     return lo, hi
 
 
@@ -547,14 +559,13 @@ def _separated_run(p: Array, d: Array, run: float, others: Array, separation: fl
     standing is too close."""
     m = others.shape[0]
     lo, hi = np.empty(m), np.empty(m)
-    reach = np.empty(1)
-    reach[0] = run
-    lo2, hi2 = near_intervals(p.reshape(1, 2), d.reshape(1, 2), reach,
-                              others.reshape(1, m, 2, 2), separation, far_slack)
     for j in range(m):
-        low = _max(lo2[0, j] - backoff * (1 + abs(lo2[0, j])), 0.0)
+        low, high = _near_interval(p[0], p[1], d[0], d[1], run, others[j, 0, 0],
+                                   others[j, 0, 1], others[j, 1, 0], others[j, 1, 1],
+                                   separation, far_slack)
+        low = _max(low - backoff * (1 + abs(low)), 0.0)
         lo[j] = 0.0 if np.isnan(low) else low  # no interval: an empty one at 0
-        hi[j] = 0.0 if np.isnan(hi2[0, j]) else hi2[0, j]
+        hi[j] = 0.0 if np.isnan(high) else high
     s = run
     for _ in range(m):
         inside, lowest = False, np.inf
