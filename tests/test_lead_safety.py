@@ -168,6 +168,26 @@ def test_with_no_safe_candidate_the_least_unsafe_is_applied_and_counted():
     assert (run.status == UNSAFE).all()
 
 
+def test_when_no_lead_policy_keeps_him_off_her_she_drives_off():
+    """Her back to the wall (y = 0.1), he 0.25 m behind her and heading at her: every policy
+    of the family steers her toward a lead point ahead of him, and braking lets him close in,
+    so the exact planner's first two tiers have no safe candidate. An escape (one control
+    held) keeps them apart: the closed loop with the true follower breaks no separation and
+    counts no unsafe step (before the escapes it ended in a separation breach at step 3)."""
+    xl, xf = heading_state(4.41, 0.58, -1.83), heading_state(4.59, 0.76, -2.31)
+    planner = make_lead_planner(W, LeadSpec(), FollowerCost(), None)
+    assert not np.isfinite(planner.evaluate(xl, xf, planner.family).score).any()
+    braked = np.full((len(planner.family), planner.horizon, 2), np.nan)
+    braked[:, 0] = 0.0  # speed 0, no turn: he walks into her
+    assert not np.isfinite(planner.evaluate(xl, xf, planner.family, braked).score).any()
+    assert planner.plan(xl, xf).status == "ok"
+    planner.reset()
+    run = guide(planner, W, xl, xf, max_steps=40)
+    s = summarize(run, W, LeaderSpec())
+    assert run.reason in ("reached", "max_steps"), run.hit
+    assert s["unsafe_steps"] == 0 and s["min_separation"] >= W.separation
+
+
 @pytest.mark.parametrize("buffer", [0.0, 0.05, 0.2])
 def test_her_step_keeps_the_braking_buffer_and_her_top_speed(buffer):
     """Heading at a wall 0.3 m ahead past the margin, she stops the buffer short of it; in the

@@ -42,9 +42,12 @@ The paper's leader problem pulls the *leader* toward the destination and never a
     it (he takes the valid run nearest the one he wants); ``jump_slack``.
   - Unsafe candidates score +inf. When every candidate is unsafe, the family is rolled out
     again with her first step braked (speed 0; her policy's turn, or a full turn either way);
-    if still none is safe, the candidate with the safest first step (the one applied; then
-    the safest rollout) is applied and the plan's status says ``unsafe`` (counted per run:
-    ``unsafe_steps``).
+    if none of those is safe either, escapes: one control held for the whole horizon, at full
+    or half speed and ``ESCAPE_TURNS`` turn rates from -w_max to w_max (she drives off: every
+    policy of the family steers her back toward a lead point ahead of him, which a follower
+    closing in on her from 0.2-0.5 m cannot allow). If still none is safe, the candidate with
+    the safest first step (the one applied; then the safest rollout) is applied and the
+    plan's status says ``unsafe`` (counted per run: ``unsafe_steps``).
 * **The last plan** (``keep_previous``): the previous step's best controls, shifted by one step,
   compete as one more candidate (as in predictive sampling), and another candidate replaces it
   only when its score is lower by ``switch_margin`` (m), so the leader does not flip between
@@ -364,6 +367,7 @@ class LeadPlanner(LeadPolicies):
         self.family = policy_grid(spec)  # (C, 2) = [gap m, offset rad]
         self.rng = np.random.default_rng(spec.seed)
         self._previous: tuple[np.ndarray, np.ndarray] | None = None  # last best (params, ul)
+        self._escapes = escape_controls(world)
 
     @property
     def horizon(self) -> int:
@@ -407,6 +411,14 @@ class LeadPlanner(LeadPolicies):
             family = np.tile(self.family, (len(turns), 1))
             trial = self.evaluate(xl, xf, family, braked.reshape(len(family), spec.horizon, 2))
             params = np.concatenate([params, family])
+            result = result.extend(trial)
+            score = np.concatenate([score, trial.score])
+        if not np.isfinite(score).any():  # still none: escapes, one control held throughout
+            escape = self._escapes
+            held = np.broadcast_to(escape[:, None], (len(escape), spec.horizon, 2))
+            unused = np.broadcast_to(self.family[0], (len(escape), 2))  # every step is held
+            trial = self.evaluate(xl, xf, unused, held)
+            params = np.concatenate([params, unused])
             result = result.extend(trial)
             score = np.concatenate([score, trial.score])
         slack, first, ul, xls, xfs = result.slack, result.first, result.ul, result.xl, result.xf
@@ -559,6 +571,16 @@ class NoModelPlanner(LeadPolicies):
             return np.stack([xl, world.step(xl, ul[0])]), xf_pred
 
         return Plan(ul, ok, "ok" if ok else "no_valid_control", 1, seconds, predict=predict)
+
+
+ESCAPE_TURNS = 9  # turn rates of the escapes, evenly from -w_max to w_max
+
+
+def escape_controls(world: World) -> np.ndarray:
+    """The escapes' controls (2 ESCAPE_TURNS, 2) = [v m/s, w rad/s]: full and half speed, each
+    at ESCAPE_TURNS turn rates from -w_max to w_max (``LeadPlanner.plan``'s last tier)."""
+    turns = world.w_max * np.linspace(-1.0, 1.0, ESCAPE_TURNS)
+    return np.array([(v, w) for v in (world.v_max, world.v_max / 2) for w in turns])
 
 
 def error_radii(spec: LeadSpec, margins: np.ndarray | None) -> np.ndarray:
