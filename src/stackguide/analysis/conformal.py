@@ -66,6 +66,7 @@ from tqdm.auto import tqdm
 from stackguide.analysis.study_config import MAX_STARTS, MAX_WORKERS, StartsConfig
 from stackguide.base.errors import ConfigError, StageError, require, worker_deaths
 from stackguide.base.io import check_output_dir
+from stackguide.base.settings import drop_unused_leader_knobs
 from stackguide.base.workers import local_workers
 from stackguide.control.config import GuidanceConfig, ModelConfig, PlannerConfig, check_model
 from stackguide.control.guidance import TrueFollower, guide
@@ -392,10 +393,12 @@ def outcomes(runs: list[RunErrors]) -> dict[str, int]:
 
 def settings(cfg: CalibrateConfig) -> dict[str, Any]:
     """The stage's resolved settings (config.json): the config without ``out`` and
-    ``workers`` (they do not change the numbers)."""
+    ``workers`` (they do not change the numbers) and the knobs of planners its leader problem
+    does not use."""
     record = dataclasses.asdict(cfg)
     for key in ("out", "workers"):
         record.pop(key, None)
+    drop_unused_leader_knobs(record["leader"])
     return record
 
 

@@ -182,8 +182,8 @@ class ModelsConfig:
     bounds: str = ""
 
     def margins(self, planner: PlannerConfig, leader: LeaderSpec) -> np.ndarray | None:
-        """A learned planner's radii (H,) [m] under the lead problem, or None."""
-        if not self.bounds or planner.kind != "learned" or not leader.uses_lead:
+        """A learned planner's radii (H,) [m] under the lead score (lead, mppi), or None."""
+        if not self.bounds or planner.kind != "learned" or not leader.uses_lead_score:
             return None
         return BoundsConfig(str(Path(self.bounds) / planner.learner)).margins(
             planner, leader, "models.bounds")

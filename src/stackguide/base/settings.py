@@ -4,7 +4,8 @@ conditions, horizons) from the outputs it reports on, never from ``conf/`` or ty
 
 The file is the stage's validated config as JSON (``dataclasses.asdict``), without the keys that
 do not change what the stage computes (``out``, ``workers``), the model of a planner that has
-none, and the lead planner's knobs for a leader problem that does not use them.
+none, and the lead planner's and the MPPI peer's knobs for a leader problem that does not use
+them.
 """
 
 from __future__ import annotations
@@ -19,9 +20,14 @@ from stackguide.base.io import json_text
 SETTINGS_FILE = "config.json"
 
 
-def _drop_unused_lead(leader: dict) -> None:
-    if leader.get("problem") != "lead":
+def drop_unused_leader_knobs(leader: dict) -> None:
+    """Remove from a leader problem's settings (a LeaderSpec as a dict, in place) the knobs of
+    the planners it does not use: ``lead`` unless it is the lead planner or the MPPI peer,
+    ``mppi`` unless it is the MPPI peer."""
+    if leader.get("problem") not in ("lead", "mppi"):
         leader.pop("lead", None)
+    if leader.get("problem") != "mppi":
+        leader.pop("mppi", None)
 
 
 def guide_settings(cfg: Any) -> dict:
@@ -36,7 +42,7 @@ def guide_settings(cfg: Any) -> dict:
     if not cfg.start.group:
         record.pop("group")
         record["guidance"].pop("steps_per_follower")
-    _drop_unused_lead(record["leader"])
+    drop_unused_leader_knobs(record["leader"])
     return record
 
 
@@ -54,7 +60,7 @@ def study_settings(cfg: Any) -> dict:
         record["guidance"].pop("steps_per_follower")
         for condition in record["conditions"]:
             condition.pop("followers")
-    _drop_unused_lead(record["leader"])
+    drop_unused_leader_knobs(record["leader"])
     return record
 
 

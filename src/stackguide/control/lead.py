@@ -343,6 +343,11 @@ class Rollouts(NamedTuple):
         """These candidates, then ``other``'s."""
         return Rollouts(*(np.concatenate(pair) for pair in zip(self, other, strict=True)))
 
+    def least_unsafe(self) -> int:
+        """The candidate to apply when none is safe: the safest first step (the one applied),
+        then the safest rollout."""
+        return int(np.lexsort((self.slack, np.minimum(self.first, 0.0)))[-1])
+
 
 class LeadPlanner(LeadPolicies):
     """Receding-horizon search over lead policies; ``plan(xl, xf) -> Plan`` like the others.
@@ -415,16 +420,14 @@ class LeadPlanner(LeadPolicies):
             score = np.concatenate([score, trial.score])
         if not np.isfinite(score).any():  # still none: escapes, one control held throughout
             escape = self._escapes
-            held = np.broadcast_to(escape[:, None], (len(escape), spec.horizon, 2))
-            unused = np.broadcast_to(self.family[0], (len(escape), 2))  # every step is held
-            trial = self.evaluate(xl, xf, unused, held)
-            params = np.concatenate([params, unused])
+            trial = self.evaluate_controls(
+                xl, xf, np.broadcast_to(escape[:, None], (len(escape), spec.horizon, 2)))
+            params = np.concatenate([params, np.broadcast_to(self.family[0], (len(escape), 2))])
             result = result.extend(trial)
             score = np.concatenate([score, trial.score])
-        slack, first, ul, xls, xfs = result.slack, result.first, result.ul, result.xl, result.xf
+        slack, ul, xls, xfs = result.slack, result.ul, result.xl, result.xf
         safe = np.isfinite(score).any()
-        # with none safe: the safest first step (the one applied), then the safest rollout
-        k = int(np.argmin(score)) if safe else int(np.lexsort((slack, np.minimum(first, 0.0)))[-1])
+        k = int(np.argmin(score)) if safe else result.least_unsafe()
         ok = safe or bool(np.isfinite(slack[k]))
         self._previous = (params[k], ul[k]) if safe else None
         seconds = time.perf_counter() - start
@@ -492,6 +495,12 @@ class LeadPlanner(LeadPolicies):
         valid = world.is_valid(xls[:, 1:, :2].reshape(-1, 2)).reshape(c, h).all(axis=1)
         slack = np.where(valid, slack, -np.inf)
         return Rollouts(np.where(slack >= 0.0, score, np.inf), slack, first_slack, uls, xls, xfs)
+
+    def evaluate_controls(self, xl: np.ndarray, xf: np.ndarray, ul: np.ndarray) -> Rollouts:
+        """Roll out her control sequences ul (C, H, 2) as they are, no policy (her speed still
+        capped by her free run), from the states xl, xf (4,): the same prediction, score and
+        safety checks as the family's."""
+        return self.evaluate(xl, xf, np.broadcast_to(self.family[0], (len(ul), 2)), ul)
 
     def step_slack(self, xl: np.ndarray, xl_next: np.ndarray, xf: np.ndarray,
                    xf_next: np.ndarray, radius: float, body: bool = True) -> np.ndarray:

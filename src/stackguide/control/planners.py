@@ -1,7 +1,9 @@
 """Leader planners: the learned-model planner (eq. 10), the model-based baseline (eq. 5), our
 lead planner (``control.lead``, with either follower model), its no-model baseline (one fixed
-lead policy, ``lead.NoModelPlanner``), the herding baseline for a group (``control.herding``)
-and a fixed-control leader; all answer ``plan(xl, xf) -> Plan`` (see ``control.ocp``).
+lead policy, ``lead.NoModelPlanner``), its MPPI peer on the same score (``control.mppi``,
+imported on first use: it loads pytorch-mppi), the herding baseline for a group
+(``control.herding``) and a fixed-control leader; all answer ``plan(xl, xf) -> Plan`` (see
+``control.ocp``).
 
     planner = make_planner(cfg.planner, world, leader_spec, follower_cost, model)
     plan = planner.plan(xl, xf)      # xl, xf: (4,) states [px, py, cos th, sin th]
@@ -28,6 +30,7 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
     from stackguide.control.config import PlannerConfig
+    from stackguide.control.mppi import MppiPlanner
 
 
 class Planner(Protocol):
@@ -66,9 +69,11 @@ class FixedControls:
 def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower: FollowerCost,
                  model: FollowerModel | None, margins: np.ndarray | None = None,
                  group: GroupSpec | None = None,
-                 ) -> LearnedPlanner | ModelBasedPlanner | LeadPlanner | NoModelPlanner:
+                 ) -> (LearnedPlanner | ModelBasedPlanner | LeadPlanner | MppiPlanner
+                       | NoModelPlanner):
     """The planner described by a validated ``PlannerConfig`` for the leader problem
-    ``leader`` (the horizon NLP, or our lead planner when ``leader.problem`` is "lead");
+    ``leader`` (the horizon NLP; our lead planner when ``leader.problem`` is "lead"; its MPPI
+    peer, with the same model, margins, score and checks, when it is "mppi");
     ``follower`` is the cost the model-based leader believes the follower has, ``model`` the
     learned model (learned kind); a model loaded from a folder must be of ``cfg.learner`` and
     fit in the world (ModelFileError naming its model.json). The no-model baseline
@@ -92,9 +97,14 @@ def make_planner(cfg: PlannerConfig, world: World, leader: LeaderSpec, follower:
                                        model if cfg.kind == "learned" else None, margins)
     if group is not None:
         raise ValueError("only the lead problem's planners guide a group (leader=lead)")
-    if leader.uses_lead:
-        return make_lead_planner(world, leader.lead, follower,
+    if leader.uses_lead_score:
+        lead = make_lead_planner(world, leader.lead, follower,
                                  model if cfg.kind == "learned" else None, margins)
+        if leader.problem == "mppi":
+            from stackguide.control.mppi import MppiPlanner  # torch and the library: on use
+
+            return MppiPlanner(lead, leader.mppi)
+        return lead
     if cfg.kind == "model_based":
         return ModelBasedPlanner(world, leader, cfg.solver, follower, cfg.barrier)
     return LearnedPlanner(model, world, leader, cfg.solver)

@@ -6,8 +6,10 @@ dataclasses as structured configs; ``base.frozen``).
   (``control.ocp``; T = 5, Q1 = diag(2,2), R = diag(2,1), Q2 switched at lambda = 1 between
   diag(1,1) near the follower and diag(0.1,0.1) away from him), with ``target_cost`` the paper's
   "euclidean" or our "geodesic"; ``problem: lead`` is our lead planner (``control.lead``), whose
-  knobs are :class:`LeadSpec`, and which keeps only R, for the control cost of a run. ``name``
-  labels the runs (conf/leader/<name>.yaml).
+  knobs are :class:`LeadSpec`, and which keeps only R, for the control cost of a run;
+  ``problem: mppi`` is the peer beside it (``control.mppi``: pytorch-mppi's sampler, knobs
+  :class:`MppiSpec`) on the lead planner's score, horizon and safety checks. ``name`` labels
+  the runs (conf/leader/<name>.yaml).
 * :class:`SolverSpec` (key ``planner.solver``): the NLP solver of a horizon planner.
 * :class:`LeadPolicy` (key ``planner.policy``): the one lead policy (gap, heading offset) that
   the no-model baseline (planner kind ``no_model``) applies.
@@ -37,7 +39,7 @@ if TYPE_CHECKING:
 
 SOLVERS = ("sqp_qpoases", "sqp_qpoases_gn", "sqp_osqp", "ipopt", "ipopt_warm", "fatrop")
 TARGET_COSTS = ("euclidean", "geodesic")
-LEADER_PROBLEMS = ("horizon", "lead")
+LEADER_PROBLEMS = ("horizon", "lead", "mppi")
 
 
 def number_in(key: str, value: float, lo: float, hi: float, what: str) -> None:
@@ -52,6 +54,7 @@ MAX_STAND_IN_ORDER = 64  # of the p-norm stand-ins: z**order is finite up to |z|
 LEAD_FIELD_NODES_PER_SIDE = 500  # the lead field keeps ~100 walk steps per node: 500^2 nodes
 MAX_SOLVER_ITERATIONS = 10000  # per solve, at every step of a run
 MIN_SOLVER_TOL = 1e-12
+MAX_MPPI_SAMPLES = 100_000  # per step: each is a rollout of the horizon
 
 
 def diagonal(key: str, value: Sequence[float]) -> None:
@@ -145,6 +148,27 @@ class LeadSpec:
 
 
 @dataclass(frozen=True)
+class MppiSpec:
+    """Knobs of the MPPI peer (``control.mppi``): K sampled control sequences per step, the
+    temperature lambda (in the lead score's units, m), the standard deviations of the speed
+    (m/s) and turn (rad/s) noise, and the seed of its noise (reset every run)."""
+
+    samples: int = 64
+    temperature: float = 0.1
+    noise_v: float = 0.8
+    noise_w: float = 1.0
+    seed: int = 0
+
+    def check(self, key: str = "leader.mppi") -> None:
+        require(1 <= self.samples <= MAX_MPPI_SAMPLES, f"{key}.samples", self.samples,
+                f"an integer in 1..{MAX_MPPI_SAMPLES}")
+        number_in(f"{key}.temperature", self.temperature, 1e-4, 1e3, "a number in [1e-4, 1e3]")
+        number_in(f"{key}.noise_v", self.noise_v, 1e-3, 10.0, "a speed in [1e-3, 10] m/s")
+        number_in(f"{key}.noise_w", self.noise_w, 1e-3, 10.0, "a turn rate in [1e-3, 10] rad/s")
+        check_seed(f"{key}.seed", self.seed)
+
+
+@dataclass(frozen=True)
 class LeadPolicy:
     """One policy pi_{g, o} of the lead planner's family (``control.lead``): the gap g (m) she
     leads ahead of him along his shortest path and the heading offset o (rad); the no-model
@@ -183,8 +207,8 @@ class GroupSpec:
 @dataclass(frozen=True)
 class LeaderSpec:
     """The leader's problem: its label, which problem, the horizon NLP's weights (diagonals),
-    horizon and scenario switch (see ``control.ocp``), and the lead planner's knobs (used when
-    ``problem`` is "lead")."""
+    horizon and scenario switch (see ``control.ocp``), the lead planner's knobs (used when
+    ``problem`` is "lead" or "mppi") and the MPPI peer's (when it is "mppi")."""
 
     name: str = "paper"
     problem: str = "horizon"  # one of LEADER_PROBLEMS
@@ -199,6 +223,7 @@ class LeaderSpec:
     target_cost: str = "euclidean"  # one of TARGET_COSTS
     field_spacing: float = 0.1  # grid of the geodesic distance field (m)
     lead: LeadSpec = field(default_factory=LeadSpec)
+    mppi: MppiSpec = field(default_factory=MppiSpec)
 
     def __post_init__(self) -> None:
         freeze(self)
@@ -208,14 +233,23 @@ class LeaderSpec:
         """True when our lead planner replaces the horizon NLP."""
         return self.problem == "lead"
 
+    @property
+    def uses_lead_score(self) -> bool:
+        """True when the lead planner's score, horizon, field and safety checks plan her
+        steps (``leader.lead``): the lead planner, and the MPPI peer that samples against
+        them."""
+        return self.problem in ("lead", "mppi")
+
     def check(self, key: str = "leader", world: World | None = None) -> None:
         """Ranges; with the ``world``, its lengths and the distance field's grid too."""
         require(bool(self.name) and self.name.replace("_", "").replace("-", "").isalnum(),
                 f"{key}.name", self.name, "a label of letters, digits, '_' or '-'")
         require(self.problem in LEADER_PROBLEMS, f"{key}.problem", self.problem,
                 f"one of {', '.join(LEADER_PROBLEMS)}")
-        if self.uses_lead:
+        if self.uses_lead_score:
             self.lead.check(f"{key}.lead", world)
+        if self.problem == "mppi":
+            self.mppi.check(f"{key}.mppi")
         require(1 <= self.horizon <= 50, f"{key}.horizon", self.horizon, "an integer in 1..50")
         for name in ("q_follower", "r", "q_target_near", "q_target_far"):
             diagonal(f"{key}.{name}", getattr(self, name))
