@@ -512,6 +512,49 @@ stages:
           cache: false
       - ${profile.out}/runs/random_starts_lead_paper_like/trajectories.npz
 
+  peer_mppi:
+    matrix:
+      kind: [hard, paper_like]
+    wdir: ${profile.wdir}
+    cmd: >-
+      python stages/study.py -m --config-name peer_mppi workers=${study.workers}
+      starts.kind=${item.kind} starts.seed=${study.evaluation_seed} starts.count=${study.starts}
+      leader.mppi.samples=${peer.samples} models.dir=${profile.out}/models models.n=${guide.n}
+      models.seed=${guide.seed} models.bounds=${profile.out}/runs/calibrate
+      'out=${profile.out}/runs/peer_mppi/${item.kind}/k\${leader.mppi.samples}'
+    deps:
+      - stages/study.py
+      - conf/study_base.yaml
+      - conf/peer_mppi.yaml
+      - src/stackguide/__init__.py
+      - src/stackguide/base
+      - src/stackguide/sim
+      - src/stackguide/data
+      - src/stackguide/models
+      - src/stackguide/control
+      - src/stackguide/analysis
+      - src/stackguide/pipeline/__init__.py
+      - src/stackguide/pipeline/cli.py
+      - src/stackguide/pipeline/sweeps.py
+      - src/stackguide/pipeline/studies.py
+      - src/stackguide/pipeline/tracking.py
+      - conf/world
+      - conf/follower
+      - conf/leader
+      - conf/planner
+      - conf/planner_base
+      - ${profile.out}/models/koopman/n${guide.n}
+      - ${profile.out}/runs/calibrate/koopman
+    params:
+      - ${profile.params}:
+          - study.evaluation_seed
+          - study.starts
+          - peer
+          - guide.n
+          - guide.seed
+    outs:
+      - ${profile.out}/runs/peer_mppi/${item.kind}
+
   no_guidance:
     wdir: ${profile.wdir}
     cmd: >-
@@ -957,6 +1000,9 @@ stages:
       - ${profile.out}/runs/robustness_lead/config.json
       - ${profile.out}/runs/no_guidance/trajectories.npz
       - ${profile.out}/runs/random_starts_lead/trajectories.npz
+      # the MPPI peer at every K, beside the lead studies
+      - ${profile.out}/runs/peer_mppi/hard
+      - ${profile.out}/runs/peer_mppi/paper_like
       # the learned planners' error bounds (radii and held-out coverage), and the cluttered
       # world's bounds and lead studies
       - ${profile.out}/runs/calibrate

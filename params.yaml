@@ -59,3 +59,6 @@ cluttered:                  # our cluttered world (conf/world/cluttered.yaml) th
 multi_follower:             # stage multi_follower (conf/multi_follower.yaml): start sets per k,
   starts: 20                # from study.evaluation_seed (the issue asks 100: docs/decisions.md)
   conditions: "[{name:k1,followers:1},{name:k2,followers:2},{name:k3,followers:3},{name:k5,followers:5}]"
+peer:                       # stage peer_mppi (conf/peer_mppi.yaml): the MPPI peer of the lead planner,
+  samples: 16,256,2048      # K per step, a Hydra sweep: its floor (~3.5 ms a step, 16), ~5 ms (256) and
+                            # ~20 ms (2048), by benchmarks/bench_mppi_budget.py (one thread, quiet)

@@ -50,3 +50,5 @@ cluttered:                  # the cluttered world's stages, at the quick data si
 multi_follower:             # stage multi_follower (conf/multi_follower.yaml): start sets per k,
   starts: 2                 # from study.evaluation_seed, and one condition per group size k
   conditions: "[{name:k3,followers:3}]"
+peer:                       # stage peer_mppi: the MPPI peer at two sample sizes K (toy scale)
+  samples: 8,32

@@ -240,6 +240,38 @@ def test_the_report_numbers_are_the_stage_outputs(quick):
                 assert headline_k3[planner] == pytest.approx(wins / len(rows), rel=1e-12)
     assert "## Several followers: one leader guides a group home" in report
 
+    # the MPPI peer: one study per start set and K of params.yaml, on the lead study's pairs,
+    # under leader=mppi with that K; each cell's count and time recounted from its runs, the
+    # verdict from the recount against the lead study's own runs
+    ks = sorted(int(k) for k in str(yaml.safe_load((q / "params.yaml").read_text())
+                                       ["peer"]["samples"]).split(","))
+    for kind, lead_study in (("hard", "random_starts_lead"),
+                             ("paper_like", "random_starts_lead_paper_like")):
+        lead_runs = pd.read_csv(q / "runs" / lead_study / "results.csv")
+        lead_runs = lead_runs[lead_runs.model_seed.isin([0, -1])]
+        lead_settings = json.loads((q / "runs" / lead_study / "config.json").read_text())
+        assert sorted(int(p.name[1:]) for p in (q / "runs" / "peer_mppi" / kind).iterdir()) == ks
+        for k in ks:
+            folder = q / "runs" / "peer_mppi" / kind / f"k{k}"
+            settings = json.loads((folder / "config.json").read_text())
+            assert settings["leader"]["problem"] == "mppi"
+            assert settings["leader"]["mppi"]["samples"] == k
+            assert settings["starts"] == lead_settings["starts"]
+            results = pd.read_csv(folder / "results.csv")
+            assert set(results.reason) <= {*REASONS, "error"}
+            recount_continuous_safety(folder, results)
+            for planner in ("koopman", "model_based"):
+                rows = results[results.planner == planner]
+                lead = lead_runs[lead_runs.planner == planner]
+                cell = numbers["peer_mppi"][kind][planner][f"k{k}"]
+                assert (cell["runs"], cell["successes"]) == (len(rows), int(rows.success.sum()))
+                ms = float(np.median(rows.planning_ms_median))
+                assert cell["ms"] == pytest.approx(ms, rel=1e-12)
+                met = (int(lead.success.sum()) >= cell["successes"]
+                       and 5 * float(np.median(lead.planning_ms_median)) <= ms)
+                assert cell["target_met"] == met
+    assert "## Our lead planner beside a peer: MPPI" in report
+
     # every claim's row in the report prints the verdict numbers.json records
     rows = report.splitlines()
     for claim, verdict in numbers["claims"].items():

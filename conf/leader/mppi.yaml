@@ -7,8 +7,10 @@ defaults:
 name: mppi
 problem: mppi
 mppi:
-  samples: 64       # K sampled control sequences per step (each a rollout of the lead horizon)
-  temperature: 0.1  # lambda, in the score's units (m of his geodesic distance)
-  noise_v: 0.8      # m/s: standard deviation of the speed noise
-  noise_w: 1.0      # rad/s: of the turn-rate noise
+  samples: 256      # K sampled control sequences per step (each a rollout of the lead horizon):
+                    # ~5 ms a step (benchmarks/bench_mppi_budget.py)
+  temperature: 0.001  # lambda, in the score's units (m of his geodesic distance); with the noise,
+                      # chosen on the tuning sets (docs/decisions.md, "The MPPI peer")
+  noise_v: 1.5      # m/s: standard deviation of the speed noise
+  noise_w: 1.5      # rad/s: of the turn-rate noise
   seed: 0           # of the noise (reset every run)

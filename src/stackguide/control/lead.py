@@ -451,10 +451,15 @@ class LeadPlanner(LeadPolicies):
         probe = reach + spec.brake_buffer  # her free run is looked up this far
         free = world.max_free_step(xls[:, 0, :2], xls[:, 0, 2:], probe)
         path, slack, first_slack = np.zeros(c), np.full(c, np.inf), np.full(c, np.inf)
+        held = (np.zeros(h, dtype=bool) if fixed is None
+                else ~np.isnan(fixed).any(axis=(0, 2)))  # steps every candidate's controls fix
         for t in range(h):
-            u = self.policy(xls[:, t], xfs[:, t], steps, cos_o, sin_o)
-            if fixed is not None:
-                u = np.where(np.isnan(fixed[:, t]), u, fixed[:, t])
+            if held[t]:
+                u = fixed[:, t].copy()
+            else:
+                u = self.policy(xls[:, t], xfs[:, t], steps, cos_o, sin_o)
+                if fixed is not None:
+                    u = np.where(np.isnan(fixed[:, t]), u, fixed[:, t])
             u[:, 0] = np.minimum(u[:, 0], braked(free, spec.brake_buffer, reach)
                                  * (1.0 / world.dt))
             uls[:, t] = u

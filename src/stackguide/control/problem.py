@@ -153,10 +153,10 @@ class MppiSpec:
     temperature lambda (in the lead score's units, m), the standard deviations of the speed
     (m/s) and turn (rad/s) noise, and the seed of its noise (reset every run)."""
 
-    samples: int = 64
-    temperature: float = 0.1
-    noise_v: float = 0.8
-    noise_w: float = 1.0
+    samples: int = 256
+    temperature: float = 0.001
+    noise_v: float = 1.5
+    noise_w: float = 1.5
     seed: int = 0
 
     def check(self, key: str = "leader.mppi") -> None:

@@ -23,6 +23,8 @@ STUDIES = (PAPER_RS, GEODESIC_RS, NO_GUIDANCE, ROBUST, LEAD_RS, LEAD_PAPER_LIKE,
 CLUTTERED = "cluttered"  # runs/cluttered/: our cluttered world's bounds and lead studies
 CLUTTERED_STUDIES = (LEAD_RS, LEAD_PAPER_LIKE)
 MULTI_FOLLOWER = "multi_follower"  # runs/multi_follower/: one leader and groups of k followers
+PEER = "peer_mppi"  # runs/peer_mppi/<kind>/k<K>/: the MPPI peer per start set and samples K
+PEER_KINDS = ("hard", "paper_like")
 TRAJECTORY_STUDIES = (PAPER_RS, NO_GUIDANCE, LEAD_RS)  # the ones it measures
 LEADERS = ("paper", "geodesic", "lead")
 
@@ -86,6 +88,8 @@ class Inputs:
     bench_steps: pd.DataFrame  # stage bench: one row per timed step (metrics/bench_steps.csv)
     # stage multi_follower: {"summary", "results": DataFrame, "settings": dict, "traj": arrays}
     multi_follower: dict
+    # stage peer_mppi: start kind -> K -> {"summary", "results": DataFrame, "settings": dict}
+    peer: dict
 
     @property
     def n_max(self) -> int:
@@ -126,7 +130,20 @@ class Inputs:
                    {"summary": pd.read_csv(runs / MULTI_FOLLOWER / "summary.csv"),
                     "results": pd.read_csv(runs / MULTI_FOLLOWER / "results.csv"),
                     "settings": load_settings(runs / MULTI_FOLLOWER),
-                    "traj": _load_npz(runs / MULTI_FOLLOWER / "trajectories.npz")})
+                    "traj": _load_npz(runs / MULTI_FOLLOWER / "trajectories.npz")},
+                   {kind: _peer_cells(runs / PEER / kind) for kind in PEER_KINDS})
+
+
+def _peer_cells(folder: Path) -> dict:
+    """K -> the study at ``folder``/k<K> (its summary, results and settings), K ascending;
+    FileNotFoundError naming the folder when it holds none."""
+    cells = {int(sub.name[1:]): {"summary": pd.read_csv(sub / "summary.csv"),
+                                 "results": pd.read_csv(sub / "results.csv"),
+                                 "settings": load_settings(sub)}
+             for sub in folder.glob("k*") if sub.name[1:].isdigit()}
+    if not cells:
+        raise FileNotFoundError(f"{folder}: no study k<K> of the MPPI peer (stage peer_mppi)")
+    return dict(sorted(cells.items()))
 
 
 def _load_npz(path: Path) -> dict:
