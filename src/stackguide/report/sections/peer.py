@@ -56,9 +56,13 @@ def section(inp: Inputs) -> tuple[list, dict]:
         settings = next(iter(cells.values()))["settings"]
         same = all(c["settings"]["starts"] == lead_study["settings"]["starts"]
                    for c in cells.values())
-        rows, verdicts, recorded = [], [], {}
+        rows, verdicts, steps, recorded = [], [], [], {}
         for planner in PEER_PLANNERS:
             lead_cell, lead_ms = lead_cells[planner], _ms(lead_study["results"], planner)
+            peer_steps = [by_planner(c["summary"], c["settings"])[planner]["median_steps_success"]
+                          for c in cells.values()]
+            steps.append(f"{planner} {num(min(peer_steps))}-{num(max(peer_steps))} for MPPI "
+                         f"against {num(lead_cell['median_steps_success'])} for lead")
             rows.append(_row(f"{planner}, lead", lead_cell, lead_ms))
             recorded[planner] = {"lead": {**rate(lead_cell), "ms": lead_ms}}
             for k, cell in cells.items():
@@ -85,6 +89,7 @@ def section(inp: Inputs) -> tuple[list, dict]:
                   rows, caption=f"{SET_LABELS[kind]}: lead against MPPI at each K"),
             Paragraph(f"Target (lead reaches at least MPPI's success with at most "
                       f"1/{TIME_RATIO:g} of its time per step), {SET_LABELS[kind]}: "
-                      + "; ".join(verdicts) + ".")]
+                      + "; ".join(verdicts) + ". Where MPPI reaches, it takes fewer steps "
+                      "(the median steps of the reached runs: " + "; ".join(steps) + ").")]
         numbers[kind] = recorded
     return blocks, {"peer_mppi": numbers}
