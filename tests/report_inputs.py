@@ -41,7 +41,7 @@ from stackguide.control.config import (
     StartConfig,
 )
 from stackguide.control.guidance import GuidanceRun, summarize
-from stackguide.control.problem import LeaderSpec, LeadSpec
+from stackguide.control.problem import LeaderSpec, LeadSpec, MppiSpec
 from stackguide.pipeline.studies import write_study
 from stackguide.sim.world import World, heading_state
 
@@ -80,7 +80,10 @@ ODDS = {"random_starts": (0.2, 0.35, 0.15, 0.1, 0.12, 0.05, 0.03),
         "no_guidance": (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
         # the cluttered world's lead studies: more collisions than the paper world's
         "random_starts_lead_cluttered": (0.7, 0.12, 0.06, 0.04, 0.04, 0.02, 0.02),
-        "random_starts_lead_paper_like_cluttered": (0.75, 0.1, 0.06, 0.04, 0.05, 0.0, 0.0)}
+        "random_starts_lead_paper_like_cluttered": (0.75, 0.1, 0.06, 0.04, 0.05, 0.0, 0.0),
+        # the MPPI peer, each start set and K
+        "peer_mppi": (0.7, 0.05, 0.05, 0.05, 0.1, 0.05, 0.0)}
+PEER_SAMPLES = (12, 345)  # K of the peer's cells (the shipped ones are 16, 256, 2048)
 # the paper's starts: the outcome of each (leader problem, planner, start)
 GUIDE = {"paper": {"koopman": "reached standstill near_miss", "nn": "wandering standstill "
                    "reached", "dmd": "reached standstill near_miss",
@@ -428,6 +431,19 @@ def write_multi_follower_outputs(cfg: StudyConfig) -> None:
     write_study(cfg.out, rows, study_settings(cfg), cfg.name)
 
 
+def peer_configs(root: Path) -> dict[tuple[str, int], StudyConfig]:
+    """The MPPI peer's cells (stage peer_mppi): per start set (the lead studies' pairs) and K,
+    a study of koopman and model_based under leader=mppi with non-default knobs."""
+    models = ModelsConfig(dir=str(root / "models"), n=N_MODELS, seed=SEED)
+    return {(kind, k): StudyConfig(
+        name="peer_mppi", world=W, planners=planner_configs(("koopman", "model_based")),
+        leader=dataclasses.replace(LEAD_LEADER, name="mppi", problem="mppi", mppi=MppiSpec(
+            samples=k, temperature=0.02, noise_v=1.1, noise_w=0.9)),
+        starts=starts, conditions=[ConditionConfig("nominal")], models=models,
+        guidance=GUIDANCE, out=str(root / "runs" / "peer_mppi" / kind / f"k{k}"))
+        for kind, starts in (("hard", HARD), ("paper_like", PAPER_LIKE)) for k in PEER_SAMPLES}
+
+
 def write_all(root: Path) -> dict[str, StudyConfig]:
     """Every input of the report under ``root``; returns the studies' configs."""
     write_tables_and_metrics(root, np.random.default_rng(0))
@@ -439,4 +455,6 @@ def write_all(root: Path) -> dict[str, StudyConfig]:
     for i, cfg in enumerate([*configs.values(), *cluttered_configs(root).values()]):
         write_study_outputs(cfg, i)
     write_multi_follower_outputs(multi_follower_config(root))
+    for i, cfg in enumerate(peer_configs(root).values()):
+        write_study_outputs(cfg, 100 + i)
     return configs

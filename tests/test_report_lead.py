@@ -419,3 +419,29 @@ def test_the_group_study_table_is_recounted_from_its_runs(study):
     assert f"step limits {steps[0]} (k = 1), {steps[1]} (k = 2) and {steps[2]} (k = 4)" in md
     assert "within 2.4 m of her, at least 0.6 m from her" in md
     assert (study["root"] / "reports" / "figures" / "multi_follower_koopman_k4.gif").exists()
+
+
+def test_the_peer_table_is_recounted_from_its_runs(study):
+    """The MPPI peer: each (start set, planner, K) row's reached count recounted from its
+    synthetic results.csv beside the lead study's own; the time per step, the median over runs
+    of each run's median; the target's verdict from those recounts; the knobs and K read from
+    the cells' config.json (not the shipped ones)."""
+    md, numbers = study["md"], study["numbers"]["peer_mppi"]
+    lead_study = {"hard": "random_starts_lead", "paper_like": "random_starts_lead_paper_like"}
+    for (kind, k), cfg in ri.peer_configs(study["root"]).items():
+        res = pd.read_csv(Path(cfg.out) / "results.csv")
+        lead = main(results(study, lead_study[kind]))
+        for planner in ("koopman", "model_based"):
+            rows, mine = res[res.planner == planner], lead[lead.planner == planner]
+            wins = int((rows.reason == "reached").sum())
+            ms, lead_ms = (float(np.median(r.planning_ms_median)) for r in (rows, mine))
+            cell = numbers[kind][planner][f"k{k}"]
+            assert (cell["runs"], cell["successes"]) == (len(rows), wins)
+            assert cell["ms"] == pytest.approx(ms, rel=1e-12)
+            lead_wins = int((mine.reason == "reached").sum())
+            assert cell["target_met"] == (lead_wins >= wins and 5 * lead_ms <= ms)
+            assert numbers[kind][planner]["lead"]["successes"] == lead_wins
+            assert f"| {planner}, MPPI K={k} | {wins}/{len(rows)} (" in md
+    assert "lambda = 0.02, noise std 1.1 m/s and 0.9 rad/s" in md
+    assert "Samples K per step: 12 and 345" in md
+
