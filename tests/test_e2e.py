@@ -301,9 +301,11 @@ def test_every_stage_run_is_tracked_with_its_data_commit_and_outputs(quick):
     guide_runs = ((len(guide["learned"]) + 1) * sweep_size(guide["leaders"])
                   * sweep_size(guide["starts"]))
     cluttered_seeds = sweep_size(params["cluttered"]["seeds"])  # its 4 train cells' sweeps
+    peer_runs = 2 * sweep_size(params["peer"]["samples"])  # two start sets, a sweep over K
     assert {name: len(every) for name, every in runs.items()} == {
         "generate": 2, "train": 5 + 4 * seeds + ablation_seeds + 4 + 4 * cluttered_seeds,
-        "table1": 1, "guide": guide_runs, "evaluate": 1, "ablation": 1, "study": 7 + 2 + 1,
+        "table1": 1, "guide": guide_runs, "evaluate": 1, "ablation": 1,
+        "study": 7 + 2 + 1 + peer_runs,
         "report": 1, "headline": 1, "calibrate": len(guide["learned"]) + 4, "bench": 1}
     for name in runs:
         kind = client.get_experiment_by_name(name).tags["mlflow.experimentKind"]

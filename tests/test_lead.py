@@ -280,4 +280,4 @@ def test_the_sliding_normal_sees_the_box_walls(x, gap, wall):
 def test_an_unknown_leader_problem_names_its_key():
     with pytest.raises(ConfigError) as err:
         LeaderSpec(problem="magic").check()
-    assert str(err.value) == "leader.problem='magic': expected one of horizon, lead"
+    assert str(err.value) == "leader.problem='magic': expected one of horizon, lead, mppi"
