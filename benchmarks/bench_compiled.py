@@ -77,8 +77,8 @@ def child(src: str, planner: str, args: argparse.Namespace) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--before", help="the src/ folder of the code before")
-    parser.add_argument("--models", required=True)
-    parser.add_argument("--bounds", required=True)
+    parser.add_argument("--models", default="models", help="the full study's, by default")
+    parser.add_argument("--bounds", default="runs/calibrate")
     parser.add_argument("--starts", type=int, default=20)
     parser.add_argument("--planners", default="koopman,dmd,edmdc,nn,model_based")
     parser.add_argument("--child", help=argparse.SUPPRESS)

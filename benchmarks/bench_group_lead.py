@@ -39,8 +39,8 @@ def planners(name: str, models_dir: str, bounds_dir: str):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--models", required=True)
-    parser.add_argument("--bounds", required=True)
+    parser.add_argument("--models", default="models", help="the full study's, by default")
+    parser.add_argument("--bounds", default="runs/calibrate")
     parser.add_argument("--starts", type=int, default=10)
     args = parser.parse_args()
     torch.set_num_threads(1)

@@ -38,8 +38,8 @@ def planner_of(cfg: GuideConfig):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--models", required=True)
-    ap.add_argument("--bounds", required=True)
+    ap.add_argument("--models", default="models", help="the full study's, by default")
+    ap.add_argument("--bounds", default="runs/calibrate")
     ap.add_argument("--planners", default="koopman,model_based")
     ap.add_argument("--samples", default="2,4,8,16,32,64,128,256")
     ap.add_argument("--starts", type=int, default=6)
