@@ -57,7 +57,7 @@ cluttered:                  # our cluttered world (conf/world/cluttered.yaml) th
   seed: 0                   # the model seed calibrate and the lead studies plan with ...
   spread_seeds: 1,2         # ... and the lead study's model-seed spread (on study.spread_starts)
 multi_follower:             # stage multi_follower (conf/multi_follower.yaml): start sets per k,
-  starts: 20                # from study.evaluation_seed (the issue asks 100: docs/decisions.md)
+  starts: 100               # start sets per k, from study.evaluation_seed
   conditions: "[{name:k1,followers:1},{name:k2,followers:2},{name:k3,followers:3},{name:k5,followers:5}]"
 peer:                       # stage peer_mppi (conf/peer_mppi.yaml): the MPPI peer of the lead planner,
   samples: 16,256,2048      # K per step, a Hydra sweep: its floor (~3.5 ms a step, 16), ~5 ms (256) and
