@@ -10,7 +10,7 @@ from stackguide.data import trajectories as datamod
 from stackguide.data.config import LeaderDataConfig
 from stackguide.models.base import FollowerModel
 from stackguide.sim.follower import FollowerCost
-from stackguide.sim.world import World
+from stackguide.sim.world import World, heading_state
 
 SMALL = {"n": 400, "length": 30, "seed": 0}  # the shared data set's size and seed
 
@@ -88,3 +88,19 @@ def relaxed_log(g: np.ndarray, tau: float) -> np.ndarray:
 # what save records of the data behind a model fit in memory (the train stage records the
 # data file's world and md5)
 FIT_DATA = {"world": World(), "data_md5": "0123456789abcdef0123456789abcdef"}
+
+
+def valid_pair(rng: np.random.Generator, world: World | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """A valid follower anywhere and a valid leader 0.3-2 m from him, headings uniform:
+    (x^L, x^F) (4,) each."""
+    world = World() if world is None else world
+    while True:
+        pf = rng.uniform(world.lower, world.upper, 2)
+        r = rng.uniform(0.3, 2.0)
+        a = rng.uniform(-np.pi, np.pi)
+        pl = pf + r * np.array([np.cos(a), np.sin(a)])
+        if world.is_valid(pf) and world.is_valid(pl):
+            th = rng.uniform(-np.pi, np.pi, 2)
+            return heading_state(*pl, th[0]), heading_state(*pf, th[1])
+

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from planning_helpers import dmd_model
+from planning_helpers import dmd_model, valid_pair
 
 from stackguide.control import lead
 from stackguide.control.guidance import TrueFollower, guide, step_hit, summarize
@@ -18,17 +18,6 @@ from stackguide.sim.follower import FollowerCost
 from stackguide.sim.world import World, heading_state
 
 W = World()
-
-
-def valid_pair(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """A valid follower anywhere and a valid leader 0.3-2 m from him, headings uniform."""
-    while True:
-        pf = rng.uniform(W.lower, W.upper, 2)
-        pl = pf + rng.uniform(0.3, 2.0) * np.array([np.cos(a := rng.uniform(-np.pi, np.pi)),
-                                                     np.sin(a)])
-        if W.is_valid(pf) and W.is_valid(pl):
-            th = rng.uniform(-np.pi, np.pi, 2)
-            return heading_state(*pl, th[0]), heading_state(*pf, th[1])
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])

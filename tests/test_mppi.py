@@ -11,7 +11,7 @@ import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from planning_helpers import dmd_model
+from planning_helpers import dmd_model, valid_pair
 
 from stackguide.base.errors import ConfigError
 from stackguide.control import lead
@@ -32,17 +32,6 @@ START_C = (heading_state(6.2, 1.0, 2.0), heading_state(6.2, 0.3, 2.0))
 def exact_mppi(**knobs) -> MppiPlanner:
     leader = dataclasses.replace(MPPI_LEADER, mppi=MppiSpec(**knobs))
     return make_planner(EXACT, W, leader, FollowerCost(), None)
-
-
-def valid_pair(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """A valid follower anywhere and a valid leader 0.3-2 m from him, headings uniform."""
-    while True:
-        pf = rng.uniform(W.lower, W.upper, 2)
-        a = rng.uniform(-np.pi, np.pi)
-        pl = pf + rng.uniform(0.3, 2.0) * np.array([np.cos(a), np.sin(a)])
-        if W.is_valid(pf) and W.is_valid(pl):
-            th = rng.uniform(-np.pi, np.pi, 2)
-            return heading_state(*pl, th[0]), heading_state(*pf, th[1])
 
 
 def test_at_a_vanishing_temperature_the_nominal_becomes_the_best_sample():

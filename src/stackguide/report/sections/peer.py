@@ -56,17 +56,17 @@ def section(inp: Inputs) -> tuple[list, dict]:
         settings = next(iter(cells.values()))["settings"]
         same = all(c["settings"]["starts"] == lead_study["settings"]["starts"]
                    for c in cells.values())
+        peer_cells = {k: by_planner(c["summary"], c["settings"]) for k, c in cells.items()}
         rows, verdicts, steps, recorded = [], [], [], {}
         for planner in PEER_PLANNERS:
             lead_cell, lead_ms = lead_cells[planner], _ms(lead_study["results"], planner)
-            peer_steps = [by_planner(c["summary"], c["settings"])[planner]["median_steps_success"]
-                          for c in cells.values()]
+            peer_steps = [peer_cells[k][planner]["median_steps_success"] for k in cells]
             steps.append(f"{planner} {num(min(peer_steps))}-{num(max(peer_steps))} for MPPI "
                          f"against {num(lead_cell['median_steps_success'])} for lead")
             rows.append(_row(f"{planner}, lead", lead_cell, lead_ms))
             recorded[planner] = {"lead": {**rate(lead_cell), "ms": lead_ms}}
             for k, cell in cells.items():
-                peer_cell = by_planner(cell["summary"], cell["settings"])[planner]
+                peer_cell = peer_cells[k][planner]
                 peer_ms = _ms(cell["results"], planner)
                 rows.append(_row(f"{planner}, MPPI K={k}", peer_cell, peer_ms))
                 met = (lead_cell["successes"] >= peer_cell["successes"]
