@@ -9,6 +9,9 @@ from pathlib import Path
 # spinning threads made a small L-BFGS fit 13x slower (9.5 s against 0.7 s). Set before any
 # test module imports torch; the train stage's subprocesses set their own (train.threads).
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+# casadi's jit at gcc's -O0: the same solves bit for bit as the shipped -O2 (test_jit_cache), and
+# the model-based problem compiles in 3 s instead of 22 (each stage of the e2e pipeline too)
+os.environ.setdefault("STACKGUIDE_JIT_OPT", "0")
 
 import numpy as np
 import pytest

@@ -22,14 +22,17 @@ One server per test process (per xdist worker), started on first use, stopped at
 from __future__ import annotations
 
 import atexit
+import contextlib
 import json
 import os
 import select
+import shutil
 import signal
 import subprocess
 import sys
 import tempfile
 import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 # read by a library when it loads, so a forked child keeps the server's value
@@ -42,9 +45,9 @@ WARM = ("mlflow", "mlflow.store.db.utils", "mlflow.store.tracking.sqlalchemy_sto
 
 
 # ------------------------------------------------------------------------------- the server
-def _serve() -> None:
-    """Read one JSON request per line on stdin; fork a child for each; answer its pid, then
-    its return code (negative: the signal that ended it), one JSON line each on stdout."""
+def _warm() -> None:
+    """Import :data:`WARM` once, for every child to inherit; refuse if that left a thread."""
+    import gc
     import importlib
 
     for name in WARM:
@@ -55,10 +58,14 @@ def _serve() -> None:
     extra = threading.enumerate()[1:]
     if extra:
         raise SystemExit(f"forkserver: imports left threads running: {extra}")
-    import gc
-
     gc.collect()
     gc.freeze()  # what the imports made stays out of every child's collections (and its pages)
+
+
+def _serve() -> None:
+    """Read one JSON request per line on stdin; fork a child for each; answer its pid, then
+    its return code (negative: the signal that ended it), one JSON line each on stdout."""
+    _warm()
     requests, answers = sys.stdin, sys.stdout
     for line in requests:
         request = json.loads(line)
@@ -74,18 +81,81 @@ def _serve() -> None:
         answers.flush()
 
 
-def _child(request: dict) -> None:
-    """In the forked child: the request's stdio, folder, environment and argv, then the
-    script as ``__main__``; its SystemExit (or exception) ends the process as it would end
-    ``python <script>``."""
+def _serve_socket(path: str) -> None:
+    """Serve :data:`SHIM`'s requests on the Unix socket ``path``, any number at once: each
+    connection sends the length of its JSON request with the shim's stdin, stdout and stderr
+    (SCM_RIGHTS), then the request; it gets the child's pid, then its return code, one JSON
+    line each (a null pid, and no child, for an environment that differs from the server's
+    in a variable of :data:`READ_AT_IMPORT`). A shim that goes away takes its child with it
+    (SIGKILL). Ends when stdin closes (the test process that started the server is gone)."""
+    import socket
+
+    own = dict(os.environ)
+    _warm()
+    listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    listener.bind(path)
+    listener.listen(16)
+    print("ready", flush=True)
+    children: dict[int, socket.socket] = {}
+    while True:
+        ready, _, _ = select.select([sys.stdin, listener, *children.values()], [], [], 0.05)
+        for source in ready:
+            if source is sys.stdin and not sys.stdin.readline():
+                for pid in children:
+                    os.kill(pid, signal.SIGKILL)
+                return
+            if source is listener:
+                conn, _ = listener.accept()
+                head, fds, _, _ = socket.recv_fds(conn, 8, 3)
+                size, body = int.from_bytes(head, "big"), b""
+                while len(body) < size:
+                    body += conn.recv(size - len(body))
+                request = json.loads(body)
+                if any(request["env"].get(k) != own.get(k) for k in READ_AT_IMPORT):
+                    conn.sendall(b'{"pid": null}\n')  # the shim runs the real interpreter
+                    conn.close()
+                    for fd in fds:
+                        os.close(fd)
+                    continue
+                sys.stdout.flush()
+                sys.stderr.flush()
+                pid = os.fork()
+                if pid == 0:
+                    listener.close()
+                    conn.close()
+                    _child(request, tuple(fds))
+                for fd in fds:
+                    os.close(fd)
+                conn.sendall((json.dumps({"pid": pid}) + "\n").encode())
+                children[pid] = conn
+            elif source in children.values():  # the shim went away before its child ended
+                pid = next(p for p, c in children.items() if c is source)
+                os.kill(pid, signal.SIGKILL)
+        while children:
+            pid, status = os.waitpid(-1, os.WNOHANG)
+            if pid == 0:
+                break
+            conn = children.pop(pid)
+            with contextlib.suppress(OSError):
+                conn.sendall((json.dumps({"returncode": os.waitstatus_to_exitcode(status)})
+                              + "\n").encode())
+            conn.close()
+
+
+def _child(request: dict, stdio: tuple[int, int, int] | None = None) -> None:
+    """In the forked child: the request's stdio (the descriptors ``stdio``, else devnull and
+    the files it names), folder, environment and argv, then the script as ``__main__``; its
+    SystemExit (or exception) ends the process as it would end ``python <script>``."""
     import runpy
 
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    for fd, path, flags in ((0, os.devnull, os.O_RDONLY),
-                            (1, request["stdout"], os.O_WRONLY | os.O_TRUNC),
-                            (2, request["stderr"], os.O_WRONLY | os.O_TRUNC)):
-        target = os.open(path, flags)
+    if stdio is None:
+        stdio = tuple(os.open(path, flags) for path, flags in (
+            (os.devnull, os.O_RDONLY), (request["stdout"], os.O_WRONLY | os.O_TRUNC),
+            (request["stderr"], os.O_WRONLY | os.O_TRUNC)))
+    for fd, target in enumerate(stdio):
         os.dup2(target, fd)
+    for target in set(stdio) - {0, 1, 2}:
         os.close(target)
     sys.stdin = open(0, closefd=False)
     os.chdir(request["cwd"])
@@ -179,5 +249,71 @@ def run(cmd: list[str], *, cwd: str | Path | None = None, env: dict[str, str] | 
     return result
 
 
+# -------------------------------------------------------------------- `python` on the PATH
+SHIM = """#!{python} -IS
+# `python` for a test's commands that start stages by name (dvc repro, a shell): the command
+# `python <script>.py ...` runs in a child forked from the warm server at $FORKSERVER_SOCKET
+# (tests/forkserver.py), with this process's stdio, folder and environment; it ends as the
+# child ends (its status; its signal, sent again to this process) and passes on the signals
+# this process gets. Anything else, or a server that declines, runs the real interpreter.
+import json, os, signal, socket, sys
+REAL = {python!r}
+args = sys.argv[1:]
+if not (args and args[0].endswith(".py") and not args[0].startswith("-")):
+    os.execv(REAL, [REAL, *args])
+sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+sock.connect(os.environ["FORKSERVER_SOCKET"])
+body = json.dumps({{"argv": args, "env": dict(os.environ), "cwd": os.getcwd()}}).encode()
+socket.send_fds(sock, [len(body).to_bytes(8, "big")], [0, 1, 2])
+sock.sendall(body)
+answers = sock.makefile("r")
+pid = json.loads(answers.readline())["pid"]
+if pid is None:
+    os.execv(REAL, [REAL, *args])
+for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1):
+    signal.signal(sig, lambda sig, _: os.kill(pid, sig))
+code = json.loads(answers.readline())["returncode"]
+if code < 0:
+    signal.signal(-code, signal.SIG_DFL)
+    os.kill(os.getpid(), -code)
+sys.exit(code)
+"""
+
+
+@contextlib.contextmanager
+def python_on_path(env: dict[str, str]) -> Iterator[Callable[[dict[str, str]], dict[str, str]]]:
+    """A warm server started with ``env`` (the kernel pins and thread counts its children
+    inherit), for as long as the block runs. Yields ``shimmed``: ``shimmed(e)`` is the
+    environment ``e`` with a ``python`` first on its PATH (:data:`SHIM`) whose script commands
+    fork from that server."""
+    folder = Path(tempfile.mkdtemp(prefix="fs-", dir="/tmp"))  # a socket's path: < 108 bytes
+    socket_path = str(folder / "socket")
+    server = subprocess.Popen([sys.executable, __file__, "--socket", socket_path],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                              env={k: v for k, v in env.items() if k != "PYTHONPATH"})
+
+    def shimmed(e: dict[str, str]) -> dict[str, str]:
+        return {**e, "PATH": f"{folder / 'bin'}{os.pathsep}{e.get('PATH', '')}",
+                "FORKSERVER_SOCKET": socket_path}
+
+    try:
+        if server.stdout.readline() != "ready\n":
+            raise RuntimeError("forkserver: the socket server did not start")
+        (folder / "bin").mkdir()
+        for name in ("python", "python3"):
+            shim = folder / "bin" / name
+            shim.write_text(SHIM.format(python=sys.executable))
+            shim.chmod(0o755)
+        yield shimmed
+    finally:
+        server.stdin.close()
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 if __name__ == "__main__":
-    _serve()
+    _serve_socket(sys.argv[2]) if sys.argv[1:2] == ["--socket"] else _serve()

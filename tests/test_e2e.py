@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import forkserver
 import mlflow
 import numpy as np
 import pandas as pd
@@ -30,14 +31,24 @@ BIN = Path(sys.executable).parent
 pytestmark = pytest.mark.timeout(2400)
 
 
-def sh(cmd: str, cwd: Path, timeout: float = 1800) -> str:
-    env = {**os.environ, "PATH": f"{BIN}:{os.environ['PATH']}", "PYTHONPATH": str(cwd / "src"),
-           # casadi's jit cache of this run, cold as on a fresh machine (not ~/.cache)
-           "STACKGUIDE_JIT_CACHE": str(cwd.parent / "jit-cache")}
-    res = subprocess.run(cmd, cwd=cwd, shell=True, capture_output=True, text=True, env=env,
-                         timeout=timeout)
-    assert res.returncode == 0, f"{cmd}\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}"
-    return res.stdout + res.stderr
+@pytest.fixture(scope="module")
+def sh():
+    """Runs a shell command in a folder, asserts it succeeded, returns its output. Its
+    ``python`` is tests/forkserver.py's shim: each stage process that `dvc repro` starts is
+    forked from one warm interpreter, which saves the 3-5 s of imports of each of the ~40
+    stage processes (they are still processes of their own, with their own exit status and
+    output; the studies' workers start as real processes). casadi's jit cache is this run's,
+    cold as on a fresh machine (not ~/.cache)."""
+    with forkserver.python_on_path(dict(os.environ)) as shimmed:
+        def run(cmd: str, cwd: Path, timeout: float = 1800) -> str:
+            env = shimmed({**os.environ, "PATH": f"{BIN}:{os.environ['PATH']}",  # the test's
+                           "PYTHONPATH": str(cwd / "src"),
+                           "STACKGUIDE_JIT_CACHE": str(cwd.parent / "jit-cache")})
+            res = subprocess.run(cmd, cwd=cwd, shell=True, capture_output=True, text=True,
+                                 env=env, timeout=timeout)
+            assert res.returncode == 0, f"{cmd}\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}"
+            return res.stdout + res.stderr
+        yield run
 
 
 def sweep_size(value: object) -> int:
@@ -46,20 +57,23 @@ def sweep_size(value: object) -> int:
 
 
 @pytest.fixture(scope="module")
-def quick(tmp_path_factory):
+def quick(tmp_path_factory, sh):
     """A clone of this checkout (its committed state plus the working tree's edits) after
     `dvc repro quick/dvc.yaml`; returns (clone root, output of a second repro)."""
     clone = tmp_path_factory.mktemp("e2e") / "repo"
     sh(f"git clone -q {ROOT} {clone}", clone.parent)
     diff = subprocess.run(["git", "diff", "HEAD"], cwd=ROOT, capture_output=True).stdout
-    if diff:  # test the code as it is on disk, not only as last committed
-        subprocess.run(["git", "apply", "-"], cwd=clone, input=diff, check=True)
+    if diff:  # test the code as it is on disk, not only as last committed; committed in the
+        # clone, so that what the pipeline changes is all `git diff` shows there
+        subprocess.run(["git", "apply", "--index", "-"], cwd=clone, input=diff, check=True)
+        subprocess.run(["git", "-c", "user.name=e2e", "-c", "user.email=e2e@localhost", "commit",
+                        "-qm", "the working tree"], cwd=clone, check=True)
     sh("dvc repro quick/dvc.yaml", clone)
     return clone, sh("dvc repro quick/dvc.yaml", clone)
 
 
 @pytest.mark.slow
-def test_a_second_repro_runs_nothing(quick):
+def test_a_second_repro_runs_nothing(quick, sh):
     clone, rerun = quick
     assert "Running stage" not in rerun, rerun
     assert "up to date" in sh("dvc status quick/dvc.yaml", clone)
@@ -345,7 +359,7 @@ def test_every_stage_run_is_tracked_with_its_data_commit_and_outputs(quick):
 
 
 @pytest.mark.slow
-def test_a_forced_rerun_replaces_a_study_folder_holding_dvcs_gitignore(quick):
+def test_a_forced_rerun_replaces_a_study_folder_holding_dvcs_gitignore(quick, sh):
     """`dvc repro` deletes a stage's outputs before running it and leaves their folder's
     .gitignore, DVC's list of its cached outputs (written in the full profile, whose runs/
     git does not ignore as a whole, as `/trajectories.npz`): the rerun of a study must replace

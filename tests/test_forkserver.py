@@ -1,10 +1,14 @@
 """The tests' fork server (tests/forkserver.py) runs a script as `python <script>` would: the
 same exit status, output, folder, environment, argv and atexit handlers, in a process of its
-own; a timeout kills it; a variable a library read at import gets a server of its own."""
+own; a timeout kills it; a variable a library read at import gets a server of its own. Its
+`python` shim, for commands a shell starts, ends as the real interpreter ends, passes signals
+on, and leaves every other command to the real interpreter."""
 
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import forkserver
@@ -98,3 +102,78 @@ def test_imports_resolve_as_in_a_process_of_its_own_whatever_the_server_started_
             forked = forkserver.run(cmd, cwd=tmp_path, env=env)
             assert (forked.returncode, forked.stdout) == (real.returncode, real.stdout), \
                 forked.stderr
+
+
+@pytest.fixture(scope="module")
+def shimmed():
+    with forkserver.python_on_path(dict(os.environ)) as shimmed:
+        yield shimmed
+
+
+@pytest.mark.parametrize("args", [[], ["3"], ["boom"]])
+def test_the_shim_ends_a_shell_command_as_the_real_interpreter_does(tmp_path, script, shimmed,
+                                                                     args):
+    cmd = f"python {script} {' '.join(args)}; echo status $?"
+    env = {**os.environ, "FORKSERVER_TEST_VAR": "seen",
+           "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    real = subprocess.run(cmd, shell=True, cwd=tmp_path, env=env, capture_output=True,
+                          text=True)
+    forked = subprocess.run(cmd, shell=True, cwd=tmp_path, env=shimmed(env),
+                            capture_output=True, text=True)
+    assert forked.stdout.split("pid")[0] == real.stdout.split("pid")[0]
+    assert forked.stdout.splitlines()[1:] == real.stdout.splitlines()[1:]  # ..., status
+    assert forked.stderr.splitlines()[-1] == real.stderr.splitlines()[-1]
+
+
+def test_the_shim_hands_other_commands_and_other_kernels_to_the_real_interpreter(tmp_path,
+                                                                                 shimmed):
+    env = shimmed(dict(os.environ))
+    assert subprocess.run(["python", "-c", "import sys; print(sys.flags.isolated)"], env=env,
+                          capture_output=True, text=True).stdout == "0\n"  # not the shim's -I
+    probe = tmp_path / "same_pid.py"
+    probe.write_text("import os, sys; print(os.getpid() == int(sys.argv[1]))")
+    for extra, forked in (({}, True), ({"OPENBLAS_CORETYPE": "Sandybridge"}, False)):
+        # the shell execs the shim, which execs the real interpreter in the same process, or
+        # has the script forked from the server: another process
+        shell = subprocess.run(["bash", "-c", f'exec python {probe} "$$"'], env=env | extra,
+                               capture_output=True, text=True)
+        assert shell.stdout == f"{not forked}\n", shell.stderr
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_to_the_shim_reaches_the_script_and_its_status_comes_back(tmp_path, shimmed,
+                                                                           sig):
+    probe = tmp_path / "wait.py"
+    probe.write_text("import signal, sys, time\n"
+                     "signal.signal(signal.SIGTERM, lambda *a: sys.exit(7))\n"
+                     "print('up', flush=True)\n"
+                     "time.sleep(60)\n")
+    real = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    ends = []
+    for env in (real, shimmed(real)):
+        proc = subprocess.Popen(["python", str(probe)], env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        assert proc.stdout.readline() == "up\n"
+        proc.send_signal(sig)
+        ends.append((proc.wait(timeout=30), proc.stderr.read().splitlines()[-1:]))
+    # SIGTERM: the script's handler exits 7; SIGINT: KeyboardInterrupt, then the signal again
+    assert ends[1] == ends[0] == {signal.SIGTERM: (7, []),
+                                  signal.SIGINT: (-2, ["KeyboardInterrupt"])}[sig]
+
+
+def test_a_script_whose_shim_is_killed_goes_with_it(tmp_path, shimmed):
+    probe = tmp_path / "wait.py"
+    probe.write_text("import os, time\nprint(os.getpid(), flush=True)\ntime.sleep(60)\n")
+    proc = subprocess.Popen(["python", str(probe)], env=shimmed(dict(os.environ)),
+                            stdout=subprocess.PIPE, text=True)
+    child = int(proc.stdout.readline())
+    assert child != proc.pid  # forked from the server
+    proc.kill()
+    proc.wait(timeout=30)
+    for _ in range(100):
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"the script {child} outlived its shim")

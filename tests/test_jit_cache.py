@@ -14,6 +14,7 @@ from conftest import random_states
 from planning_helpers import dmd_model
 
 import stackguide
+from stackguide.base.errors import ConfigError
 from stackguide.control import jit_cache
 from stackguide.control.guidance import TrueFollower, guide
 from stackguide.control.ocp import solver_options
@@ -111,7 +112,8 @@ def test_cached_solver_solves_as_a_fresh_jit_build(monkeypatch):
 
 @pytest.mark.slow
 def test_cached_baseline_solves_as_a_fresh_jit_build():
-    # the model-based planner's shipped solver (conf/planner/model_based.yaml): ~20-60 s of gcc
+    # the model-based planner's shipped solver (conf/planner/model_based.yaml): 22 s of gcc at
+    # -O2, 3 s at the tests' -O0
     def make():
         return ModelBasedPlanner(W, LeaderSpec(), SolverSpec("fatrop", jit=True),
                                  FollowerCost(), BarrierSpec())
@@ -202,6 +204,21 @@ def test_the_key_follows_the_problem():
     assert key(learned(nojit, LeaderSpec(horizon=6))) != base
     assert key(learned(nojit, LeaderSpec(q_follower=(3.0, 3.0)))) != base  # a constant
     assert key(learned(nojit, LeaderSpec(safety_margin=2e-3))) == base  # bounds: call arguments
+
+
+def test_the_optimisation_level_is_in_the_key_and_changes_no_bit(monkeypatch):
+    """gcc compiles without fast-math at every level, so each level's solver takes the same
+    iterates; each level is an entry of its own; any other value names the variable."""
+    planners = {}
+    for level in ("0", "2"):
+        monkeypatch.setenv(jit_cache.OPT_ENV, level)
+        planners[level] = learned()
+        assert not planners[level].solver.cache_hit  # not the other level's entry
+    assert_same_solves(planners["0"], planners["2"])
+    for bad in ("fast", "-O2", "4", ""):
+        monkeypatch.setenv(jit_cache.OPT_ENV, bad)
+        with pytest.raises(ConfigError, match=rf"^STACKGUIDE_JIT_OPT='{bad}': expected gcc's "):
+            learned()
 
 
 def test_the_cache_folder(monkeypatch, tmp_path):

@@ -9,6 +9,12 @@ NLP's expressions (the serialized casadi Function of x, p -> f, g), the solver p
 and options (compiler flags included; Function-valued options serialized), the casadi version
 and the machine.
 
+The compiler's optimisation level is ``$STACKGUIDE_JIT_OPT`` (one of 0, 1, 2, 3, s; default 2,
+gcc's ``-O2``); it is one of the flags the key hashes. Measured on the quick profile's
+problems: the model-based problem compiles in 22 s at 2, 8 s at 1 and 3 s at 0, and solves in
+0.79, 0.89 and 1.14 ms per step (the learned ones up to 2x slower at 0), with the same
+iterates bit for bit; the tests compile at 0.
+
 A hit reads the manifest, checks both files against their checksums and then does one
 ``casadi.Function.load`` (casadi dlopens the library; no compiler runs). The check comes first
 because a damaged library does not fail to load, it crashes the process: a truncated one with a
@@ -37,9 +43,13 @@ from pathlib import Path
 
 import casadi as ca
 
+from stackguide.base.errors import ConfigError
+
 log = logging.getLogger(__name__)
 
 CACHE_ENV = "STACKGUIDE_JIT_CACHE"
+OPT_ENV = "STACKGUIDE_JIT_OPT"
+OPT_LEVELS = ("0", "1", "2", "3", "s")
 FORMAT = "2"  # bump when the entry layout changes
 
 
@@ -50,6 +60,16 @@ def cache_dir() -> Path:
         return Path(os.environ[CACHE_ENV]).expanduser().resolve()
     base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
     return Path(base).expanduser().resolve() / "stackguide" / "casadi-jit"
+
+
+def optimisation_flag() -> str:
+    """gcc's optimisation flag for the jit, ``-O<level>`` from ``$STACKGUIDE_JIT_OPT`` (default
+    ``-O2``); a ConfigError naming the variable for any other value."""
+    level = os.environ.get(OPT_ENV, "2")
+    if level not in OPT_LEVELS:
+        raise ConfigError(f"{OPT_ENV}={level!r}: expected gcc's optimisation level, one of "
+                          f"{', '.join(OPT_LEVELS)}")
+    return f"-O{level}"
 
 
 def problem_key(name: str, plugin: str, problem: dict, opts: dict) -> str:

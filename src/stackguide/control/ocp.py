@@ -192,7 +192,8 @@ def solver_options(spec: SolverSpec, nlp: HorizonNLP) -> tuple[str, dict]:
     opts: dict = {"print_time": False}
     if spec.jit:
         opts |= {"jit": True, "compiler": "shell", "jit_temp_suffix": True,
-                 "jit_cleanup": False, "jit_options": {"flags": ["-O2"], "cleanup": False}}
+                 "jit_cleanup": False, "jit_options": {"flags": [jit_cache.optimisation_flag()],
+                                                 "cleanup": False}}
     sqp = {"print_header": False, "print_iteration": False, "print_status": False,
            "max_iter": spec.max_iter, "tol_pr": spec.tol, "tol_du": spec.tol}
     if spec.name.endswith("_gn"):
