@@ -28,6 +28,7 @@ import os
 import select
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -88,8 +89,6 @@ def _serve_socket(path: str) -> None:
     line each (a null pid, and no child, for an environment that differs from the server's
     in a variable of :data:`READ_AT_IMPORT`). A shim that goes away takes its child with it
     (SIGKILL). Ends when stdin closes (the test process that started the server is gone)."""
-    import socket
-
     own = dict(os.environ)
     _warm()
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -106,13 +105,14 @@ def _serve_socket(path: str) -> None:
                 return
             if source is listener:
                 conn, _ = listener.accept()
-                head, fds, _, _ = socket.recv_fds(conn, 8, 3)
-                size, body = int.from_bytes(head, "big"), b""
-                while len(body) < size:
-                    body += conn.recv(size - len(body))
-                request = json.loads(body)
+                got = _read_request(conn)
+                if got is None:  # the shim went away mid-request
+                    conn.close()
+                    continue
+                request, fds = got
                 if any(request["env"].get(k) != own.get(k) for k in READ_AT_IMPORT):
-                    conn.sendall(b'{"pid": null}\n')  # the shim runs the real interpreter
+                    with contextlib.suppress(OSError):
+                        conn.sendall(b'{"pid": null}\n')  # the shim runs the real interpreter
                     conn.close()
                     for fd in fds:
                         os.close(fd)
@@ -123,11 +123,14 @@ def _serve_socket(path: str) -> None:
                 if pid == 0:
                     listener.close()
                     conn.close()
-                    _child(request, tuple(fds))
+                    _child(request, fds)
                 for fd in fds:
                     os.close(fd)
-                conn.sendall((json.dumps({"pid": pid}) + "\n").encode())
                 children[pid] = conn
+                try:
+                    conn.sendall((json.dumps({"pid": pid}) + "\n").encode())
+                except OSError:  # the shim went away as its child started
+                    os.kill(pid, signal.SIGKILL)
             elif source in children.values():  # the shim went away before its child ended
                 pid = next(p for p, c in children.items() if c is source)
                 os.kill(pid, signal.SIGKILL)
@@ -140,6 +143,27 @@ def _serve_socket(path: str) -> None:
                 conn.sendall((json.dumps({"returncode": os.waitstatus_to_exitcode(status)})
                               + "\n").encode())
             conn.close()
+
+
+def _read_request(conn: socket.socket) -> tuple[dict, tuple[int, int, int]] | None:
+    """One shim's request on ``conn`` and the stdin, stdout and stderr it sent; None (and no
+    descriptor left open) if the shim went away before its request was whole."""
+    fds: list[int] = []
+    try:
+        head, fds, _, _ = socket.recv_fds(conn, 8, 3)
+        size, body = int.from_bytes(head, "big"), b""
+        while len(head) == 8 and len(fds) == 3 and len(body) < size:
+            chunk = conn.recv(size - len(body))
+            if not chunk:
+                break
+            body += chunk
+        if len(head) == 8 and len(fds) == 3 and len(body) == size:
+            return json.loads(body), (fds[0], fds[1], fds[2])
+    except OSError:
+        pass
+    for fd in fds:
+        os.close(fd)
+    return None
 
 
 def _child(request: dict, stdio: tuple[int, int, int] | None = None) -> None:

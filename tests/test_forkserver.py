@@ -4,8 +4,10 @@ own; a timeout kills it; a variable a library read at import gets a server of it
 `python` shim, for commands a shell starts, ends as the real interpreter ends, passes signals
 on, and leaves every other command to the real interpreter."""
 
+import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -177,3 +179,38 @@ def test_a_script_whose_shim_is_killed_goes_with_it(tmp_path, shimmed):
             return
         time.sleep(0.1)
     raise AssertionError(f"the script {child} outlived its shim")
+
+
+@pytest.mark.parametrize("leaves", ["before_its_request", "mid_request", "before_its_pid"])
+def test_a_shim_that_goes_away_leaves_no_child_and_the_server_serving(tmp_path, shimmed,
+                                                                      leaves):
+    env = shimmed(dict(os.environ))
+    started = tmp_path / "started"
+    probe = tmp_path / "wait.py"
+    probe.write_text(f"import os, time\nopen({str(started)!r}, 'w').write(str(os.getpid()))\n"
+                     "time.sleep(60)\n")
+    body = json.dumps({"argv": [str(probe)], "env": env, "cwd": str(tmp_path)}).encode()
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as shim:  # SHIM's protocol, cut
+        shim.connect(env["FORKSERVER_SOCKET"])
+        if leaves != "before_its_request":
+            socket.send_fds(shim, [len(body).to_bytes(8, "big")], [0, 1, 2])
+            shim.sendall(body if leaves == "before_its_pid" else body[:len(body) // 2])
+    deadline = time.monotonic() + 10
+    while leaves == "before_its_pid" and time.monotonic() < deadline and not (
+            started.exists() and started.read_text()):
+        time.sleep(0.05)  # the child may start (and must then die) or be killed first
+    if started.exists() and started.read_text():
+        child = int(started.read_text())
+        while time.monotonic() < deadline:
+            try:
+                os.kill(child, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.05)
+        else:
+            raise AssertionError(f"the script {child} outlived its shim")
+    ok = tmp_path / "ok.py"
+    ok.write_text("print('served')\n")
+    after = subprocess.run(["python", str(ok)], env=env, capture_output=True, text=True,
+                           timeout=60)
+    assert (after.returncode, after.stdout) == (0, "served\n"), after.stderr
