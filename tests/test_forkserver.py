@@ -8,6 +8,7 @@ import json
 import os
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -65,6 +66,7 @@ def test_a_script_past_its_timeout_is_killed(tmp_path, script):
     assert forkserver.run([sys.executable, str(script), "5"], cwd=tmp_path).returncode == 5
 
 
+@pytest.mark.slow  # a server of its own
 def test_a_variable_read_at_import_gets_a_server_started_with_it(tmp_path):
     """numpy's OpenBLAS is loaded in the server: a command asking for other BLAS kernels runs in
     a server started with that environment, and the next command in one with its own."""
@@ -84,6 +86,7 @@ def test_a_variable_read_at_import_gets_a_server_started_with_it(tmp_path):
     assert cores(forkserver.run(cmd, cwd=tmp_path)) == cores(real)
 
 
+@pytest.mark.slow  # a server of its own
 def test_imports_resolve_as_in_a_process_of_its_own_whatever_the_server_started_with(tmp_path):
     """The package is installed (editable) and is on PYTHONPATH in most tests' commands: after
     a server started for a command with PYTHONPATH, a command without it still imports it,
@@ -112,6 +115,7 @@ def shimmed():
         yield shimmed
 
 
+@pytest.mark.slow  # a server of its own
 @pytest.mark.parametrize("args", [[], ["3"], ["boom"]])
 def test_the_shim_ends_a_shell_command_as_the_real_interpreter_does(tmp_path, script, shimmed,
                                                                      args):
@@ -127,6 +131,7 @@ def test_the_shim_ends_a_shell_command_as_the_real_interpreter_does(tmp_path, sc
     assert forked.stderr.splitlines()[-1] == real.stderr.splitlines()[-1]
 
 
+@pytest.mark.slow  # a server of its own
 def test_the_shim_hands_other_commands_and_other_kernels_to_the_real_interpreter(tmp_path,
                                                                                  shimmed):
     env = shimmed(dict(os.environ))
@@ -142,6 +147,7 @@ def test_the_shim_hands_other_commands_and_other_kernels_to_the_real_interpreter
         assert shell.stdout == f"{not forked}\n", shell.stderr
 
 
+@pytest.mark.slow  # a server of its own
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_to_the_shim_reaches_the_script_and_its_status_comes_back(tmp_path, shimmed,
                                                                            sig):
@@ -163,6 +169,7 @@ def test_a_signal_to_the_shim_reaches_the_script_and_its_status_comes_back(tmp_p
                                   signal.SIGINT: (-2, ["KeyboardInterrupt"])}[sig]
 
 
+@pytest.mark.slow  # a server of its own
 def test_a_script_whose_shim_is_killed_goes_with_it(tmp_path, shimmed):
     probe = tmp_path / "wait.py"
     probe.write_text("import os, time\nprint(os.getpid(), flush=True)\ntime.sleep(60)\n")
@@ -181,34 +188,31 @@ def test_a_script_whose_shim_is_killed_goes_with_it(tmp_path, shimmed):
     raise AssertionError(f"the script {child} outlived its shim")
 
 
+def server_children(server: int) -> list[int]:
+    """The pids of the live (or not yet reaped) children of the single-threaded ``server``."""
+    return [int(pid) for pid in
+            Path(f"/proc/{server}/task/{server}/children").read_text().split()]
+
+
+@pytest.mark.slow  # a server of its own
 @pytest.mark.parametrize("leaves", ["before_its_request", "mid_request", "before_its_pid"])
 def test_a_shim_that_goes_away_leaves_no_child_and_the_server_serving(tmp_path, shimmed,
                                                                       leaves):
     env = shimmed(dict(os.environ))
-    started = tmp_path / "started"
     probe = tmp_path / "wait.py"
-    probe.write_text(f"import os, time\nopen({str(started)!r}, 'w').write(str(os.getpid()))\n"
-                     "time.sleep(60)\n")
+    probe.write_text("import time\ntime.sleep(60)\n")
     body = json.dumps({"argv": [str(probe)], "env": env, "cwd": str(tmp_path)}).encode()
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as shim:  # SHIM's protocol, cut
         shim.connect(env["FORKSERVER_SOCKET"])
+        server, _, _ = struct.unpack("3i", shim.getsockopt(socket.SOL_SOCKET, socket.SO_PEERCRED,
+                                                           struct.calcsize("3i")))
         if leaves != "before_its_request":
             socket.send_fds(shim, [len(body).to_bytes(8, "big")], [0, 1, 2])
             shim.sendall(body if leaves == "before_its_pid" else body[:len(body) // 2])
-    deadline = time.monotonic() + 10
-    while leaves == "before_its_pid" and time.monotonic() < deadline and not (
-            started.exists() and started.read_text()):
-        time.sleep(0.05)  # the child may start (and must then die) or be killed first
-    if started.exists() and started.read_text():
-        child = int(started.read_text())
-        while time.monotonic() < deadline:
-            try:
-                os.kill(child, 0)
-            except ProcessLookupError:
-                break
-            time.sleep(0.05)
-        else:
-            raise AssertionError(f"the script {child} outlived its shim")
+    deadline = time.monotonic() + 10  # a child it started is killed and reaped
+    while server_children(server) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert server_children(server) == []
     ok = tmp_path / "ok.py"
     ok.write_text("print('served')\n")
     after = subprocess.run(["python", str(ok)], env=env, capture_output=True, text=True,
