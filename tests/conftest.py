@@ -108,18 +108,32 @@ def random_states(world: World, n: int, rng: np.random.Generator) -> np.ndarray:
     return heading_state(p[:, 0], p[:, 1], rng.uniform(-np.pi, np.pi, n))
 
 
+# Modules without slow tests that still take 15-50 s on one worker (`--durations=0` of make
+# test-fast, 2026-12-25): started first among their kind, so no worker starts one last while
+# the other runs dry (the property test last made test-fast's tail 17 s long); longest first.
+LONG_FAST_MODULES = ("test_overrides_property", "test_follower", "test_report_lead",
+                     "test_conformal")
+
+
+@pytest.hookimpl(trylast=True)  # after `-m` has deselected: rank what will run
 def pytest_collection_modifyitems(config, items):
-    """Longest first, for `make test`'s two xdist workers (``--dist loadfile``: a module runs
-    whole on one worker, in this order): the end-to-end module, then the modules with slow
-    stage runs, then the rest, each group in its collected order."""
+    """Longest first, for the two xdist workers (``--dist loadfile``: a module runs whole on
+    one worker, in this order): the end-to-end module, then the modules with slow stage runs
+    among the selected tests, then ``LONG_FAST_MODULES`` in their order, then the rest, each
+    group in its collected order."""
 
     by_module: dict = {}
     for item in items:
         by_module.setdefault(item.module, []).append(item)
 
-    def rank(item) -> int:
-        if item.module.__name__ == "test_e2e":
-            return 0
-        return 1 if any(i.get_closest_marker("slow") for i in by_module[item.module]) else 2
+    def rank(item) -> tuple[int, int]:
+        name = item.module.__name__
+        if name == "test_e2e":
+            return 0, 0
+        if any(i.get_closest_marker("slow") for i in by_module[item.module]):
+            return 1, 0
+        if name in LONG_FAST_MODULES:
+            return 2, LONG_FAST_MODULES.index(name)
+        return 3, 0
 
     items.sort(key=rank)
