@@ -71,11 +71,16 @@ def errors(model, runs: list[tuple], separation: float) -> tuple[np.ndarray, np.
     for xl, xf, ul in runs:
         for i in range(xf.shape[1]):
             errs.append(k_step_errors(model, xl, xf[:, i], ul, HORIZON))
-            others = np.delete(xf[:-1, :, :2], i, axis=1)  # (K, k-1, 2)
-            gap = np.hypot(*(others - xf[:-1, i, None, :2]).transpose(2, 0, 1))
-            near.append((gap < 2.0 * separation).any(axis=1) if gap.size else
-                        np.zeros(len(ul), dtype=bool))
+            near.append(another_near(xf[:-1], i, separation))
     return np.concatenate(errs), np.concatenate(near)
+
+
+def another_near(xf: np.ndarray, i: int, separation: float) -> np.ndarray:
+    """Whether another follower is within 2 ``separation`` of follower i at each state of
+    xf (K, k, 4): (K,) bool (all False for a group of one)."""
+    others = np.delete(xf[:, :, :2], i, axis=1)  # (K, k-1, 2)
+    gap = np.hypot(*(others - xf[:, i, None, :2]).transpose(2, 0, 1))
+    return (gap < 2.0 * separation).any(axis=1)
 
 
 def line(name: str, e: np.ndarray, radius: np.ndarray) -> str:

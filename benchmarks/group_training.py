@@ -34,7 +34,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from group_model_error import HORIZON, SHOWN, closed_loops
+from group_model_error import HORIZON, SHOWN, another_near, closed_loops
 from joblib import Parallel, delayed
 
 from stackguide import models
@@ -105,9 +105,7 @@ def window_errors(theta: np.ndarray, runs: list[tuple], separation: float, varia
                 ok = (t + h + 1 <= steps) & np.isfinite(truth).all(axis=1)
                 err[ok, h] = np.hypot(*(x[ok, :2] - truth[ok]).T)
             errs.append(err)
-            gap = np.hypot(*(np.delete(xf[:steps, :, :2], i, axis=1)
-                             - xf[:steps, i, None, :2]).transpose(2, 0, 1))
-            near.append((gap < 2.0 * separation).any(axis=1))
+            near.append(another_near(xf[:steps], i, separation))
     return np.concatenate(errs), np.concatenate(near)
 
 

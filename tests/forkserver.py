@@ -151,14 +151,12 @@ def _read_request(conn: socket.socket) -> tuple[dict, tuple[int, int, int]] | No
     fds: list[int] = []
     try:
         head, fds, _, _ = socket.recv_fds(conn, 8, 3)
-        size, body = int.from_bytes(head, "big"), b""
-        while len(head) == 8 and len(fds) == 3 and len(body) < size:
-            chunk = conn.recv(size - len(body))
-            if not chunk:
-                break
-            body += chunk
-        if len(head) == 8 and len(fds) == 3 and len(body) == size:
-            return json.loads(body), (fds[0], fds[1], fds[2])
+        if len(head) == 8 and len(fds) == 3:
+            size, body = int.from_bytes(head, "big"), b""
+            while len(body) < size and (chunk := conn.recv(size - len(body))):
+                body += chunk
+            if len(body) == size:
+                return json.loads(body), (fds[0], fds[1], fds[2])
     except OSError:
         pass
     for fd in fds:
@@ -220,12 +218,18 @@ def stop() -> None:
     global _server
     server, _server = _server, None
     if server is not None and server.poll() is None:
-        server.stdin.close()
-        try:
-            server.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
+        _close(server)
+
+
+def _close(server: subprocess.Popen) -> None:
+    """End a server by closing its stdin (it exits when stdin closes); killed if it has not
+    exited 10 s later."""
+    server.stdin.close()
+    try:
+        server.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        server.kill()
+        server.wait()
 
 
 def _answer(server: subprocess.Popen, timeout: float | None) -> dict | None:
@@ -330,12 +334,7 @@ def python_on_path(env: dict[str, str]) -> Iterator[Callable[[dict[str, str]], d
             shim.chmod(0o755)
         yield shimmed
     finally:
-        server.stdin.close()
-        try:
-            server.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
+        _close(server)
         shutil.rmtree(folder, ignore_errors=True)
 
 

@@ -103,4 +103,3 @@ def valid_pair(rng: np.random.Generator, world: World | None = None
         if world.is_valid(pf) and world.is_valid(pl):
             th = rng.uniform(-np.pi, np.pi, 2)
             return heading_state(*pl, th[0]), heading_state(*pf, th[1])
-
