@@ -34,7 +34,7 @@ from stackguide.control.guidance import TrueFollower, guide
 from stackguide.control.lead import UNSAFE
 from stackguide.control.planners import make_planner
 from stackguide.pipeline import cli
-from stackguide.sim.world import World, heading_state
+from stackguide.sim.world import heading_state
 
 SAMPLERS = {"hard": sample_start_pairs, "paper-like": sample_paper_like_pairs}
 
@@ -77,7 +77,7 @@ def main() -> None:
             truth = TrueFollower(cfg.follower, cfg.world)
             for kind, seed in sets:
                 start = time.perf_counter()
-                leaders, followers = SAMPLERS[kind](World(), args.starts, seed)
+                leaders, followers = SAMPLERS[kind](cfg.world, args.starts, seed)
                 fails, seconds = [], []
                 for i, (xl, xf) in enumerate(zip(leaders, followers, strict=True)):
                     planner.reset()
