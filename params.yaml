@@ -40,10 +40,10 @@ study:
 calibrate:                  # stage calibrate (stackguide.analysis.conformal), one cell per learner
   delta: 0.05               # the radii bound each k-step position error with probability 1 - delta
   calibration_seed: 1001    # start seeds disjoint from every reported and tuning set (0-5, 11, 2027)
-  calibration_runs: 100     # closed loops (half hard, half paper-like starts) the radii come from
-  coverage_seed: 1002       # and the held-out ones that check them: ~1 min a learner; the held-out
-  coverage_runs: 100        # coverage's sd over runs is ~0.01-0.015 (60 + 60: ~0.02; 200 + 200:
-                            # 0.006-0.011, but ~2 min a learner)
+  calibration_runs: 400     # closed loops (half hard, half paper-like starts) the radii come from
+  coverage_seed: 1002       # and the held-out ones that check them: ~25 s a learner; at 100 + 100
+  coverage_runs: 400        # the held-out coverage's sd over runs is ~0.015 and one learner in
+                            # eight missed 0.95 +- 0.02 by chance (docs/decisions.md)
   workers: 2                # processes the closed loops run on
 bench:                      # stage bench (stackguide.bench.timing): one process, one thread
   named: A,B,C              # conf/start presets, then ...
