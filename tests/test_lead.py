@@ -116,7 +116,7 @@ def test_the_clamp_stops_him_at_the_margin_he_would_walk_through():
     he stops on the margin line, y = 3.1, at k = 3 and stays there."""
     model = Drift(np.array([0.0, -0.3]))
     xf = heading_state(7.0, 4.0, -np.pi / 2)
-    xl = heading_state(2.0, 8.0, 0.0)  # far away: she plays no part in his drift
+    xl = heading_state(2.0, 9.5, 0.0)  # far away (and valid): she plays no part in his drift
     y_free = make_lead_planner(W, LeadSpec(clamp=False), None, model).evaluate(
         xl, xf, np.array([[1.0, 0.0]])).xf[0, 1:, 1]
     np.testing.assert_allclose(y_free, 4.0 - 0.3 * np.arange(1, 11), atol=1e-12)
@@ -126,6 +126,12 @@ def test_the_clamp_stops_him_at_the_margin_he_would_walk_through():
     np.testing.assert_allclose(y_cut[:2], [3.7, 3.4], atol=1e-12)
     np.testing.assert_allclose(y_cut[2:], 3.1, atol=1e-6)
     assert W.is_valid(np.column_stack([np.full(10, 7.0), y_cut])).all()
+    # the score's cut term: on the margin he is cut by the whole 0.3 m of steps 4..10 (2.1 m;
+    # step 3 ends on the line), and cut_weight prices each metre of it, nothing else
+    scores = [make_lead_planner(W, LeadSpec(clamp=True, cut_weight=w), None, model).evaluate(
+        xl, xf, np.array([[1.0, 0.0]])).score[0] for w in (0.0, 10.0)]
+    assert np.isfinite(scores).all()
+    np.testing.assert_allclose(scores[1] - scores[0], 10.0 * 2.1, atol=1e-5)
 
 
 @settings(max_examples=60, deadline=None)
@@ -227,6 +233,7 @@ def test_make_planner_dispatches_on_the_leader_problem():
     ("speed_gain", float("inf"), "leader.lead.speed_gain=inf: expected a number in"),
     ("blend", float("nan"), "leader.lead.blend=nan: expected a number in"),
     ("refine_elite", 21, "leader.lead.refine_elite=21: expected an integer in 1..20"),
+    ("cut_weight", -1.0, "leader.lead.cut_weight=-1.0: expected a number in [0.0, 100.0]"),
 ])
 def test_bad_lead_knobs_name_their_key(key, value, message):
     cfg = LeaderSpec(problem="lead", lead=dataclasses.replace(LeadSpec(), **{key: value}))

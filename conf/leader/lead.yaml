@@ -20,6 +20,8 @@ lead:
   path_weight: 0.05                 # score: path_weight * sum_t D(pF_t) + terminal_weight * D(pF_H)
   terminal_weight: 1.0
   clamp: true                       # cut learned predictions at the first obstacle crossing
+  cut_weight: 10.0                  # score per metre of those predictions cut off: he presses on
+                                    # an obstacle, where he is pinned or cuts its corner
   keep_previous: true               # the last plan, shifted by one step, is one more candidate
   switch_margin: 0.5                # m: another candidate replaces it only if better by this
   field_spacing: 0.1                # m: grid of the distance field

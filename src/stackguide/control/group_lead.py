@@ -21,6 +21,8 @@ with the planner's model, the group scored as a whole.
   D(p^F_{i,H}) + max_weight max_i D(p^F_{i,H})) + cohesion_weight sum_{t=1..H} spread_t, where
   spread_t is the largest distance of a follower from the group's centroid (m). The mean drives
   the group home, the max keeps its last follower in view, the spread keeps it together.
+  ``cut_weight`` (the single-follower score's term for the clamp's cuts) is not part of it:
+  measured for one follower only.
 * **Safety in continuous time**, as ``control.lead`` judges one follower, for every follower:
   his predicted step keeps r_t from the obstacles' bodies and ``world.separation`` + r_t from
   her step (r_t the model's error radius for t <= ``margin_steps``, 0 beyond and for the exact

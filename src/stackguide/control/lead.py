@@ -23,8 +23,11 @@ The paper's leader problem pulls the *leader* toward the destination and never a
   lift of x^F. With ``clamp`` each predicted learned step is cut at the first obstacle crossing
   (the leader knows the map; DMD and Koopman otherwise predict him through obstacles), and the
   cut rows are lifted again from the cut state.
-* **Score** J = path_weight sum_{t=1..H} D(p^F_t) + terminal_weight D(p^F_H); a candidate with an
-  invalid leader state scores +inf.
+* **Score** J = path_weight sum_{t=1..H} D(p^F_t) + terminal_weight D(p^F_H)
+  + cut_weight sum_t c_t, c_t the length [m] cut off the predicted step t by the clamp (a
+  follower predicted to press on an obstacle is pinned there, or cuts its corner: in the
+  cluttered world's tuning sets, closed loops ended in a corner cut about half as often with
+  it, docs/decisions.md); a candidate with an invalid leader state scores +inf.
 * **Safety in continuous time.** Her speed is capped by her free run shortened by
   ``brake_buffer`` (she keeps that much of the margin in hand). A candidate is unsafe when, at
   some rollout step t, the predicted follower's step (the segment p^F_{t-1} -> p^F_t) comes
@@ -451,6 +454,7 @@ class LeadPlanner(LeadPolicies):
         probe = reach + spec.brake_buffer  # her free run is looked up this far
         free = world.max_free_step(xls[:, 0, :2], xls[:, 0, 2:], probe)
         path, slack, first_slack = np.zeros(c), np.full(c, np.inf), np.full(c, np.inf)
+        pressed = np.zeros(c)  # m: the clamp's cuts, summed over the rollout
         held = (np.zeros(h, dtype=bool) if fixed is None
                 else ~np.isnan(fixed).any(axis=(0, 2)))  # steps every candidate's controls fix
         for t in range(h):
@@ -476,6 +480,7 @@ class LeadPlanner(LeadPolicies):
                                           max(float(length.max()), probe))
                 cut = run[:c] < length
                 if cut.any():
+                    pressed[cut] += length[cut] - run[:c][cut]
                     x[cut, :2] = prev[cut] + run[:c][cut, None] * direction[cut]
                     state = model.replace(state, cut, x)
                     # a cut step he may yet take across the gap, into a body on the way
@@ -496,7 +501,7 @@ class LeadPlanner(LeadPolicies):
             slack = np.minimum(slack, step)
             d = field.distance(x[:, :2])
             path += d
-        score = spec.path_weight * path + spec.terminal_weight * d
+        score = spec.path_weight * path + spec.terminal_weight * d + spec.cut_weight * pressed
         valid = world.is_valid(xls[:, 1:, :2].reshape(-1, 2)).reshape(c, h).all(axis=1)
         slack = np.where(valid, slack, -np.inf)
         return Rollouts(np.where(slack >= 0.0, score, np.inf), slack, first_slack, uls, xls, xfs)

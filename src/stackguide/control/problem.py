@@ -76,7 +76,7 @@ def stand_in_order(key: str, value: int) -> None:
 _LEAD_RANGES = (("blend", 0.01, 10.0), ("heading_bias", 0.0, 10.0), ("speed_gain", 0.01, 100.0),
                 ("slide_clearance", 0.0, 5.0), ("slide_push", 0.0, 10.0),
                 ("path_weight", 0.0, 100.0), ("terminal_weight", 0.0, 100.0),
-                ("switch_margin", 0.0, 100.0), ("field_spacing", 0.02, 0.5),
+                ("cut_weight", 0.0, 100.0), ("switch_margin", 0.0, 100.0), ("field_spacing", 0.02, 0.5),
                 ("field_clearance", 0.0, 1.0))
 
 
@@ -97,6 +97,7 @@ class LeadSpec:
     slide_push: float = 0.1
     path_weight: float = 0.05
     terminal_weight: float = 1.0
+    cut_weight: float = 10.0
     clamp: bool = True
     keep_previous: bool = True
     switch_margin: float = 0.5

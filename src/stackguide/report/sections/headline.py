@@ -87,8 +87,9 @@ def _lead_text(leader: dict) -> str:
             f"heading target his descent direction turned by {values(o)} rad) for "
             f"{lead['horizon']} steps against her model of the follower, scores each by the "
             f"follower's geodesic distance to the destination ({lead['path_weight']:g} x its "
-            f"sum over the rollout + {lead['terminal_weight']:g} x its last value) and applies "
-            "the first control of the best")
+            f"sum over the rollout + {lead['terminal_weight']:g} x its last value, plus "
+            f"{lead['cut_weight']:g} per metre of a learned prediction cut off at an obstacle) "
+            "and applies the first control of the best")
 
 
 def _guidance(lead: dict, cfg: ReportConfig,
