@@ -9,10 +9,10 @@ nominal to their weighted mean (the library's update, with its perturbation cost
 by one step between calls. The scoring is the lead planner's own
 (``LeadPlanner.evaluate_controls``: the planner's follower model, the obstacle clamp of learned
 predictions, her speed capped by her free run, the score J = path_weight sum_t D(p^F_t) +
-terminal_weight D(p^F_H) + cut_weight sum_t c_t, and the continuous-time safety checks with the model's conformal
-radii), handed to the library as its terminal cost over the whole sampled trajectories; its
-per-step dynamics are the identity (the lead rollout runs in numpy, not in torch). An unsafe
-sequence costs ``UNSAFE_COST`` plus its worst step's shortfall (m), an invalid one
+terminal_weight D(p^F_H) + cut_weight sum_t c_t, and the continuous-time safety checks with the
+model's conformal radii), handed to the library as its terminal cost over the whole sampled
+trajectories; its per-step dynamics are the identity (the lead rollout runs in numpy, not in
+torch). An unsafe sequence costs ``UNSAFE_COST`` plus its worst step's shortfall (m), an invalid one
 ``INVALID_COST``: finite, so the weights stay defined when few samples are safe.
 
 The step she applies is judged as the lead planner judges its candidates: the updated nominal

@@ -76,8 +76,8 @@ def stand_in_order(key: str, value: int) -> None:
 _LEAD_RANGES = (("blend", 0.01, 10.0), ("heading_bias", 0.0, 10.0), ("speed_gain", 0.01, 100.0),
                 ("slide_clearance", 0.0, 5.0), ("slide_push", 0.0, 10.0),
                 ("path_weight", 0.0, 100.0), ("terminal_weight", 0.0, 100.0),
-                ("cut_weight", 0.0, 100.0), ("switch_margin", 0.0, 100.0), ("field_spacing", 0.02, 0.5),
-                ("field_clearance", 0.0, 1.0))
+                ("cut_weight", 0.0, 100.0), ("switch_margin", 0.0, 100.0),
+                ("field_spacing", 0.02, 0.5), ("field_clearance", 0.0, 1.0))
 
 
 @dataclass(frozen=True)
