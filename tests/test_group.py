@@ -406,3 +406,30 @@ def test_the_family_collects_and_drives(world):
                            np.sin(params[rows, 1]))
         np.testing.assert_allclose(result.ul[rows, 0, 1], u[:, 1])
         assert (result.ul[rows, 0, 0] <= u[:, 0] + 1e-15).all()  # her speed only capped
+
+
+def test_the_group_score_prices_each_followers_cut_on_the_clamp(world):
+    """By hand, as for one follower (test_lead.py): a model drifting every follower 0.3 m
+    straight down a step; the one at (7, 4) stops on the circle's margin line y = 3.1 at
+    step 3 and is cut by the whole 0.3 m of steps 4..10 (2.1 m), the one at (4.5, 6) walks
+    free to y = 3. cut_weight prices those 2.1 m and nothing else."""
+    import dataclasses
+
+    from test_lead import Drift
+
+    from stackguide.control.group_lead import make_group_lead_planner
+    from stackguide.control.problem import GroupSpec, LeadSpec
+
+    model = Drift(np.array([0.0, -0.3]))
+    xl = heading_state(2.0, 9.5, 0.0)  # far away: she plays no part in their drift
+    xf = heading_state(np.array([7.0, 4.5]), np.array([4.0, 6.0]), np.full(2, -np.pi / 2))
+    rolled = []
+    for weight in (0.0, 10.0):
+        spec = dataclasses.replace(LeadSpec(), cut_weight=weight)
+        planner = make_group_lead_planner(world, spec, GroupSpec(), FollowerCost(), model, None)
+        rolled.append(planner.evaluate(xl, xf, np.array([[1.0, 0.0]]), np.array([0])))
+    np.testing.assert_allclose(rolled[0].xf[0, 1:, 0, 1][2:], 3.1, atol=1e-6)
+    np.testing.assert_allclose(rolled[0].xf[0, 1:, 1, 1], 6.0 - 0.3 * np.arange(1, 11),
+                               atol=1e-12)
+    assert np.isfinite(rolled[0].score).all()
+    np.testing.assert_allclose(rolled[1].score - rolled[0].score, 10.0 * 2.1, atol=1e-5)

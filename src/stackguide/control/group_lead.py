@@ -20,9 +20,9 @@ with the planner's model, the group scored as a whole.
 * **Score.** J = path_weight sum_{t=1..H} mean_i D(p^F_{i,t}) + terminal_weight (mean_i
   D(p^F_{i,H}) + max_weight max_i D(p^F_{i,H})) + cohesion_weight sum_{t=1..H} spread_t, where
   spread_t is the largest distance of a follower from the group's centroid (m). The mean drives
-  the group home, the max keeps its last follower in view, the spread keeps it together.
-  ``cut_weight`` (the single-follower score's term for the clamp's cuts) is not part of it:
-  measured for one follower only.
+  the group home, the max keeps its last follower in view, the spread keeps it together. Plus
+  cut_weight sum_{i,t} c_{i,t}, the lengths [m] the clamp cuts off the followers' predicted
+  steps, as ``control.lead`` prices them for one follower.
 * **Safety in continuous time**, as ``control.lead`` judges one follower, for every follower:
   his predicted step keeps r_t from the obstacles' bodies and ``world.separation`` + r_t from
   her step (r_t the model's error radius for t <= ``margin_steps``, 0 beyond and for the exact
@@ -218,6 +218,7 @@ class GroupLeadPlanner(LeadPolicies):
         free = world.max_free_step(xls[:, 0, :2], xls[:, 0, 2:], probe)
         score, slack = np.zeros(c), np.full(c, np.inf)
         first_slack = np.full(c, np.inf)
+        pressed = np.zeros(c * k)  # m: the clamp's cuts of each follower, summed over the rollout
         for t in range(h):
             now = xfs[:, t]
             anchor = now[np.arange(c), pick].copy()  # (C, 4); only its position is read
@@ -244,6 +245,7 @@ class GroupLeadPlanner(LeadPolicies):
                 run = world.max_free_step(prev, direction, max(float(length.max()), _EPS))
                 cut = run < length
                 if cut.any():
+                    pressed[cut] += length[cut] - run[cut]
                     flat = x.reshape(-1, 4)  # a view: the cut is made in x
                     flat[cut, :2] = prev[cut] + run[cut, None] * direction[cut]
                     state = model.replace(state, cut.reshape(c, k), x)
@@ -271,6 +273,7 @@ class GroupLeadPlanner(LeadPolicies):
             spread = np.hypot(*np.moveaxis(x[..., :2] - centre, -1, 0)).max(axis=1)
             score += spec.path_weight * d.mean(axis=1) + group.cohesion_weight * spread
         score += spec.terminal_weight * (d.mean(axis=1) + group.max_weight * d.max(axis=1))
+        score += spec.cut_weight * pressed.reshape(c, k).sum(axis=1)
         valid = world.is_valid(xls[:, 1:, :2].reshape(-1, 2)).reshape(c, h).all(axis=1)
         slack = np.where(valid, slack, -np.inf)
         return Rollouts(np.where(slack >= 0.0, score, np.inf), slack, first_slack, uls, xls, xfs)
