@@ -42,30 +42,6 @@ def test_the_unicycle_step_is_the_numpy_backends_formula(seed, n):
                          np.broadcast_to(u[:1], u.shape)), 0.2, NUMPY)))
 
 
-@pytest.mark.parametrize("name", ["paper", "scaled", "empty"])
-def test_validity_is_the_numpy_formulations_on_and_beside_every_boundary(name):
-    """``World.is_valid`` (compiled) against ``is_valid_xy`` (numpy) where they could part: at
-    random points, at the points where random rays enter and leave each obstacle's margin and
-    the box (the boundary's own floats and their next floats either side), NaN and inf."""
-    from follower_reference import other_worlds
-
-    world = dict(zip(["paper", "scaled", "empty"], [World(), *other_worlds()], strict=True))[name]
-    rng = np.random.default_rng(7)
-    p = rng.uniform(-0.5, 10.5, (4000, 2))
-    angle = rng.uniform(-np.pi, np.pi, len(p))
-    d = np.column_stack([np.cos(angle), np.sin(angle)])
-    lo, hi, enter, leave = world.ray_free_intervals(p, d)
-    runs = np.column_stack([lo, hi, enter, leave])
-    runs = runs[..., None] + np.array([-1.0, 0.0, 1.0]) * np.spacing(np.abs(runs))[..., None]
-    edge = (p[:, None, None] + runs[..., None] * d[:, None, None]).reshape(-1, 2)
-    edge = edge[np.isfinite(edge).all(axis=1)]
-    special = np.array([[np.nan, 5.0], [5.0, np.inf], [-np.inf, 1.0], [0.1, 0.1], [9.9, 9.9]])
-    for q in (p, edge, special):
-        assert same_bits(world.is_valid(q), world.is_valid_xy(q[:, 0], q[:, 1]))
-    assert 0.2 < world.is_valid(edge).mean() < 0.8  # the boundary points fall on both sides
-    assert isinstance(world.is_valid(p[0]), np.bool_)
-
-
 def test_the_grid_lookup_is_the_bilinear_patch_of_its_cell():
     rng = np.random.default_rng(3)
     table = rng.normal(size=(12, 12, 3))

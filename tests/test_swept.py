@@ -96,42 +96,6 @@ def test_the_distance_to_a_run_of_unknown_length_is_the_least_over_every_length(
     assert fixed == pytest.approx(float(min_distance_moving(a0, a1, p, p + lo * d)), abs=1e-12)
 
 
-def numpy_distance_to_a_run(a0, a1, p, d, lo, hi):
-    """The numpy formulation ``world.min_distance_moving_run`` had before its kernel (the
-    triangle's corners, its edges' cross products, the least edge distance), kept as the
-    reference of the kernel's bits."""
-    lo, hi = lo[..., None], hi[..., None]
-    corners = (a0 - p, a1 - p - lo * d, a1 - p - hi * d)
-    edges = [(corners[i], corners[(i + 1) % 3]) for i in range(3)]
-    sides = np.stack([u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0] for u, v in edges])
-    inside = (sides > 0).all(axis=0) | (sides < 0).all(axis=0)
-    nearest = np.min([min_distance_moving(u, v, np.zeros_like(u), np.zeros_like(v))
-                      for u, v in edges], axis=0)
-    return np.where(inside, 0.0, nearest)
-
-
-@pytest.mark.parametrize("seed", range(4))
-def test_the_distance_to_a_run_has_the_numpy_formulations_bits(seed):
-    """The kernel against the numpy formulation on 4000 random rows, a quarter of them with
-    equal runs, a tenth with the moving point starting on p (a corner at the origin), and
-    a shared p and d broadcast over the rows as the lead planner passes them."""
-    from follower_reference import same_bits
-
-    rng = np.random.default_rng(seed)
-    n = 4000
-    a0, a1 = rng.uniform(-1, 1, (n, 2)), rng.uniform(-1, 1, (n, 2))
-    p = rng.uniform(-1, 1, (n, 2))
-    angle = rng.uniform(-np.pi, np.pi, n)
-    d = np.column_stack([np.cos(angle), np.sin(angle)])
-    lo = rng.uniform(0, 0.5, n)
-    hi = np.where(rng.random(n) < 0.25, lo, lo + rng.uniform(0, 0.5, n))
-    a0[: n // 10] = p[: n // 10]
-    assert same_bits(min_distance_moving_run(a0, a1, p, d, lo, hi),
-                     numpy_distance_to_a_run(a0, a1, p, d, lo, hi))
-    assert same_bits(min_distance_moving_run(a0, a1, p[0], d[0], lo, hi),
-                     numpy_distance_to_a_run(a0, a1, p[0], d[0], lo, hi))
-
-
 def test_both_are_batched_over_leading_axes(world):
     rng = np.random.default_rng(0)
     p0, p1 = rng.uniform(0, 10, (3, 5, 2)), rng.uniform(0, 10, (3, 5, 2))

@@ -100,16 +100,6 @@ def _is_valid(px: float, py: float, lower: float, upper: float, kind: Array, cen
 
 
 @_kernel
-def valid_points(p: Array, lower: float, upper: float, kind: Array, centre: Array,
-                 scale: Array, big: Array) -> Array:
-    """``World.is_valid`` of each point p (B, 2): (B,) bool."""
-    out = np.empty(p.shape[0], dtype=np.bool_)
-    for i in range(p.shape[0]):
-        out[i] = _is_valid(p[i, 0], p[i, 1], lower, upper, kind, centre, scale, big)
-    return out
-
-
-@_kernel
 def _box_interval(pa: float, da: float, lower: float, upper: float) -> tuple[float, float]:
     """The closed interval (lo, hi) of t where pa + t da lies in [lower, upper] (one axis)."""
     if da == 0.0:
@@ -262,33 +252,6 @@ def min_distance_moving(a0: Array, a1: Array, b0: Array, b1: Array) -> Array:
     for i in range(a0.shape[0]):
         out[i] = _moving_one(a0[i, 0], a0[i, 1], a1[i, 0], a1[i, 1], b0[i, 0], b0[i, 1],
                              b1[i, 0], b1[i, 1])
-    return out
-
-
-@_kernel
-def min_distance_moving_run(a0: Array, a1: Array, p: Array, d: Array, run_lo: Array,
-                            run_hi: Array, n: int) -> Array:
-    """``world.min_distance_moving_run`` of n rows, each input (n, 2) or (n,) or one row of
-    them for all: the distance from the origin of the triangle a0 - p, a1 - p - lo d,
-    a1 - p - hi d (0 inside, where the three edges' cross products share one strict sign),
-    else the least of its edges' ``_moving_one``: (n,)."""
-    out = np.empty(n)
-    for i in range(n):
-        i0, i1, ip, idd = (i % a0.shape[0], i % a1.shape[0], i % p.shape[0], i % d.shape[0])
-        lo, hi = run_lo[i % run_lo.shape[0]], run_hi[i % run_hi.shape[0]]
-        ux, uy = a1[i1, 0] - p[ip, 0], a1[i1, 1] - p[ip, 1]
-        c0x, c0y = a0[i0, 0] - p[ip, 0], a0[i0, 1] - p[ip, 1]
-        c1x, c1y = ux - lo * d[idd, 0], uy - lo * d[idd, 1]
-        c2x, c2y = ux - hi * d[idd, 0], uy - hi * d[idd, 1]
-        s0 = c0x * c1y - c0y * c1x
-        s1 = c1x * c2y - c1y * c2x
-        s2 = c2x * c0y - c2y * c0x
-        if (s0 > 0 and s1 > 0 and s2 > 0) or (s0 < 0 and s1 < 0 and s2 < 0):
-            out[i] = 0.0
-        else:
-            out[i] = _min(_min(_moving_one(c0x, c0y, c1x, c1y, 0.0, 0.0, 0.0, 0.0),
-                               _moving_one(c1x, c1y, c2x, c2y, 0.0, 0.0, 0.0, 0.0)),
-                          _moving_one(c2x, c2y, c0x, c0y, 0.0, 0.0, 0.0, 0.0))
     return out
 
 

@@ -175,13 +175,9 @@ class World:
         return np.all((p >= self.lower) & (p <= self.upper), axis=-1)
 
     def is_valid(self, p: np.ndarray) -> np.ndarray:
-        """True where p (..., 2) is in the box and collision-free (clearance >= 0): (...,),
-        a numpy bool for one point. Compiled; ``is_valid_xy`` is its numpy formulation."""
+        """True where p (..., 2) is in the box and collision-free (clearance >= 0)."""
         p = np.asarray(p, dtype=float)
-        arrays = self.obstacle_arrays
-        return compiled.valid_points(_rows(p), float(self.lower), float(self.upper), arrays.kind,
-                                     arrays.centre, arrays.scale, arrays.big).reshape(
-            p.shape[:-1])[()]
+        return self.is_valid_xy(p[..., 0], p[..., 1])
 
     def is_valid_xy(self, px: np.ndarray, py: np.ndarray) -> np.ndarray:
         """``is_valid`` on separate coordinate arrays px, py of one shape (faster when large)."""
@@ -266,22 +262,21 @@ def _rows(v: np.ndarray) -> np.ndarray:
 def min_distance_moving_run(a0: np.ndarray, a1: np.ndarray, p: np.ndarray, d: np.ndarray,
                             run_lo: np.ndarray, run_hi: np.ndarray) -> np.ndarray:
     """Smallest distance over one step between a point moving linearly from a0 to a1 and one
-    moving linearly from p to p + s d, for every run s in [run_lo, run_hi]: each point and
-    direction (B, 2) or one (2,), each run (B,) or one; (B,), or () when nothing is batched.
-    At time tau their difference is a0 - p + tau (a1 - a0) - (tau s) d, affine in
-    (tau, tau s) over a triangle, so the set of differences is the triangle with vertices
-    a0 - p, a1 - p - run_lo d, a1 - p - run_hi d, and the answer is its distance from the
-    origin (0 inside; with run_lo = run_hi, ``min_distance_moving``)."""
-    points = [_rows(v) for v in (a0, a1, p, d)]
-    runs = [np.ascontiguousarray(np.asarray(v, dtype=float).reshape(-1)) for v in (run_lo, run_hi)]
-    n = max(len(v) for v in (*points, *runs))
-    if any(len(v) not in (1, n) for v in (*points, *runs)):
-        raise ValueError(f"min_distance_moving_run: batches of {[len(v) for v in points]} "
-                         f"points and {[len(v) for v in runs]} runs do not broadcast")
-    out = compiled.min_distance_moving_run(*points, *runs, n)
-    batched = any(np.ndim(v) > 1 for v in (a0, a1, p, d)) or any(
-        np.ndim(v) > 0 for v in (run_lo, run_hi))
-    return out if batched else out.reshape(())
+    moving linearly from p to p + s d, for every run s in [run_lo, run_hi] ((..., 2) points and
+    directions, (...,) runs): (...,). At time tau their difference is a0 - p + tau (a1 - a0)
+    - (tau s) d, affine in (tau, tau s) over a triangle, so the set of differences is the
+    triangle with vertices a0 - p, a1 - p - run_lo d, a1 - p - run_hi d, and the answer is its
+    distance from the origin (0 inside; with run_lo = run_hi, ``min_distance_moving``)."""
+    a0, a1, p, d = (np.asarray(v, dtype=float) for v in (a0, a1, p, d))
+    lo, hi = np.asarray(run_lo, dtype=float)[..., None], np.asarray(run_hi, dtype=float)[..., None]
+    corners = (a0 - p, a1 - p - lo * d, a1 - p - hi * d)
+    edges = [(corners[i], corners[(i + 1) % 3]) for i in range(3)]
+    # the origin's side of each edge: the same strict sign for all three means inside
+    sides = np.stack([u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0] for u, v in edges])
+    inside = (sides > 0).all(axis=0) | (sides < 0).all(axis=0)
+    nearest = np.min([min_distance_moving(u, v, np.zeros_like(u), np.zeros_like(v))
+                      for u, v in edges], axis=0)
+    return np.where(inside, 0.0, nearest)
 
 
 def fingerprint_sha256(fingerprint: dict) -> str:
