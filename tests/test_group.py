@@ -413,8 +413,6 @@ def test_the_group_score_prices_each_followers_cut_on_the_clamp(world):
     straight down a step; the one at (7, 4) stops on the circle's margin line y = 3.1 at
     step 3 and is cut by the whole 0.3 m of steps 4..10 (2.1 m), the one at (4.5, 6) walks
     free to y = 3. cut_weight prices those 2.1 m and nothing else."""
-    import dataclasses
-
     from test_lead import Drift
 
     from stackguide.control.group_lead import make_group_lead_planner
@@ -425,8 +423,8 @@ def test_the_group_score_prices_each_followers_cut_on_the_clamp(world):
     xf = heading_state(np.array([7.0, 4.5]), np.array([4.0, 6.0]), np.full(2, -np.pi / 2))
     rolled = []
     for weight in (0.0, 10.0):
-        spec = dataclasses.replace(LeadSpec(), cut_weight=weight)
-        planner = make_group_lead_planner(world, spec, GroupSpec(), FollowerCost(), model, None)
+        planner = make_group_lead_planner(world, LeadSpec(cut_weight=weight), GroupSpec(),
+                                          FollowerCost(), model, None)
         rolled.append(planner.evaluate(xl, xf, np.array([[1.0, 0.0]]), np.array([0])))
     np.testing.assert_allclose(rolled[0].xf[0, 1:, 0, 1][2:], 3.1, atol=1e-6)
     np.testing.assert_allclose(rolled[0].xf[0, 1:, 1, 1], 6.0 - 0.3 * np.arange(1, 11),
